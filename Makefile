@@ -1,0 +1,44 @@
+# Two commands on a fresh machine:  `make train`  and  `make test`.
+# Both create the virtual environment in .venv when it is missing or older than
+# pyproject.toml. torch is installed first and pinned to 2.14.1, the build
+# torchrl 0.15's compiled extension is made for.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+TORCH_SPEC := torch==2.14.1
+ARGS ?=
+
+.PHONY: venv train train-mimo evaluate test test-fast bench lint clean
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet "$(TORCH_SPEC)"
+	$(PY) -m pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+train: $(STAMP)
+	$(PY) recipes/ddpg_siso.py $(ARGS)
+
+train-mimo: $(STAMP)
+	$(PY) recipes/ddpg_mimo.py $(ARGS)
+
+test: $(STAMP)
+	$(PY) -m pytest -q $(ARGS)
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not slow" $(ARGS)
+
+bench: $(STAMP)
+	$(PY) benchmarks/env_throughput.py
+	$(PY) benchmarks/time_to_solve.py
+
+lint: $(STAMP)
+	$(PY) -m ruff check torchrl_pc recipes tests benchmarks
+
+clean:
+	rm -rf $(VENV) outputs runs wandb .pytest_cache

@@ -1,0 +1,111 @@
+import control
+import numpy as np
+import pytest
+import torch
+
+from torchrl_pc.plants import LTIPlant, distillation_column, make_plant, paper_machine
+
+
+def _forced(sysd, u):
+    """python-control's own simulation of a discrete system, u: [T, n_u] -> y: [T, n_y]."""
+    t = np.arange(u.shape[0]) * sysd.dt
+    res = control.forced_response(sysd, T=t, U=u.T)
+    return np.atleast_2d(res.outputs).reshape(sysd.noutputs, -1).T
+
+
+@pytest.mark.parametrize(
+    "sys, dt",
+    [
+        (control.tf([2.0, 1.0], [3.0, 4.0, 1.0]), 0.5),  # continuous SISO
+        (control.tf([0.3, 0.1], [1.0, -1.2, 0.5], dt=0.2), None),  # discrete SISO
+        (control.tf([[[0.878], [-0.864]], [[1.0819], [-1.0958]]],
+                    [[[75.0, 1.0], [75.0, 1.0]], [[75.0, 1.0], [75.0, 1.0]]]), 10.0),  # MIMO tf
+        (control.ss([[-1.0, 0.5], [0.0, -2.0]], [[1.0, 0.0], [0.5, 1.0]],
+                    [[1.0, 0.0], [1.0, 1.0], [0.0, 2.0]], np.zeros((3, 2))), 0.1),  # MIMO ss
+        (control.ss([[0.9]], [[1.0]], [[1.0]], [[0.5]], dt=1.0), None),  # discrete with D
+    ],
+)
+def test_simulation_matches_python_control(sys, dt):
+    plant = LTIPlant.from_control(sys, dt=dt)
+    sysd = control.c2d(control.ss(sys), dt, "zoh") if sys.dt in (0, None) else control.ss(sys)
+    rng = np.random.default_rng(0)
+    u = rng.uniform(-1, 1, size=(60, plant.n_u))
+    _, y = plant.simulate(torch.as_tensor(u))
+    np.testing.assert_allclose(y.numpy(), _forced(sysd, u), atol=1e-6, rtol=0)
+    assert plant.dt == pytest.approx(sysd.dt)
+
+
+def test_paper_machine_difference_equation_exact():
+    p = paper_machine()
+    u = torch.tensor([[10.0], [80.0], [0.0], [100.0], [37.5]], dtype=torch.float64)
+    x = torch.tensor([[3.0]], dtype=torch.float64)
+    y_prev = 3.0
+    for k in range(u.shape[0]):
+        x, _ = p.step(x, u[k:k + 1])
+        y = float((x @ p.C.T)[0, 0])
+        assert y == 0.6 * y_prev + 0.05 * float(u[k, 0])
+        y_prev = y
+    assert float(p.dc_gain) == 0.125
+    assert p.dt == 1.0
+    assert p.u_bounds.low.tolist() == [0.0] and p.u_bounds.high.tolist() == [100.0]
+    assert p.y_bounds.low.tolist() == [0.0] and p.y_bounds.high.tolist() == [10.0]
+
+
+def test_paper_machine_equals_its_transfer_function():
+    ref = LTIPlant.from_control(control.tf([0.05], [1.0, -0.6], dt=1.0))
+    u = torch.rand(50, 1, dtype=torch.float64) * 100
+    np.testing.assert_allclose(paper_machine().simulate(u)[1], ref.simulate(u)[1], atol=1e-12)
+
+
+def test_distillation_column():
+    p = distillation_column()
+    np.testing.assert_allclose(p.dc_gain.numpy(), [[0.878, -0.864], [1.0819, -1.0958]],
+                               atol=1e-9)
+    s = np.linalg.svd(p.dc_gain.numpy(), compute_uv=False)
+    assert s[0] / s[1] == pytest.approx(142, rel=0.02)
+    assert (p.n_u, p.n_y, p.dt) == (2, 2, 10.0)
+    # ZOH of 1/(tau s + 1): pole exp(-dt/tau)
+    np.testing.assert_allclose(np.linalg.eigvals(p.A.numpy()), np.exp(-10 / 75.0), atol=1e-12)
+    assert make_plant("distillation_column", dt=5.0).dt == 5.0
+
+
+def test_steady_state():
+    p = LTIPlant.from_control(control.tf([2.0], [5.0, 1.0]), dt=1.0)
+    x, y = p.steady_state(torch.tensor([[3.0]], dtype=torch.float64))
+    assert float(y) == pytest.approx(6.0)
+    assert torch.allclose(p.A @ x[0] + p.B @ torch.tensor([3.0], dtype=torch.float64), x[0])
+    assert float(p.rest_state(torch.tensor([4.0], dtype=torch.float64)) @ p.C.T) == pytest.approx(4.0)
+
+
+@pytest.mark.parametrize(
+    "build, match",
+    [
+        (lambda: LTIPlant.from_control(control.tf([1.0, 0.0, 0.0], [1.0, 1.0]), dt=1.0), "improper"),
+        (lambda: LTIPlant.from_control(control.tf([1.0], [1.0, 1.0])), "continuous-time system needs"),
+        (lambda: LTIPlant.from_control(control.tf([1.0], [1.0, 1.0]), dt=0.0), "dt must be"),
+        (lambda: LTIPlant.from_control(control.tf([1.0], [1.0, 1.0]), dt=-1.0), "dt must be"),
+        (lambda: LTIPlant.from_control(control.tf([1.0], [1.0, -0.5], dt=1.0), dt=2.0), "contradicts"),
+        (lambda: LTIPlant.from_control(control.tf([np.nan], [1.0, 1.0]), dt=1.0), "non-finite"),
+        (lambda: LTIPlant([[1.0, 0.0]], [[1.0]], [[1.0]], dt=1.0), "square"),
+        (lambda: LTIPlant([[0.5]], [[1.0], [2.0]], [[1.0]], dt=1.0), "rows"),
+        (lambda: LTIPlant([[0.5]], [[1.0]], [[1.0, 2.0]], dt=1.0), "columns"),
+        (lambda: LTIPlant([[0.5]], [[1.0]], [[1.0]], [[1.0, 0.0]], dt=1.0), "D must have shape"),
+        (lambda: LTIPlant([[np.inf]], [[1.0]], [[1.0]], dt=1.0), "non-finite"),
+        (lambda: LTIPlant([[0.5]], [[1.0]], [[1.0]], dt=1.0, u_bounds=(1.0, 1.0)), "low < high"),
+        (lambda: make_plant("boiler"), "unknown plant"),
+    ],
+)
+def test_bad_input_raises(build, match):
+    with pytest.raises(ValueError, match=match):
+        build()
+
+
+def test_unstable_plant_warns_but_builds():
+    with pytest.warns(UserWarning, match="not asymptotically stable"):
+        p = LTIPlant([[1.1]], [[1.0]], [[1.0]], dt=1.0)
+    assert p.spectral_radius == pytest.approx(1.1)
+
+
+def test_non_system_type_error():
+    with pytest.raises(TypeError, match="TransferFunction or control.StateSpace"):
+        LTIPlant.from_control([1, 2, 3], dt=1.0)

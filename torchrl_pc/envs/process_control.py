@@ -1,0 +1,487 @@
+"""A batched TorchRL environment over one discretised LTI plant.
+
+``ProcessControlEnv(plant, batch_size=[N])`` steps N copies of the plant in one
+tensor operation. Each copy tracks its own setpoint; episodes follow the
+paper's rules (truncate at ``max_steps``, terminate after ``settle_steps``
+consecutive in-band steps) and reset independently (``"_reset"`` mask), so a
+collector can run the N plants continuously.
+
+Time convention: after reset the plant is at rest at ``y_0``. ``step`` applies
+``u_t`` (held constant over the sample, zero-order hold), advances the state,
+and reports ``y_{t+1} = C x_{t+1} + D u_t`` and the reward of ``y_{t+1}``
+against the setpoint the action aimed at.
+
+Observation layout (float32, engineering units), in this order:
+
+=====================  ==============  =======================================
+block                  width           present when
+=====================  ==============  =======================================
+``y``                  ``n_y``         always (measured output ``y_t``)
+``y_set``              ``n_y``         ``include_setpoint`` (default True)
+``error``              ``n_y``         ``include_error`` (``y_t - y_set``)
+``y_history``          ``d_y * n_y``   ``history_y = d_y > 0`` (``y_{t-1}..y_{t-d_y}``)
+``u_history``          ``d_a * n_u``   ``history_u = d_a > 0`` (``u_{t-1}..u_{t-d_a}``)
+=====================  ==============  =======================================
+
+``env.observation_layout`` gives each block's slice, and
+``env.observation_loc`` / ``env.observation_scale`` centre and scale each
+entry from the bounds, for networks that normalise their input.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from torchrl_pc.envs.rewards import REWARDS, compute_reward
+from torchrl_pc.envs.setpoints import (FiniteSetpoints, SetpointSampler, SetpointSchedule,
+                                       UniformSetpoints, make_sampler)
+from torchrl_pc.plants.lti import Box, LTIPlant
+
+__all__ = ["ProcessControlEnv"]
+
+_F64 = torch.float64
+
+
+def _default_sampler(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> SetpointSampler:
+    """Integers inside the y box for SISO (the paper's 0..10), reachable targets for MIMO."""
+    if plant.n_y == 1:
+        lo, hi = math.ceil(float(y_bounds.low[0])), math.floor(float(y_bounds.high[0]))
+        if hi >= lo:
+            return FiniteSetpoints(torch.arange(lo, hi + 1, dtype=_F64))
+        return make_sampler("range", plant, u_bounds, y_bounds)
+    return make_sampler("reachable", plant, u_bounds, y_bounds)
+
+
+class ProcessControlEnv(EnvBase):
+    """Setpoint tracking on ``N`` copies of an LTI plant, as one batched TorchRL env.
+
+    Parameters
+    ----------
+    plant : LTIPlant
+        The discrete-time plant (see :func:`torchrl_pc.plants.paper_machine`).
+
+    Keyword Arguments
+    -----------------
+    batch_size : int or sequence of one int
+        Number of plant copies ``N`` (default 1).
+    u_bounds, y_bounds : (low, high), optional
+        Input and output boxes; default to the plant's own. Actions outside the
+        input box are clipped to it and flagged, per step and plant, in the
+        ``"clipped"`` entry (collected data can count them); setpoints must lie in the output box.
+    reward : {"paper", "l1", "polar"}
+        ``paper`` is eq (1) of the paper.
+    reward_c, epsilon : float
+        In-band reward ``c`` and band half-width ``epsilon`` (default 5, 0.05).
+    reward_on : {"measured", "true"}
+        Whether the reward sees the noisy measurement (as a real plant would)
+        or the noise-free output.
+    max_steps : int
+        Episode truncation (default 200).
+    settle_steps : int
+        Terminate after this many consecutive in-band steps (default 5; 0 disables).
+    setpoints, initial_outputs : sampler spec, optional
+        Where reset draws ``y_set`` and ``y_0`` (see
+        :func:`torchrl_pc.envs.setpoints.make_sampler`). Defaults: integers in
+        the y box (SISO) or reachable targets (MIMO) for setpoints; uniform in
+        the y box (SISO) or reachable outputs (MIMO) for initial outputs. The
+        plant starts at rest at ``y_0``.
+    schedule : SetpointSchedule, optional
+        Piecewise-constant setpoint changes within each episode.
+    include_setpoint, include_error : bool
+        Observation blocks (see the module docstring).
+    history_y, history_u : int
+        Numbers of past outputs and past inputs in the observation.
+    output_noise_var, input_noise_var : float
+        Variances of the Gaussian measurement noise on the observed outputs and
+        of the process noise added to the applied (clipped) input.
+    seed : int, optional
+        Seeds the env's own generator (initial outputs, setpoints, noise).
+    device : str or torch.device
+        Only ``cpu`` and CUDA devices are meaningful; default ``cpu``.
+
+    Examples
+    --------
+    >>> from torchrl_pc.plants import paper_machine
+    >>> env = ProcessControlEnv(paper_machine(), batch_size=[8], seed=0)
+    >>> td = env.rollout(10)
+    >>> td["next", "reward"].shape
+    torch.Size([8, 10, 1])
+    """
+
+    batch_locked = True
+
+    def __init__(self, plant: LTIPlant, *, batch_size=1, u_bounds=None, y_bounds=None,
+                 reward: str = "paper", reward_c: float = 5.0, epsilon: float = 0.05,
+                 reward_on: str = "measured", max_steps: int = 200, settle_steps: int = 5,
+                 setpoints=None, initial_outputs=None, schedule: SetpointSchedule | None = None,
+                 include_setpoint: bool = True, include_error: bool = False,
+                 history_y: int = 0, history_u: int = 0, output_noise_var: float = 0.0,
+                 input_noise_var: float = 0.0, seed: int | None = None, device="cpu"):
+        if not isinstance(plant, LTIPlant):
+            raise TypeError(f"plant must be an LTIPlant, got {type(plant).__name__}")
+        if isinstance(batch_size, int):
+            batch_size = [batch_size]
+        batch_size = torch.Size(batch_size)
+        if len(batch_size) != 1 or batch_size[0] < 1:
+            raise ValueError(f"batch_size must be [N] with N >= 1, got {list(batch_size)}")
+        if reward not in REWARDS:
+            raise ValueError(f"unknown reward {reward!r}; choose one of {REWARDS}")
+        if reward_on not in ("measured", "true"):
+            raise ValueError(f"reward_on must be 'measured' or 'true', got {reward_on!r}")
+        for name, val, lo in (("max_steps", max_steps, 1), ("settle_steps", settle_steps, 0),
+                              ("history_y", history_y, 0), ("history_u", history_u, 0)):
+            if int(val) != val or val < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}, got {val}")
+        for name, val in (("epsilon", epsilon), ("output_noise_var", output_noise_var),
+                          ("input_noise_var", input_noise_var)):
+            if not math.isfinite(val) or val < 0:
+                raise ValueError(f"{name} must be finite and >= 0, got {val}")
+        if not math.isfinite(reward_c):
+            raise ValueError(f"reward_c must be finite, got {reward_c}")
+        super().__init__(device=device, batch_size=batch_size)
+
+        self.plant = plant
+        self.u_box = _resolve_box(u_bounds, plant.u_bounds, plant.n_u, "u")
+        self.y_box = _resolve_box(y_bounds, plant.y_bounds, plant.n_y, "y")
+        self.reward_name, self.reward_c, self.epsilon = reward, float(reward_c), float(epsilon)
+        self.reward_on = reward_on
+        self.max_steps, self.settle_steps = int(max_steps), int(settle_steps)
+        self.include_setpoint, self.include_error = include_setpoint, include_error
+        self.history_y, self.history_u = int(history_y), int(history_u)
+        self.output_noise_std = math.sqrt(output_noise_var)
+        self.input_noise_std = math.sqrt(input_noise_var)
+        self.setpoint_sampler = (_default_sampler(plant, self.u_box, self.y_box) if setpoints is None
+                                 else make_sampler(setpoints, plant, self.u_box, self.y_box))
+        if initial_outputs is None:
+            initial_outputs = "range" if plant.n_y == 1 else "reachable"
+        self.initial_sampler = make_sampler(initial_outputs, plant, self.u_box, self.y_box)
+        for nm, s in (("setpoints", self.setpoint_sampler), ("initial_outputs", self.initial_sampler)):
+            if s.n_y != plant.n_y:
+                raise ValueError(f"{nm} sampler gives {s.n_y} outputs, the plant has {plant.n_y}")
+        if schedule is not None and schedule.n_y != plant.n_y:
+            raise ValueError(f"schedule has {schedule.n_y} outputs, the plant has {plant.n_y}")
+        self.schedule = schedule
+        _check_sampler_in_box(self.setpoint_sampler, self.y_box)
+
+        dev = self.device
+        self._A_T = plant.A.T.contiguous().to(dev)
+        self._B_T = plant.B.T.contiguous().to(dev)
+        self._C_T = plant.C.T.contiguous().to(dev)
+        self._D_T = plant.D.T.contiguous().to(dev)
+        self._has_d = bool((plant.D != 0).any())
+        # Rest state and input for a wanted output, precomputed once for fast resets:
+        # u = G(1)^+ y,  x = (I - A)^-1 B u.
+        eye_y = torch.eye(plant.n_y, dtype=_F64)
+        self._y_to_u = plant.input_for_output(eye_y)  # [n_y, n_u], row i: input for y = e_i
+        self._y_to_x = plant.steady_state(self._y_to_u)[0].to(dev)  # [n_y, n_x]
+        self._y_to_u = self._y_to_u.to(dev)
+        self._u_low, self._u_high = self.u_box.low.to(dev), self.u_box.high.to(dev)
+        self._y_low, self._y_high = self.y_box.low.to(dev), self.y_box.high.to(dev)
+        self._gen = torch.Generator(device=dev)
+        self._gen.manual_seed(0 if seed is None else int(seed))
+
+        n = batch_size[0]
+        self.n_envs = n
+        self._s = _PlantState(n, plant, self.history_y, self.history_u, dev)
+        self._make_specs()
+
+    # ------------------------------------------------------------------ specs
+    @property
+    def observation_layout(self) -> dict[str, slice]:
+        """Name -> slice of each block of the observation vector."""
+        n_y, n_u = self.plant.n_y, self.plant.n_u
+        blocks = [("y", n_y)]
+        if self.include_setpoint:
+            blocks.append(("y_set", n_y))
+        if self.include_error:
+            blocks.append(("error", n_y))
+        if self.history_y:
+            blocks.append(("y_history", self.history_y * n_y))
+        if self.history_u:
+            blocks.append(("u_history", self.history_u * n_u))
+        out, i = {}, 0
+        for name, w in blocks:
+            out[name] = slice(i, i + w)
+            i += w
+        return out
+
+    @property
+    def obs_dim(self) -> int:
+        return max(s.stop for s in self.observation_layout.values())
+
+    def _loc_scale(self):
+        yc, yh = self.y_box.center, self.y_box.range / 2
+        uc, uh = self.u_box.center, self.u_box.range / 2
+        loc, scale = [yc], [yh]
+        if self.include_setpoint:
+            loc.append(yc), scale.append(yh)
+        if self.include_error:
+            loc.append(torch.zeros_like(yc)), scale.append(yh)
+        if self.history_y:
+            loc.append(yc.repeat(self.history_y)), scale.append(yh.repeat(self.history_y))
+        if self.history_u:
+            loc.append(uc.repeat(self.history_u)), scale.append(uh.repeat(self.history_u))
+        return torch.cat(loc).float(), torch.cat(scale).float()
+
+    @property
+    def observation_loc(self) -> torch.Tensor:
+        """``[obs_dim]`` float32 centre of each observation entry (from the bounds)."""
+        return self._loc_scale()[0]
+
+    @property
+    def observation_scale(self) -> torch.Tensor:
+        """``[obs_dim]`` float32 half-range of each observation entry (from the bounds)."""
+        return self._loc_scale()[1]
+
+    def _make_specs(self):
+        n, n_y, n_u = self.n_envs, self.plant.n_y, self.plant.n_u
+        dev = self.device
+        self.action_spec = Bounded(low=self.u_box.low.float().expand(n, n_u),
+                                   high=self.u_box.high.float().expand(n, n_u),
+                                   shape=(n, n_u), dtype=torch.float32, device=dev)
+        f64 = lambda w: Unbounded(shape=(n, w), dtype=_F64, device=dev)  # noqa: E731
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(n, self.obs_dim), dtype=torch.float32, device=dev),
+            y=f64(n_y), y_measured=f64(n_y), y_set=f64(n_y), u=f64(n_u),
+            clipped=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+            step_count=Unbounded(shape=(n, 1), dtype=torch.int64, device=dev),
+            is_init=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+            shape=(n,), device=dev,
+        )
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
+        self.done_spec = Composite(
+            done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+            terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+            truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
+            shape=(n,), device=dev,
+        )
+
+    # ------------------------------------------------------------------ seeding
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(torch.randint(0, 2**31 - 1, (1,)).item())
+        self._gen.manual_seed(int(seed))
+
+    def get_rng_state(self) -> torch.Tensor:
+        """State of the env's generator (for checkpoints)."""
+        return self._gen.get_state()
+
+    def set_rng_state(self, state: torch.Tensor) -> None:
+        self._gen.set_state(state)
+
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        """Everything that defines the env's current state (for exact resume)."""
+        out = {k: getattr(self._s, k).clone() for k in _PlantState.__slots__}
+        out["rng"] = self._gen.get_state()
+        return out
+
+    def load_state_tensors(self, state: dict[str, torch.Tensor]) -> None:
+        for k in _PlantState.__slots__:
+            setattr(self._s, k, state[k].clone().to(self.device))
+        self._gen.set_state(state["rng"])
+
+
+    # ------------------------------------------------------------------ helpers
+    def _randn(self, *shape) -> torch.Tensor:
+        return torch.randn(*shape, generator=self._gen, dtype=_F64, device=self.device)
+
+    def _measure(self, y: torch.Tensor) -> torch.Tensor:
+        if self.output_noise_std > 0:
+            return y + self.output_noise_std * self._randn(*y.shape)
+        return y
+
+    def _observation(self) -> torch.Tensor:
+        parts = [self._s.y_meas]
+        if self.include_setpoint:
+            parts.append(self._s.y_set)
+        if self.include_error:
+            parts.append(self._s.y_meas - self._s.y_set)
+        if self.history_y:
+            parts.append(self._s.y_hist.flatten(1))
+        if self.history_u:
+            parts.append(self._s.u_hist.flatten(1))
+        return torch.cat(parts, -1).to(torch.float32)
+
+    def _pack(self, reward=None, terminated=None, truncated=None, clipped=None, is_init=None):
+        n = self.n_envs
+        src = {
+            "observation": self._observation(), "y": self._s.y, "y_measured": self._s.y_meas,
+            "y_set": self._s.y_set, "u": self._s.u, "step_count": self._s.t,
+        }
+        if reward is None:  # reset
+            false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+            src.update(done=false, terminated=false.clone(), truncated=false.clone(),
+                       clipped=false.clone(), is_init=is_init)
+        else:
+            src.update(reward=reward, done=terminated | truncated, terminated=terminated,
+                       truncated=truncated, clipped=clipped,
+                       is_init=torch.zeros(n, 1, dtype=torch.bool, device=self.device))
+        return TensorDict._new_unsafe(src, batch_size=self.batch_size, device=self.device)
+
+    def _check_targets(self, value: torch.Tensor, name: str, check_box: bool) -> torch.Tensor:
+        v = torch.as_tensor(value, dtype=_F64, device=self.device)
+        if v.shape != (self.n_envs, self.plant.n_y):
+            raise ValueError(f"{name} must have shape [N, n_y] = [{self.n_envs}, {self.plant.n_y}], "
+                             f"got {list(v.shape)}")
+        if not torch.isfinite(v).all():
+            raise ValueError(f"{name} must be finite, got {v.tolist()}")
+        if check_box:
+            bad = ~self.y_box.contains(v)
+            if bad.any():
+                raise ValueError(
+                    f"{name} outside the output bounds {self.y_box}: "
+                    f"{v[bad].tolist()}"
+                )
+        return v
+
+    # ------------------------------------------------------------------ reset / step
+    def reset_to(self, y0=None, y_set=None) -> TensorDictBase:
+        """Reset every plant copy to given initial outputs and/or setpoints.
+
+        Parameters
+        ----------
+        y0, y_set : tensor ``[N, n_y]`` (or broadcastable), optional
+            Initial outputs (the plant starts at rest there) and setpoints;
+            whichever is omitted is drawn from the env's samplers.
+        """
+        src = {}
+        for key, v in (("y0", y0), ("y_set0", y_set)):
+            if v is not None:
+                v = torch.as_tensor(v, dtype=_F64, device=self.device)
+                src[key] = v.expand(self.n_envs, self.plant.n_y).clone() if v.ndim < 2 or \
+                    v.shape[0] == 1 else v
+        return self.reset(TensorDict(src, batch_size=self.batch_size, device=self.device))
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        """Reset the copies flagged by ``"_reset"`` (all when absent).
+
+        Explicit initial outputs and setpoints may be passed as ``"y0"`` and
+        ``"y_set0"`` entries ``[N, n_y]`` of the reset tensordict (see
+        :meth:`reset_to`); rows not being reset are ignored.
+        """
+        n = self.n_envs
+        mask = y0 = y_set = None
+        if tensordict is not None:
+            mask = tensordict.get("_reset", None)
+            y0 = tensordict.get("y0", None)
+            y_set = tensordict.get("y_set0", None)
+        idx = torch.arange(n, device=self.device) if mask is None else \
+            mask.reshape(n).nonzero().squeeze(-1)
+        m = idx.numel()
+        # State tensors are never mutated in place (outputs alias them): copy, then write rows.
+        self._s = self._s.clone()
+        if m:
+            new_y0 = (self.initial_sampler.sample(m, self._gen).to(self.device) if y0 is None
+                      else self._check_targets(y0, "y0", check_box=False)[idx])
+            new_ys = (self.setpoint_sampler.sample(m, self._gen).to(self.device) if y_set is None
+                      else self._check_targets(y_set, "y_set0", check_box=True)[idx])
+            u_rest = new_y0 @ self._y_to_u
+            x0 = new_y0 @ self._y_to_x
+            y_true = x0 @ self._C_T + u_rest @ self._D_T
+            y_meas = self._measure(y_true)
+            self._s.x[idx], self._s.y[idx], self._s.y_meas[idx], self._s.u[idx] = x0, y_true, y_meas, u_rest
+            self._s.t[idx] = 0
+            self._s.settle[idx] = 0
+            self._s.y_set[idx] = new_ys
+            if self.schedule is not None:
+                self._s.y_set[idx] = self.schedule.at(self._s.t.squeeze(-1), self._s.y_set)[idx]
+            if self.history_y:
+                self._s.y_hist[idx] = y_meas.unsqueeze(1).expand(m, self.history_y, -1)
+            if self.history_u:
+                self._s.u_hist[idx] = u_rest.clamp(self._u_low, self._u_high).unsqueeze(1).expand(
+                    m, self.history_u, -1)
+        is_init = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+        is_init[idx] = True
+        return self._pack(is_init=is_init)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        u = tensordict.get("action")
+        st, n, n_u = self._s, self.n_envs, self.plant.n_u
+        if u.shape != (n, n_u):
+            raise ValueError(f"action must have shape [N, n_u] = [{n}, {n_u}], got {list(u.shape)}")
+        u = u.to(_F64)
+        if not math.isfinite(u.sum().item()):  # one reduction: NaN and inf both propagate
+            bad = u[~torch.isfinite(u)]
+            raise ValueError(f"action has non-finite entries (NaN or inf): {bad.tolist()}")
+        u_c = torch.clamp(u, self._u_low, self._u_high)
+        clipped = u_c != u
+        if n_u > 1:
+            clipped = clipped.any(-1, keepdim=True)
+        if self.input_noise_std > 0:
+            u_c = u_c + self.input_noise_std * self._randn(n, n_u)
+        if self.history_y:
+            st.y_hist = torch.cat([st.y_meas.unsqueeze(1), st.y_hist[:, :-1]], 1)
+        if self.history_u:
+            st.u_hist = torch.cat([u_c.unsqueeze(1), st.u_hist[:, :-1]], 1)
+        prev_err = st.y_meas - st.y_set if self.reward_name == "polar" else None
+        st.x = torch.addmm(u_c @ self._B_T, st.x, self._A_T)
+        y = st.x @ self._C_T
+        if self._has_d:
+            y = y + u_c @ self._D_T
+        st.y, st.u = y, u_c
+        st.y_meas = self._measure(y)
+        err = (st.y_meas if self.reward_on == "measured" else y) - st.y_set
+        reward, band = compute_reward(self.reward_name, err, prev_err, c=self.reward_c,
+                                      epsilon=self.epsilon, return_band=True)
+        st.settle = (st.settle + 1) * band
+        st.t = st.t + 1
+        if self.settle_steps > 0:
+            terminated = st.settle >= self.settle_steps
+        else:
+            terminated = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
+        truncated = st.t >= self.max_steps
+        if self.schedule is not None:
+            st.y_set = self.schedule.at(st.t.squeeze(-1), st.y_set)
+        return self._pack(reward.to(torch.float32), terminated, truncated, clipped)
+
+
+class _PlantState:
+    """The mutable state of the N plant copies (a plain holder: no ``nn.Module`` overhead).
+
+    ``x [N, n_x]``, ``y``/``y_meas``/``y_set [N, n_y]``, ``u [N, n_u]`` (last applied
+    input), ``y_hist [N, d_y, n_y]``, ``u_hist [N, d_a, n_u]``, ``t``/``settle [N, 1]``
+    int64 (steps since reset, consecutive in-band steps).
+    """
+
+    __slots__ = ("x", "y", "y_meas", "y_set", "u", "y_hist", "u_hist", "t", "settle")
+
+    def __init__(self, n=None, plant=None, d_y=0, d_a=0, device="cpu"):
+        if n is None:
+            return
+        z = lambda *s: torch.zeros(n, *s, dtype=_F64, device=device)  # noqa: E731
+        self.x, self.y, self.y_meas = z(plant.n_x), z(plant.n_y), z(plant.n_y)
+        self.y_set, self.u = z(plant.n_y), z(plant.n_u)
+        self.y_hist, self.u_hist = z(d_y, plant.n_y), z(d_a, plant.n_u)
+        self.t = torch.zeros(n, 1, dtype=torch.int64, device=device)
+        self.settle = torch.zeros(n, 1, dtype=torch.int64, device=device)
+
+    def clone(self) -> "_PlantState":
+        out = _PlantState()
+        for k in self.__slots__:
+            setattr(out, k, getattr(self, k).clone())
+        return out
+
+
+def _resolve_box(given, default: Box | None, n: int, name: str) -> Box:
+    if given is not None:
+        return given if isinstance(given, Box) else Box(given[0], given[1], n, name=name)
+    if default is None:
+        raise ValueError(f"the plant carries no {name} bounds: pass {name}_bounds=(low, high)")
+    return default
+
+
+def _check_sampler_in_box(sampler: SetpointSampler, box: Box) -> None:
+    """Setpoints a sampler can draw must lie in the output box."""
+    if isinstance(sampler, FiniteSetpoints):
+        bad = ~box.contains(sampler.values)
+        if bad.any():
+            raise ValueError(f"setpoints {sampler.values[bad].tolist()} lie outside the output "
+                             f"bounds {box}")
+    elif isinstance(sampler, UniformSetpoints):
+        if not (box.contains(sampler.box.low) and box.contains(sampler.box.high)):
+            raise ValueError(f"setpoint range {sampler.box} is not inside the output bounds {box}")

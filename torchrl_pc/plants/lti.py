@@ -1,0 +1,367 @@
+"""Discrete-time linear time-invariant plants, stepped in batch as tensors.
+
+An :class:`LTIPlant` holds the matrices of
+
+.. math::
+
+    x_{t+1} = A x_t + B u_t, \\qquad y_t = C x_t + D u_t
+
+with a sample time ``dt`` and, optionally, the box bounds of its inputs and
+outputs. It is built directly from matrices or from any python-control system
+with :meth:`LTIPlant.from_control` (continuous systems are discretised by
+zero-order hold).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import control
+import numpy as np
+import torch
+
+__all__ = ["LTIPlant", "Box"]
+
+
+class Box:
+    """Closed box ``[low, high]`` per channel, used for input and output bounds.
+
+    Parameters
+    ----------
+    low, high : float or sequence of float
+        Lower and upper bound per channel; scalars are broadcast to ``n``.
+    n : int
+        Number of channels.
+    name : str
+        Used in error messages (``"u"`` or ``"y"``).
+
+    Raises
+    ------
+    ValueError
+        If a bound is not finite, has the wrong length, or ``low >= high``.
+    """
+
+    def __init__(self, low, high, n: int, *, name: str = "bounds"):
+        lo = np.broadcast_to(np.asarray(low, dtype=np.float64), (n,)).copy() if np.ndim(low) == 0 \
+            else np.asarray(low, dtype=np.float64).reshape(-1)
+        hi = np.broadcast_to(np.asarray(high, dtype=np.float64), (n,)).copy() if np.ndim(high) == 0 \
+            else np.asarray(high, dtype=np.float64).reshape(-1)
+        if lo.shape != (n,) or hi.shape != (n,):
+            raise ValueError(
+                f"{name} bounds must have {n} entries (one per channel), got low={lo.tolist()} "
+                f"and high={hi.tolist()}"
+            )
+        if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+            raise ValueError(f"{name} bounds must be finite, got low={lo.tolist()} high={hi.tolist()}")
+        if not (lo < hi).all():
+            raise ValueError(
+                f"{name} bounds need low < high in every channel, got low={lo.tolist()} "
+                f"high={hi.tolist()}"
+            )
+        self.low = torch.as_tensor(lo)
+        self.high = torch.as_tensor(hi)
+        self.name = name
+
+    @property
+    def n(self) -> int:
+        return self.low.numel()
+
+    @property
+    def range(self) -> torch.Tensor:
+        return self.high - self.low
+
+    @property
+    def center(self) -> torch.Tensor:
+        return 0.5 * (self.high + self.low)
+
+    def contains(self, value: torch.Tensor, *, atol: float = 1e-9) -> torch.Tensor:
+        """Boolean mask over the leading dimensions: every channel inside the box."""
+        v = torch.as_tensor(value, dtype=torch.float64)
+        return ((v >= self.low - atol) & (v <= self.high + atol)).all(-1)
+
+    def __repr__(self) -> str:
+        return f"Box({self.name}: low={self.low.tolist()}, high={self.high.tolist()})"
+
+
+def _as_matrix(m, name: str) -> np.ndarray:
+    a = np.atleast_2d(np.asarray(m, dtype=np.float64))
+    if a.ndim != 2:
+        raise ValueError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} has non-finite entries: {a.tolist()}")
+    return a
+
+
+class LTIPlant:
+    """A discrete-time state-space plant ``x+ = A x + B u, y = C x + D u``.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space matrices of shapes ``[n_x, n_x]``, ``[n_x, n_u]``,
+        ``[n_y, n_x]`` and ``[n_y, n_u]``.
+    dt : float
+        Sample time in seconds (or the plant's time unit), ``> 0``.
+    u_bounds, y_bounds : tuple of (low, high), optional
+        Default input and output boxes; environments built on the plant use them
+        unless told otherwise.
+    name : str, optional
+        A label for logs and reports.
+
+    Raises
+    ------
+    ValueError
+        On non-finite entries, mismatched dimensions, ``dt <= 0`` or bad bounds.
+
+    Examples
+    --------
+    >>> import torch
+    >>> p = LTIPlant([[0.6]], [[0.05]], [[1.0]], [[0.0]], dt=1.0)
+    >>> x = torch.zeros(3, 1, dtype=torch.float64)
+    >>> x, y = p.step(x, torch.full((3, 1), 10.0, dtype=torch.float64))
+    >>> y.flatten().tolist()
+    [0.5, 0.5, 0.5]
+    """
+
+    def __init__(self, A, B, C, D=None, *, dt: float, u_bounds=None, y_bounds=None,
+                 name: str = "plant"):
+        A = _as_matrix(A, "A")
+        B = _as_matrix(B, "B")
+        C = _as_matrix(C, "C")
+        n_x = A.shape[0]
+        if A.shape != (n_x, n_x):
+            raise ValueError(f"A must be square, got shape {A.shape}")
+        if B.shape[0] != n_x:
+            raise ValueError(f"B must have {n_x} rows (n_x, from A), got shape {B.shape}")
+        if C.shape[1] != n_x:
+            raise ValueError(f"C must have {n_x} columns (n_x, from A), got shape {C.shape}")
+        n_u, n_y = B.shape[1], C.shape[0]
+        D = np.zeros((n_y, n_u)) if D is None else _as_matrix(D, "D")
+        if D.shape != (n_y, n_u):
+            raise ValueError(f"D must have shape (n_y, n_u) = {(n_y, n_u)}, got {D.shape}")
+        dt = float(dt)
+        if not math.isfinite(dt) or dt <= 0:
+            raise ValueError(f"dt must be a finite positive sample time, got {dt}")
+        self.A = torch.as_tensor(A)
+        self.B = torch.as_tensor(B)
+        self.C = torch.as_tensor(C)
+        self.D = torch.as_tensor(D)
+        self.dt = dt
+        self.name = name
+        self.u_bounds = None if u_bounds is None else Box(*u_bounds, n_u, name="u")
+        self.y_bounds = None if y_bounds is None else Box(*y_bounds, n_y, name="y")
+        rho = max(abs(np.linalg.eigvals(A))) if n_x else 0.0
+        if rho >= 1.0:
+            warnings.warn(
+                f"plant {name!r} is not asymptotically stable (spectral radius {rho:.4g} >= 1); "
+                "steady states and random initial conditions may not exist",
+                stacklevel=2,
+            )
+        self._spectral_radius = float(rho)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_control(cls, sys, dt: float | None = None, *, u_bounds=None, y_bounds=None,
+                     name: str | None = None) -> "LTIPlant":
+        """Build a plant from a python-control ``TransferFunction`` or ``StateSpace``.
+
+        Parameters
+        ----------
+        sys : control.TransferFunction or control.StateSpace
+            SISO or MIMO. Continuous systems are discretised by zero-order hold
+            with sample time ``dt``; discrete systems keep their own sample time.
+        dt : float, optional
+            Sample time. Required for continuous systems; for a discrete system it
+            may only repeat the system's own ``dt``.
+        u_bounds, y_bounds, name
+            As in :class:`LTIPlant`.
+
+        Raises
+        ------
+        ValueError
+            For an improper transfer function, non-finite coefficients, a
+            continuous system without ``dt``, ``dt <= 0``, or a ``dt`` that
+            contradicts a discrete system.
+
+        Examples
+        --------
+        >>> import control
+        >>> p = LTIPlant.from_control(control.tf([1.0], [10.0, 1.0]), dt=1.0)
+        >>> round(float(p.dc_gain[0, 0]), 6)
+        1.0
+        """
+        if not isinstance(sys, (control.TransferFunction, control.StateSpace)):
+            raise TypeError(
+                f"expected a control.TransferFunction or control.StateSpace, got {type(sys).__name__}"
+            )
+        if dt is not None:
+            dt = float(dt)
+            if not math.isfinite(dt) or dt <= 0:
+                raise ValueError(f"dt must be a finite positive sample time, got {dt}")
+        if isinstance(sys, control.TransferFunction):
+            _check_transfer_function(sys)
+        else:
+            for nm in "ABCD":
+                m = np.asarray(getattr(sys, nm), dtype=np.float64)
+                if not np.isfinite(m).all():
+                    raise ValueError(f"state-space matrix {nm} has non-finite entries")
+        sys_dt = sys.dt
+        if sys_dt is None or sys_dt == 0:  # continuous
+            if dt is None:
+                raise ValueError(
+                    "a continuous-time system needs a sample time: pass dt > 0 to discretise it "
+                    "by zero-order hold"
+                )
+            ss = control.ss(sys) if isinstance(sys, control.TransferFunction) else sys
+            sysd = control.c2d(ss, dt, method="zoh")
+        else:  # discrete
+            if sys_dt is True:  # discrete with unspecified sample time
+                if dt is None:
+                    raise ValueError(
+                        "the discrete system has an unspecified sample time (dt=True): pass dt"
+                    )
+            elif dt is not None and not math.isclose(dt, float(sys_dt), rel_tol=1e-12):
+                raise ValueError(
+                    f"dt={dt} contradicts the discrete system's own sample time {sys_dt}; "
+                    "omit dt for a discrete system or pass the same value"
+                )
+            else:
+                dt = float(sys_dt)
+            sysd = control.ss(sys) if isinstance(sys, control.TransferFunction) else sys
+        return cls(sysd.A, sysd.B, sysd.C, sysd.D, dt=dt, u_bounds=u_bounds,
+                   y_bounds=y_bounds, name=name or "plant")
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_x(self) -> int:
+        return self.A.shape[0]
+
+    @property
+    def n_u(self) -> int:
+        return self.B.shape[1]
+
+    @property
+    def n_y(self) -> int:
+        return self.C.shape[0]
+
+    @property
+    def spectral_radius(self) -> float:
+        return self._spectral_radius
+
+    # ------------------------------------------------------------------ steady state
+    def _rest_solve(self) -> torch.Tensor:
+        eye = torch.eye(self.n_x, dtype=self.A.dtype)
+        m = eye - self.A
+        if self.n_x and abs(float(torch.linalg.det(m))) < 1e-12:
+            raise ValueError(
+                f"plant {self.name!r} has a pole at z = 1 (integrator): it has no steady state "
+                "for a constant input"
+            )
+        return m
+
+    @property
+    def dc_gain(self) -> torch.Tensor:
+        """Steady-state gain ``G(1) = C (I - A)^-1 B + D``, shape ``[n_y, n_u]``."""
+        m = self._rest_solve()
+        return self.C @ torch.linalg.solve(m, self.B) + self.D
+
+    def steady_state(self, u) -> tuple[torch.Tensor, torch.Tensor]:
+        """State and output at rest under a constant input.
+
+        Parameters
+        ----------
+        u : tensor ``[..., n_u]``
+
+        Returns
+        -------
+        x_ss : tensor ``[..., n_x]``
+        y_ss : tensor ``[..., n_y]``
+        """
+        u = torch.as_tensor(u, dtype=self.A.dtype)
+        if u.shape[-1] != self.n_u:
+            raise ValueError(f"u must end in n_u = {self.n_u} entries, got shape {tuple(u.shape)}")
+        m = self._rest_solve()
+        x = torch.linalg.solve(m, self.B @ u.unsqueeze(-1)).squeeze(-1)
+        y = x @ self.C.T + u @ self.D.T
+        return x, y
+
+    def input_for_output(self, y) -> torch.Tensor:
+        """Constant input whose steady output is ``y`` (least squares if not square)."""
+        y = torch.as_tensor(y, dtype=self.A.dtype)
+        g = self.dc_gain
+        return (torch.linalg.pinv(g) @ y.unsqueeze(-1)).squeeze(-1)
+
+    def rest_state(self, y) -> torch.Tensor:
+        """State at rest whose output is ``y``: ``x_ss(u)`` for ``u = G(1)^+ y``."""
+        return self.steady_state(self.input_for_output(y))[0]
+
+    # ------------------------------------------------------------------ simulation
+    def step(self, x: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step for a batch: returns ``(x[t+1], y[t])`` with ``y[t] = C x[t] + D u[t]``.
+
+        Parameters
+        ----------
+        x : tensor ``[N, n_x]``
+        u : tensor ``[N, n_u]``
+        """
+        y = x @ self.C.T + u @ self.D.T
+        return x @ self.A.T + u @ self.B.T, y
+
+    def simulate(self, u: torch.Tensor, x0: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Simulate an input sequence, as ``control.forced_response`` does.
+
+        Parameters
+        ----------
+        u : tensor ``[T, n_u]`` or ``[N, T, n_u]``
+        x0 : tensor ``[n_x]`` or ``[N, n_x]``, optional (default zero)
+
+        Returns
+        -------
+        x : tensor ``[..., T, n_x]`` (state at each sample)
+        y : tensor ``[..., T, n_y]``
+        """
+        u = torch.as_tensor(u, dtype=self.A.dtype)
+        squeeze = u.ndim == 2
+        if squeeze:
+            u = u.unsqueeze(0)
+        n, t_len, _ = u.shape
+        x = torch.zeros(n, self.n_x, dtype=self.A.dtype) if x0 is None else \
+            torch.as_tensor(x0, dtype=self.A.dtype).expand(n, self.n_x).clone()
+        xs, ys = [], []
+        for t in range(t_len):
+            xs.append(x)
+            x, y = self.step(x, u[:, t])
+            ys.append(y)
+        xs, ys = torch.stack(xs, 1), torch.stack(ys, 1)
+        return (xs[0], ys[0]) if squeeze else (xs, ys)
+
+    def to_control(self) -> control.StateSpace:
+        """The plant as a discrete python-control ``StateSpace``."""
+        return control.ss(self.A.numpy(), self.B.numpy(), self.C.numpy(), self.D.numpy(), self.dt)
+
+    def __repr__(self) -> str:
+        return (f"LTIPlant({self.name!r}, n_x={self.n_x}, n_u={self.n_u}, n_y={self.n_y}, "
+                f"dt={self.dt}, u_bounds={self.u_bounds}, y_bounds={self.y_bounds})")
+
+
+def _check_transfer_function(sys: control.TransferFunction) -> None:
+    """Reject improper or non-finite transfer functions, element by element."""
+    for i in range(sys.noutputs):
+        for j in range(sys.ninputs):
+            num = np.trim_zeros(np.atleast_1d(np.asarray(sys.num[i][j], dtype=np.float64)), "f")
+            den = np.trim_zeros(np.atleast_1d(np.asarray(sys.den[i][j], dtype=np.float64)), "f")
+            if not (np.isfinite(num).all() and np.isfinite(den).all()):
+                raise ValueError(
+                    f"transfer function element ({i}, {j}) has non-finite coefficients: "
+                    f"num={num.tolist()} den={den.tolist()}"
+                )
+            if den.size == 0:
+                raise ValueError(f"transfer function element ({i}, {j}) has a zero denominator")
+            if num.size > den.size:
+                raise ValueError(
+                    f"transfer function element ({i}, {j}) is improper (numerator degree "
+                    f"{num.size - 1} > denominator degree {den.size - 1}): it cannot be realised "
+                    "in state space; only proper transfer functions are allowed"
+                )
+
