@@ -1,0 +1,45 @@
+# DDPG on the high-purity distillation column (eq 7), the paper's MIMO example.
+# Starts from the SISO fast preset and overrides what the column needs.
+defaults:
+  - preset: fast
+  - _self_
+
+seed: 0
+resume: null
+run_dir: null
+
+plant:
+  name: distillation_column
+  kwargs:
+    tau: 75.0            # minutes (Skogestad's column; the paper leaves tau open)
+    dt: 10.0             # minutes: a 200-step episode spans 2000 min, about 27 tau
+  tf: null
+  u_bounds: null         # catalogue: u in [0, 50]
+  y_bounds: null         # catalogue: y in [0, 5]
+
+env:
+  setpoints:             # reachable pairs only: y_set = G(0) u_ss, u_ss in the input box
+    kind: reachable
+    max_spread: 0.5      # |y1 - y2| <= 0.5 (journal)
+  epsilon: 0.05
+
+loss:
+  gamma: 0.95            # journal MIMO value
+
+logger:
+  backend: wandb
+  mode: offline
+  project: torchrl-pc
+  exp_name: ddpg_mimo
+
+collector:
+  total_frames: 1000000
+
+eval:
+  max_wall_time_s: 600   # the issue's budget: solved within 10 minutes on a 2-core CPU
+
+hydra:
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  job:
+    chdir: false

@@ -1,0 +1,14 @@
+run: null            # the run directory to evaluate (holds policy.pt and summary.json)
+scenarios: null      # list of scenario names; null: every scenario that fits the plant
+mpc_horizon: 10      # MPC prediction horizon (steps)
+logger:
+  backend: none      # none | wandb (offline) | csv | tensorboard
+  mode: offline
+  project: torchrl-pc
+  exp_name: evaluate
+hydra:
+  run:
+    dir: ${oc.select:run,outputs}/report/.hydra_run
+  output_subdir: null
+  job:
+    chdir: false

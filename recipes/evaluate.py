@@ -1,0 +1,38 @@
+"""Evaluate a trained run against PI and MPC: `python recipes/evaluate.py run=<run_dir>`.
+
+Writes <run_dir>/report/: one PNG per scenario, metrics.json, learning_curve.png
+and report.md (a table per scenario and the figures). Options:
+    scenarios='[nominal,output_noise_0.1]'   a subset (default: all that fit the plant)
+    mpc_horizon=10                           MPC prediction horizon
+    logger.backend=wandb                     also log figures and tables to wandb (offline)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_pc.evaluation.report import evaluate_run
+from torchrl_pc.training.logging import make_logger
+
+
+@hydra.main(version_base="1.3", config_path="config", config_name="evaluate")
+def main(cfg: DictConfig) -> None:
+    if not cfg.run:
+        raise SystemExit("usage: python recipes/evaluate.py run=<run_dir>")
+    run_dir = Path(cfg.run)
+    logger = make_logger(OmegaConf.to_container(cfg.logger), run_dir / "report")
+    scenarios = list(cfg.scenarios) if cfg.scenarios else None
+    metrics = evaluate_run(run_dir, scenarios=scenarios, mpc_horizon=int(cfg.mpc_horizon),
+                           logger=logger)
+    if logger is not None and hasattr(logger, "experiment") and hasattr(logger.experiment, "finish"):
+        logger.experiment.finish()
+    for name, per in metrics.items():
+        print(f"{name}: " + ", ".join(f"{c} IAE {s['mean_iae']:.3g}" for c, s in per.items()))
+    print(f"report: {run_dir / 'report' / 'report.md'}")
+
+
+if __name__ == "__main__":
+    main()

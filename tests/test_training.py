@@ -1,0 +1,127 @@
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from torchrl_pc.agents import ActorNet
+from torchrl_pc.evaluation import siso_criterion
+from torchrl_pc.plants import paper_machine
+from torchrl_pc.training import atomic_save, export_policy, load_checkpoint, load_policy, train
+
+from conftest import ROOT
+
+SMALL = ("logger.backend=none", "collector.total_frames=3072", "eval.every_frames=1024",
+         "eval.stop_when_solved=false", "collector.init_random_frames=512")
+
+
+def test_resume_gives_the_same_numbers(make_cfg, tmp_path):
+    full = train(make_cfg(*SMALL), tmp_path / "full", progress=False)
+    half_cfg = make_cfg(*SMALL[:1], *SMALL[2:], "collector.total_frames=1536")
+    train(half_cfg, tmp_path / "split", progress=False)
+    resumed = train(make_cfg(*SMALL, f"resume={tmp_path / 'split'}"), tmp_path / "split",
+                    progress=False)
+    a = load_checkpoint(tmp_path / "full")
+    b = load_checkpoint(tmp_path / "split" / "checkpoint.pt")
+    for part in ("actor", "critic"):
+        for k in a[part]:
+            assert torch.equal(a[part][k], b[part][k]), (part, k)
+    for k, v in a["loss"].items():
+        assert torch.equal(v, b["loss"][k]), k
+    assert full["last_eval"] == resumed["last_eval"]
+    assert full["total_frames"] == resumed["total_frames"] == 3072
+    assert full["total_updates"] == resumed["total_updates"]
+
+
+def test_run_directory_files_and_policy_export(make_cfg, tmp_path):
+    summary = train(make_cfg(*SMALL, "collector.total_frames=2048"), tmp_path, progress=False)
+    for f in ("summary.json", "checkpoint.pt", "policy.pt", "response.png"):
+        assert (tmp_path / f).is_file(), f
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    for k in ("solved", "wall_time_s", "frames", "updates"):
+        assert k in on_disk
+    for k in ("mean_iae", "mean_settling_step", "mean_final_error", "settled_fraction"):
+        assert k in on_disk["last_eval"]
+    assert on_disk == json.loads(json.dumps(summary))
+    ck = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert {"actor", "critic", "loss", "opt_actor", "opt_critic", "replay", "rng",
+            "counters"} <= set(ck)
+    # policy.pt is the policy whose evaluation the summary reports
+    pol = load_policy(tmp_path / "policy.pt")
+    res = siso_criterion().evaluate(lambda o: pol(o), paper_machine())
+    assert res["summary"]["mean_iae"] == pytest.approx(on_disk["policy"]["metrics"]["mean_iae"],
+                                                       rel=1e-6)
+
+
+def test_exported_policy_matches_live_actor(tmp_path):
+    torch.manual_seed(0)
+    actor = ActorNet(torch.tensor([5.0, 5.0]), torch.tensor([5.0, 5.0]), torch.zeros(1),
+                     torch.full((1,), 100.0), hidden=[32, 32], batch_norm=True, init_scale=1.0)
+    actor.train()
+    actor(torch.randn(64, 2) * 5 + 5)  # move the BN running statistics
+    actor.eval()
+    pol = load_policy(export_policy(actor, tmp_path / "policy.pt") and tmp_path / "policy.pt")
+    obs = torch.rand(500, 2) * 14 - 2
+    expected = actor.action(obs).clamp(0, 100)
+    got = pol(obs)
+    assert got.shape == (500, 1) and got.dtype == torch.float32
+    assert torch.allclose(got, expected, atol=1e-6)
+    assert (got >= 0).all() and (got <= 100).all()
+
+
+def test_atomic_save_never_leaves_half_files(tmp_path):
+    target = tmp_path / "ck.pt"
+    atomic_save({"a": torch.ones(3)}, target)
+
+    def broken(obj, path):
+        with open(path, "wb") as f:
+            f.write(b"partial")
+        raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        atomic_save({"a": torch.zeros(3)}, target, saver=broken)
+    assert torch.equal(torch.load(target, weights_only=True)["a"], torch.ones(3))
+    assert [p.name for p in tmp_path.iterdir()] == ["ck.pt"]
+
+
+def test_custom_plant_from_config(make_cfg, tmp_path):
+    cfg = make_cfg(*SMALL, "collector.total_frames=1024", "plant.tf={num: [0.2], den: [1, -0.8], dt: 1.0}",
+                   "plant.u_bounds=[0, 10]", "plant.y_bounds=[0, 8]")
+    s = train(cfg, tmp_path, progress=False)
+    assert s["plant"]["u_bounds"] == [[0.0], [10.0]] and s["plant"]["dt"] == 1.0
+    with pytest.raises(ValueError, match="u_bounds"):
+        train(make_cfg(*SMALL, "plant.tf={num: [0.2], den: [1, -0.8], dt: 1.0}"), tmp_path,
+              progress=False)
+    with pytest.raises(ValueError, match="unknown agent settings"):
+        train(make_cfg(*SMALL, "+agent.hiden=[3]"), tmp_path, progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend", ["csv", "wandb"])
+def test_recipe_end_to_end(backend, tmp_path):
+    env = {**os.environ, "WANDB_MODE": "offline"}
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), f"logger.backend={backend}",
+         f"run_dir={tmp_path}", "collector.total_frames=2048", "eval.every_frames=1024",
+         "collector.init_random_frames=512"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "policy:" in out.stdout and str(tmp_path) in out.stdout
+    for f in ("summary.json", "checkpoint.pt", "policy.pt", "response.png"):
+        assert (tmp_path / f).is_file(), f
+    if backend == "csv":
+        assert list((tmp_path / "logs").rglob("*.csv")), "csv scalars"
+        assert list((tmp_path / "figures").glob("*.png")), "response figures"
+    else:
+        assert list((tmp_path / "wandb").glob("offline-run-*")), "wandb offline run"
+
+
+@pytest.mark.slow
+def test_learns_to_solve_the_paper_machine(make_cfg, tmp_path):
+    """The acceptance criterion on a CI-sized budget: 33 episodes settled, seed fixed."""
+    s = train(make_cfg("logger.backend=none", "seed=0", "collector.total_frames=150000",
+                       "eval.max_wall_time_s=240"), tmp_path, progress=False)
+    assert s["solved"], s["last_eval"]
+    assert s["policy"]["solved"] and s["policy"]["metrics"]["settled_fraction"] == 1.0

@@ -1,0 +1,165 @@
+"""The DDPG agent from TorchRL parts: actor, critic, exploration, loss, target updates.
+
+- :func:`make_agent`: actor (``TensorDictModule`` over :class:`ActorNet`), critic
+  (``ValueOperator`` over :class:`CriticNet`), and the exploration policy
+  (actor followed by TorchRL's Ornstein-Uhlenbeck or Gaussian module, which
+  clips to the action bounds).
+- :func:`make_loss`: TorchRL's ``DDPGLoss`` with target actor and critic and a
+  TD(0) estimator; the inverted-gradient hook lives in the actor, so the loss is
+  TorchRL's own, unchanged.
+- :func:`make_target_updater`: ``SoftUpdate`` (tau) or ``HardUpdate`` (copy every
+  K updates, the paper's "once in 500 iterations").
+- :class:`NoiseSchedule`: anneals the exploration scale linearly with frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, ValueOperator
+from torchrl.objectives import DDPGLoss, HardUpdate, SoftUpdate, ValueEstimators
+
+from torchrl_pc.agents.networks import ActorNet, CriticNet
+from torchrl_pc.envs.process_control import ProcessControlEnv
+
+__all__ = ["AgentConfig", "Agent", "make_agent", "make_loss", "make_target_updater",
+           "NoiseSchedule"]
+
+
+@dataclass
+class AgentConfig:
+    """Network and exploration settings (every field maps to a config entry)."""
+
+    actor_hidden: list[int] = field(default_factory=lambda: [64, 64])
+    critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
+    actor_batch_norm: bool = False
+    critic_batch_norm: bool = False
+    critic_action_layer: int = 0
+    action_mode: str = "invert"
+    invert_margin: float = 0.1
+    init_scale: float = 3e-3
+    exploration: str = "ou"  # "ou" | "gaussian"
+    ou_theta: float = 0.15
+    sigma_init: float = 0.1  # exploration scale at the start, as a fraction of the action range
+    sigma_end: float = 0.02
+    sigma_anneal_frames: int = 50_000
+
+    def __post_init__(self):
+        if self.exploration not in ("ou", "gaussian"):
+            raise ValueError(f"exploration must be 'ou' or 'gaussian', got {self.exploration!r}")
+        if not 0 <= self.sigma_end <= self.sigma_init:
+            raise ValueError(f"need 0 <= sigma_end <= sigma_init, got {self.sigma_end}, "
+                             f"{self.sigma_init}")
+        if self.sigma_anneal_frames < 1:
+            raise ValueError(f"sigma_anneal_frames must be >= 1, got {self.sigma_anneal_frames}")
+
+
+@dataclass
+class Agent:
+    """The agent's modules: ``actor`` and ``critic`` (TensorDict modules),
+    ``policy`` (actor + exploration, for collection) and ``noise`` (the
+    exploration module, whose ``eps`` :class:`NoiseSchedule` anneals)."""
+
+    actor: TensorDictModule
+    critic: ValueOperator
+    policy: TensorDictSequential
+    noise: torch.nn.Module
+    actor_net: ActorNet
+    critic_net: CriticNet
+
+
+def make_agent(env: ProcessControlEnv, cfg: AgentConfig | None = None) -> Agent:
+    """Build actor, critic and exploration policy for ``env``.
+
+    Examples
+    --------
+    >>> from torchrl_pc.plants import paper_machine
+    >>> env = ProcessControlEnv(paper_machine(), batch_size=[4])
+    >>> agent = make_agent(env)
+    >>> agent.policy(env.reset())["action"].shape
+    torch.Size([4, 1])
+    """
+    cfg = cfg or AgentConfig()
+    loc, scale = env.observation_loc, env.observation_scale
+    low, high = env.u_box.low.float(), env.u_box.high.float()
+    actor_net = ActorNet(loc, scale, low, high, hidden=cfg.actor_hidden,
+                         batch_norm=cfg.actor_batch_norm, action_mode=cfg.action_mode,
+                         invert_margin=cfg.invert_margin, init_scale=cfg.init_scale)
+    critic_net = CriticNet(loc, scale, low, high, hidden=cfg.critic_hidden,
+                           batch_norm=cfg.critic_batch_norm, action_layer=cfg.critic_action_layer,
+                           init_scale=cfg.init_scale)
+    actor = TensorDictModule(actor_net, in_keys=["observation"], out_keys=["action"])
+    critic = ValueOperator(critic_net, in_keys=["observation", "action"],
+                           out_keys=["state_action_value"])
+    sigma = cfg.sigma_init * (high - low)  # action units, per input
+    if cfg.exploration == "ou":
+        # dt = 1: one noise step per plant sample (TorchRL's default dt = 0.01 is tiny).
+        noise = OrnsteinUhlenbeckProcessModule(
+            spec=env.action_spec, eps_init=1.0, eps_end=0.0, annealing_num_steps=1,
+            theta=cfg.ou_theta, sigma=sigma, dt=1.0, safe=True, is_init_key="is_init")
+    else:
+        noise = AdditiveGaussianModule(spec=env.action_spec, sigma_init=1.0, sigma_end=0.0,
+                                       annealing_num_steps=1, std=1.0, safe=True)
+        noise.register_buffer("_std_units", sigma.clone())
+        noise.std = sigma
+    policy = TensorDictSequential(actor, noise)
+    return Agent(actor, critic, policy, noise, actor_net, critic_net)
+
+
+class NoiseSchedule:
+    """Linear annealing of the exploration scale from ``sigma_init`` to ``sigma_end``.
+
+    Sets the exploration module's multiplier so that its scale, as a fraction of
+    the action range, is ``sigma_init`` at frame 0 and ``sigma_end`` from
+    ``anneal_frames`` on. (Both TorchRL modules anneal through a Python-looped
+    ``step(n)``; setting the multiplier directly costs nothing.)
+    """
+
+    def __init__(self, noise: torch.nn.Module, cfg: AgentConfig):
+        self.noise, self.cfg = noise, cfg
+        self.attr = "eps" if hasattr(noise, "eps") else "sigma"
+        self.update(0)
+
+    def sigma_at(self, frames: int) -> float:
+        c = self.cfg
+        frac = min(max(frames, 0) / c.sigma_anneal_frames, 1.0)
+        return c.sigma_init + frac * (c.sigma_end - c.sigma_init)
+
+    def update(self, frames: int) -> float:
+        sigma = self.sigma_at(frames)
+        mult = sigma / self.cfg.sigma_init if self.cfg.sigma_init > 0 else 0.0
+        getattr(self.noise, self.attr).data.fill_(mult)
+        return sigma
+
+
+def make_loss(agent: Agent, *, gamma: float, loss_function: str = "l2") -> DDPGLoss:
+    """TorchRL's ``DDPGLoss`` with target actor and target critic, TD(0) targets.
+
+    The loss writes the *squared* TD error to ``"td_error"`` (the priority) and
+    weights each sample by ``"priority_weight"`` when the batch carries one.
+    """
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+    loss = DDPGLoss(agent.actor, agent.critic, loss_function=loss_function,
+                    delay_actor=True, delay_value=True)
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+    return loss
+
+
+def make_target_updater(loss: DDPGLoss, *, kind: str = "soft", tau: float = 0.005,
+                        hard_every: int = 500):
+    """``SoftUpdate`` with rate ``tau`` or ``HardUpdate`` every ``hard_every`` updates.
+
+    Call ``.step()`` after each optimisation step.
+    """
+    if kind == "soft":
+        if not 0.0 < tau <= 1.0:
+            raise ValueError(f"tau must be in (0, 1], got {tau}")
+        return SoftUpdate(loss, tau=tau)
+    if kind == "hard":
+        if hard_every < 1:
+            raise ValueError(f"hard_every must be >= 1, got {hard_every}")
+        return HardUpdate(loss, value_network_update_interval=hard_every)
+    raise ValueError(f"target update kind must be 'soft' or 'hard', got {kind!r}")

@@ -1,0 +1,160 @@
+"""Constrained linear MPC with offset-free tracking, solved by OSQP.
+
+At each step, for every plant copy, the controller solves the condensed QP
+
+.. math::
+
+    \\min_{u_0..u_{N-1}} \\sum_{k=1}^{N} \\|\\hat y_k - y_{set}\\|_Q^2
+        + \\sum_{k=0}^{N-1} \\|u_k - u_{k-1}\\|_R^2
+    \\quad \\text{s.t.}\\quad u_{low} \\le u_k \\le u_{high}
+
+with predictions ``y_k = C x_k + d`` from the model and an output disturbance
+``d`` (constant over the horizon). ``x`` and ``d`` come from a steady-state
+Kalman filter on the augmented model ``[x; d]``, which makes tracking
+offset-free for reachable setpoints under constant disturbances and model error.
+The QP matrix is built and factorised once; each step updates the linear term and
+warm-starts. OSQP is the solver (``osqp`` package); nothing here is hand-solved.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+import scipy.linalg
+import scipy.sparse as sp
+import torch
+
+from torchrl_pc.plants.lti import LTIPlant
+
+__all__ = ["MPCController"]
+
+
+class MPCController:
+    """Constrained, offset-free linear MPC over a batch of plant copies.
+
+    Parameters
+    ----------
+    plant : LTIPlant
+        The model (also the plant, in the nominal case), with input bounds.
+
+    Keyword Arguments
+    -----------------
+    horizon : int
+        Prediction and control horizon ``N`` (default 10).
+    output_weight : float
+        ``Q = output_weight * I``.
+    move_penalty : float
+        ``R = move_penalty * I`` on input moves (default 1e-3).
+    meas_noise_var, disturbance_var, state_noise_var : float
+        Covariances that set the Kalman gain of the ``[x; d]`` estimator.
+    eps : float
+        OSQP tolerances.
+
+    Acts on observations in the env's default layout ``[y, y_set, ...]``; call
+    :meth:`reset` before each batch of episodes.
+    """
+
+    def __init__(self, plant: LTIPlant, *, horizon: int = 10, output_weight: float = 1.0,
+                 move_penalty: float = 1e-3, meas_noise_var: float = 1e-2,
+                 disturbance_var: float = 1e-3, state_noise_var: float = 1e-6,
+                 eps: float = 1e-7):
+        if horizon < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon}")
+        if move_penalty < 0 or output_weight <= 0:
+            raise ValueError("need output_weight > 0 and move_penalty >= 0")
+        if plant.u_bounds is None:
+            raise ValueError("MPC needs the plant's input bounds")
+        self.plant = plant
+        A, B, C = (plant.A.numpy(), plant.B.numpy(), plant.C.numpy())
+        D = plant.D.numpy()
+        if np.abs(D).sum() > 0:
+            raise ValueError("MPC here assumes a strictly proper plant (D = 0)")
+        n_x, n_u, n_y, N = A.shape[0], B.shape[1], C.shape[0], horizon
+        self.n_x, self.n_u, self.n_y, self.N = n_x, n_u, n_y, N
+        self.A, self.B, self.C = A, B, C
+        # Condensed predictions: Y = Phi x0 + Gamma U (+ d), k = 1..N.
+        phi = np.vstack([C @ np.linalg.matrix_power(A, k) for k in range(1, N + 1)])
+        gamma = np.zeros((N * n_y, N * n_u))
+        for k in range(1, N + 1):
+            for j in range(k):
+                gamma[(k - 1) * n_y:k * n_y, j * n_u:(j + 1) * n_u] = \
+                    C @ np.linalg.matrix_power(A, k - 1 - j) @ B
+        S = np.eye(N * n_u) - np.eye(N * n_u, k=-n_u)  # Delta U = S U - E u_prev
+        E = np.zeros((N * n_u, n_u))
+        E[:n_u] = np.eye(n_u)
+        Qb = output_weight * np.eye(N * n_y)
+        Rb = move_penalty * np.eye(N * n_u)
+        self.phi, self.gamma, self.S, self.E, self.Qb, self.Rb = phi, gamma, S, E, Qb, Rb
+        self.H = 2 * (gamma.T @ Qb @ gamma + S.T @ Rb @ S)
+        self.H = (self.H + self.H.T) / 2
+        self.lb = np.tile(plant.u_bounds.low.numpy(), N)
+        self.ub = np.tile(plant.u_bounds.high.numpy(), N)
+        self.eps = eps
+        # Steady-state Kalman filter on [x; d]: x+ = A x + B u, d+ = d, y = C x + d.
+        Aa = np.block([[A, np.zeros((n_x, n_y))], [np.zeros((n_y, n_x)), np.eye(n_y)]])
+        Ca = np.hstack([C, np.eye(n_y)])
+        W = scipy.linalg.block_diag(state_noise_var * np.eye(n_x), disturbance_var * np.eye(n_y))
+        V = meas_noise_var * np.eye(n_y)
+        P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, W, V)
+        self.L = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)  # filter (measurement update) gain
+        self.Aa, self.Ca = Aa, Ca
+        self._ba = np.vstack([B, np.zeros((n_y, n_u))])
+        self.reset()
+
+    # -------------------------------------------------------------------- QP
+    def linear_term(self, x0: np.ndarray, d: np.ndarray, y_set: np.ndarray,
+                    u_prev: np.ndarray) -> np.ndarray:
+        """``q`` of the QP ``1/2 U'HU + q'U`` for one plant copy."""
+        ysp = np.tile(y_set, self.N)
+        free = self.phi @ x0 + np.tile(d, self.N) - ysp
+        return 2 * (self.gamma.T @ self.Qb @ free - self.S.T @ self.Rb @ (self.E @ u_prev))
+
+    def unconstrained_solution(self, x0, d, y_set, u_prev) -> np.ndarray:
+        """The LQ minimiser ``-H^-1 q`` of the same cost without the bounds."""
+        return -np.linalg.solve(self.H, self.linear_term(x0, d, y_set, u_prev))
+
+    def _solver(self):
+        s = osqp.OSQP()
+        s.setup(P=sp.csc_matrix(np.triu(self.H)), q=np.zeros(self.H.shape[0]),
+                A=sp.identity(self.H.shape[0], format="csc"), l=self.lb, u=self.ub,
+                eps_abs=self.eps, eps_rel=self.eps, polishing=False, verbose=False,
+                max_iter=20000)
+        return s
+
+    def solve(self, i: int, x0, d, y_set, u_prev) -> np.ndarray:
+        """First ``n_u`` moves of the constrained QP for plant copy ``i``."""
+        while len(self._solvers) <= i:
+            self._solvers.append(self._solver())
+        s = self._solvers[i]
+        s.update(q=self.linear_term(x0, d, y_set, u_prev))
+        res = s.solve()
+        if res.info.status_val not in (1, 2):  # solved, solved inaccurate
+            raise RuntimeError(f"OSQP failed on plant {i}: {res.info.status}")
+        return np.clip(res.x, self.lb, self.ub)
+
+    # -------------------------------------------------------------------- control
+    def reset(self, n_envs: int | None = None) -> None:
+        self._xa = None
+        self._u_prev = None
+        self._solvers = getattr(self, "_solvers", [])
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        n_y = self.n_y
+        y = obs[:, :n_y].double().numpy()
+        y_set = obs[:, n_y:2 * n_y].double().numpy()
+        n = y.shape[0]
+        if self._xa is None:  # start at rest at the measured output, d = 0
+            u_rest = self.plant.input_for_output(torch.as_tensor(y)).numpy()
+            x_rest = self.plant.steady_state(torch.as_tensor(u_rest))[0].numpy()
+            self._xa = np.hstack([x_rest, np.zeros((n, n_y))])
+            self._u_prev = np.clip(u_rest, self.lb[:self.n_u], self.ub[:self.n_u])
+        else:  # predict with the applied input
+            self._xa = self._xa @ self.Aa.T + self._u_prev @ self._ba.T
+        innov = y - self._xa @ self.Ca.T
+        self._xa = self._xa + innov @ self.L.T
+        out = np.empty((n, self.n_u))
+        for i in range(n):
+            x0, d = self._xa[i, :self.n_x], self._xa[i, self.n_x:]
+            out[i] = self.solve(i, x0, d, y_set[i], self._u_prev[i])[:self.n_u]
+        self._u_prev = out
+        return torch.as_tensor(out)

@@ -1,0 +1,145 @@
+"""Closed-loop episodes in one batched env, and the solved criteria.
+
+**SISO (paper machine)**, the project's acceptance test: nominal plant, deterministic
+policy, no early termination, 200 steps, the 33 episodes ``y0 in {0, 5, 10} x
+y_set in {0, ..., 10}``. An episode is *settled* when ``|e| <= 0.1`` at every
+output time ``t >= 20`` and the mean ``|e|`` over the last 100 steps is at most
+0.02. *Solved*: every episode settled.
+
+**MIMO (distillation column)**: 12 reachable setpoint pairs (``|y1 - y2| <= 0.5``)
+and 3 initial steady states, drawn with seed 2017; 200 steps; settled when every
+output stays within 0.1 of its setpoint over the last 50 steps; solved: all 36.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from torchrl_pc.envs.process_control import ProcessControlEnv
+from torchrl_pc.envs.setpoints import ReachableSetpoints
+from torchrl_pc.evaluation.metrics import aggregate, episode_metrics, tracking_error
+from torchrl_pc.plants.lti import LTIPlant
+
+__all__ = ["run_episodes", "SolvedCriterion", "siso_criterion", "mimo_criterion",
+           "criterion_for"]
+
+Policy = Callable[[torch.Tensor], torch.Tensor]
+
+
+@torch.no_grad()
+def run_episodes(policy: Policy, env: ProcessControlEnv, *, y0: torch.Tensor,
+                 y_set: torch.Tensor, steps: int) -> dict[str, torch.Tensor]:
+    """Run ``policy`` (``obs [E, obs_dim] -> action [E, n_u]``) from given starts.
+
+    A stateful controller's ``reset(n_envs)`` is called first, if it has one.
+
+    Returns ``y``, ``y_measured``, ``y_set`` ``[E, steps+1, n_y]``, ``u`` (applied
+    inputs) and ``action`` (the policy's own output) ``[E, steps, n_u]``, and
+    ``reward`` ``[E, steps]``. The env is not reset between steps: set
+    ``settle_steps=0`` and ``max_steps >= steps`` on it.
+    """
+    if env.settle_steps != 0 or env.max_steps < steps:
+        raise ValueError("evaluation needs an env with settle_steps=0 and max_steps >= steps")
+    if hasattr(policy, "reset"):
+        policy.reset(env.n_envs)
+    td = env.reset_to(y0, y_set)
+    ys, yms, sps, us, acts, rews = [td["y"]], [td["y_measured"]], [td["y_set"]], [], [], []
+    for _ in range(steps):
+        a = torch.as_tensor(policy(td["observation"]), dtype=torch.float32)
+        a = a.reshape(env.n_envs, -1).detach()
+        td = env.step(td.empty().set("action", a))["next"]
+        ys.append(td["y"]), yms.append(td["y_measured"]), sps.append(td["y_set"])
+        us.append(td["u"]), acts.append(a), rews.append(td["reward"].squeeze(-1))
+    return {"y": torch.stack(ys, 1), "y_measured": torch.stack(yms, 1),
+            "y_set": torch.stack(sps, 1), "u": torch.stack(us, 1),
+            "action": torch.stack(acts, 1), "reward": torch.stack(rews, 1)}
+
+
+@dataclass
+class SolvedCriterion:
+    """A fixed set of nominal episodes and the rule that calls them settled.
+
+    Parameters
+    ----------
+    y0, y_set : tensor ``[E, n_y]``
+        Initial outputs and setpoints of the episodes.
+    steps : int
+    band : float
+        Tolerance on ``|e|``.
+    band_from : int
+        ``|e| <= band`` is required at every output time ``t >= band_from``.
+    final_window, final_tol : int, float or None
+        Mean ``|e|`` over the last ``final_window`` steps must be ``<= final_tol``
+        (skipped when ``final_tol`` is None).
+    """
+
+    y0: torch.Tensor
+    y_set: torch.Tensor
+    steps: int = 200
+    band: float = 0.1
+    band_from: int = 20
+    final_window: int = 100
+    final_tol: float | None = 0.02
+    name: str = "criterion"
+
+    def make_env(self, plant: LTIPlant, **env_kwargs) -> ProcessControlEnv:
+        kw = {"settle_steps": 0, "max_steps": self.steps, **env_kwargs}
+        return ProcessControlEnv(plant, batch_size=[self.y0.shape[0]], **kw)
+
+    def settled(self, traj: dict[str, torch.Tensor]) -> torch.Tensor:
+        e = tracking_error(traj["y"], traj["y_set"]).abs()
+        ok = (e[:, self.band_from:] <= self.band).all(-1).all(-1)
+        if self.final_tol is not None:
+            ok &= e[:, -self.final_window:].mean((1, 2)) <= self.final_tol
+        return ok
+
+    def evaluate(self, policy: Policy, plant: LTIPlant, *, env: ProcessControlEnv | None = None,
+                 **env_kwargs) -> dict:
+        """Run the episodes; returns ``solved``, per-episode ``settled`` and metrics,
+        their aggregate under ``summary``, and the trajectories under ``traj``."""
+        env = env or self.make_env(plant, **env_kwargs)
+        traj = run_episodes(policy, env, y0=self.y0, y_set=self.y_set, steps=self.steps)
+        settled = self.settled(traj)
+        per_ep = episode_metrics(traj["y"], traj["y_set"], traj["u"], u_low=env.u_box.low,
+                                 u_high=env.u_box.high, band=self.band,
+                                 final_window=min(self.final_window, self.steps))
+        summary = aggregate(per_ep)
+        summary["settled_fraction"] = float(settled.double().mean())
+        summary["solved"] = bool(settled.all())
+        return {"solved": bool(settled.all()), "settled": settled, "episodes": per_ep,
+                "summary": summary, "traj": traj}
+
+
+def siso_criterion(y_bounds=(0.0, 10.0)) -> SolvedCriterion:
+    """The paper machine's 33 episodes (see the module docstring)."""
+    lo, hi = float(y_bounds[0]), float(y_bounds[1])
+    starts = torch.tensor([lo, (lo + hi) / 2, hi], dtype=torch.float64)
+    sets = torch.arange(int(lo), int(hi) + 1, dtype=torch.float64)
+    y0 = starts.repeat_interleave(sets.numel()).unsqueeze(-1)
+    ys = sets.repeat(starts.numel()).unsqueeze(-1)
+    return SolvedCriterion(y0, ys, steps=200, band=0.1, band_from=20, final_window=100,
+                           final_tol=0.02, name="siso")
+
+
+def mimo_criterion(plant: LTIPlant, *, n_setpoints: int = 12, n_starts: int = 3,
+                   max_spread: float = 0.5, seed: int = 2017) -> SolvedCriterion:
+    """The distillation column's 36 episodes (see the module docstring)."""
+    g = torch.Generator().manual_seed(seed)
+    sampler = ReachableSetpoints(plant, plant.u_bounds, plant.y_bounds, max_spread=max_spread)
+    sets = sampler.sample(n_setpoints, g)
+    starts = sampler.sample(n_starts, g)
+    y0 = starts.repeat_interleave(n_setpoints, 0)
+    ys = sets.repeat(n_starts, 1)
+    return SolvedCriterion(y0, ys, steps=200, band=0.1, band_from=150, final_window=50,
+                           final_tol=None, name="mimo")
+
+
+def criterion_for(plant: LTIPlant, y_bounds=None) -> SolvedCriterion:
+    """SISO criterion for one-output plants, MIMO criterion otherwise."""
+    if plant.n_y == 1:
+        yb = y_bounds or (float(plant.y_bounds.low[0]), float(plant.y_bounds.high[0]))
+        return siso_criterion(yb)
+    return mimo_criterion(plant)

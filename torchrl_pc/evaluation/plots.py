@@ -1,0 +1,56 @@
+"""Figures in the style of the paper's: outputs with dashed setpoints, and inputs."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+
+__all__ = ["plot_responses", "plt"]
+
+
+def plot_responses(trajs: dict[str, dict[str, torch.Tensor]], *, episodes=None, title: str = "",
+                   dt: float = 1.0, time_unit: str = "s", max_episodes: int = 6):
+    """One column per output and per input; one line colour per episode, one style per controller.
+
+    Parameters
+    ----------
+    trajs : mapping controller name -> trajectory (``y``, ``y_set``, ``u``, as from
+        :func:`torchrl_pc.evaluation.run_episodes`)
+    episodes : sequence of int, optional
+        Which episodes to draw (default: up to ``max_episodes`` spread over all).
+    """
+    first = next(iter(trajs.values()))
+    n_ep, t1, n_y = first["y"].shape
+    n_u = first["u"].shape[-1]
+    if episodes is None:
+        k = min(max_episodes, n_ep)
+        episodes = torch.linspace(0, n_ep - 1, k).round().long().unique().tolist()
+    fig, axes = plt.subplots(2, max(n_y, n_u), figsize=(5.5 * max(n_y, n_u), 6.5), squeeze=False)
+    styles = ["-", "--", ":", "-."]
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    t = torch.arange(t1) * dt
+    for ci, (name, tr) in enumerate(trajs.items()):
+        ls = styles[ci % len(styles)]
+        for j, ep in enumerate(episodes):
+            col = colors[j % len(colors)]
+            for i in range(n_y):
+                axes[0, i].plot(t, tr["y"][ep, :, i], ls, color=col, lw=1.2,
+                                label=name if j == 0 else None)
+                if ci == 0:
+                    axes[0, i].plot(t, tr["y_set"][ep, :, i], "k--", lw=0.8, alpha=0.6)
+            for i in range(n_u):
+                axes[1, i].step(t[:-1], tr["u"][ep, :, i], ls, color=col, lw=1.0, where="post")
+    for i in range(n_y):
+        axes[0, i].set(xlabel=f"time [{time_unit}]", ylabel=f"y{i + 1}", title=f"output y{i + 1}")
+    for i in range(n_u):
+        axes[1, i].set(xlabel=f"time [{time_unit}]", ylabel=f"u{i + 1}", title=f"input u{i + 1}")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig

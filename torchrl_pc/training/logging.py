@@ -1,0 +1,52 @@
+"""Experiment loggers from ``torchrl.record.loggers``; wandb runs offline by default.
+
+``logger.backend``: ``wandb`` (default, ``mode: offline`` so nothing needs an
+account; upload later with ``wandb sync <run_dir>/wandb/offline-run-*``),
+``csv``, ``tensorboard`` or ``none``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+from torchrl.record.loggers import get_logger
+
+__all__ = ["make_logger", "log_figure", "BACKENDS"]
+
+BACKENDS = ("wandb", "csv", "tensorboard", "none")
+
+
+def make_logger(cfg: Mapping, run_dir: Path, full_cfg: Mapping | None = None):
+    """A TorchRL logger writing under ``run_dir`` (``None`` for ``backend: none``)."""
+    backend = (cfg.get("backend") or "none").lower()
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown logger.backend {backend!r}; choose one of {BACKENDS}")
+    if backend == "none":
+        return None
+    exp_name = cfg.get("exp_name", "ddpg")
+    if backend == "wandb":
+        mode = cfg.get("mode", "offline")
+        os.environ.setdefault("WANDB_SILENT", "true")
+        logger = get_logger("wandb", logger_name=str(run_dir), experiment_name=exp_name,
+                            offline=mode == "offline", save_dir=str(run_dir),
+                            project=cfg.get("project", "torchrl-pc"),
+                            config=dict(full_cfg or {}), mode=mode, log_env_packages=False)
+        return logger
+    return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=exp_name)
+
+
+def log_figure(logger, name: str, fig, step: int, run_dir: Path) -> None:
+    """Log a matplotlib figure: a wandb image, a tensorboard figure, or a PNG for csv."""
+    kind = type(logger).__name__
+    if kind == "WandbLogger":
+        import wandb
+
+        logger.experiment.log({name: wandb.Image(fig), "frames": step})
+    elif kind == "TensorboardLogger":
+        logger.experiment.add_figure(name, fig, global_step=step)
+    else:
+        out = Path(run_dir) / "figures"
+        out.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out / f"{name.replace('/', '_')}_{step:08d}.png", dpi=80)
