@@ -237,3 +237,14 @@ def test_bad_actions_and_setpoints_raise():
         env.reset(TensorDict({"y_set0": torch.zeros(2, 2, dtype=torch.float64)}, batch_size=[2]))
     with pytest.raises(TypeError, match="LTIPlant"):
         ProcessControlEnv("paper_machine")
+
+
+def test_reward_on_noise_free_output():
+    kw = dict(batch_size=[4], settle_steps=0, output_noise_var=0.3, seed=0)
+    noisy = ProcessControlEnv(paper_machine(), reward="l1", **kw)
+    clean = ProcessControlEnv(paper_machine(), reward="l1", reward_on="noise_free", **kw)
+    for env in (noisy, clean):
+        td = env.reset_to(torch.full((4, 1), 5.0), torch.full((4, 1), 5.0))
+        env._last = _step(env, td, [40.0] * 4)
+    assert torch.allclose(clean._last["reward"], torch.zeros(4, 1), atol=1e-6)
+    assert (noisy._last["reward"] < -1e-3).all()

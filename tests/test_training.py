@@ -125,3 +125,43 @@ def test_learns_to_solve_the_paper_machine(make_cfg, tmp_path):
                        "eval.max_wall_time_s=240"), tmp_path, progress=False)
     assert s["solved"], s["last_eval"]
     assert s["policy"]["solved"] and s["policy"]["metrics"]["settled_fraction"] == 1.0
+
+
+@pytest.mark.slow
+def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
+    """Partial target on a CI budget (the full solve is in benchmarks/README): from an
+    initial IAE of about 350, 24k frames bring the best evaluated policy to settle at least
+    40 % of the 36 column episodes with a mean IAE below 60."""
+    s = train(make_cfg("logger.backend=none", "seed=0", "collector.total_frames=24576",
+                       "eval.max_wall_time_s=200", name="ddpg_mimo"), tmp_path, progress=False)
+    m = s["policy"]["metrics"]
+    assert s["criterion"] == "mimo"
+    assert m["settled_fraction"] >= 0.4, m
+    assert m["mean_iae"] < 60.0, m
+    assert s["plant"]["dt"] == 10.0 and s["plant"]["u_bounds"] == [[0.0, 0.0], [50.0, 50.0]]
+
+
+@pytest.mark.slow
+def test_evaluate_recipe_writes_the_report(tmp_path):
+    env = {**os.environ, "WANDB_MODE": "offline"}
+    run = subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), "logger.backend=none",
+         f"run_dir={tmp_path}", "collector.total_frames=2048", "eval.every_frames=1024"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    ev = subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={tmp_path}"],
+        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
+    assert ev.returncode == 0, ev.stderr[-3000:]
+    rep = tmp_path / "report"
+    from torchrl_pc.evaluation.scenarios import SISO_SCENARIOS
+
+    for name in SISO_SCENARIOS:
+        assert (rep / f"{name}.png").is_file(), name
+    for f in ("metrics.json", "report.md", "learning_curve.png"):
+        assert (rep / f).is_file(), f
+    metrics = json.loads((rep / "metrics.json").read_text())
+    assert set(metrics) == set(SISO_SCENARIOS)
+    assert {"ddpg", "deadbeat"} <= set(metrics["nominal"])
+    text = (rep / "report.md").read_text()
+    assert "| controller |" in text and "![nominal](nominal.png)" in text

@@ -21,7 +21,7 @@ env:
   setpoints:             # reachable pairs only: y_set = G(0) u_ss, u_ss in the input box
     kind: reachable
     max_spread: 0.5      # |y1 - y2| <= 0.5 (journal)
-  epsilon: 0.05
+  epsilon: 0.05          # both outputs within 0.05 for the in-band reward
 
 loss:
   gamma: 0.95            # journal MIMO value

@@ -127,7 +127,7 @@ class MPCController:
             self._solvers.append(self._solver())
         s = self._solvers[i]
         s.update(q=self.linear_term(x0, d, y_set, u_prev))
-        res = s.solve()
+        res = s.solve(raise_error=False)  # the status is checked below, with the plant index
         if res.info.status_val not in (1, 2):  # solved, solved inaccurate
             raise RuntimeError(f"OSQP failed on plant {i}: {res.info.status}")
         return np.clip(res.x, self.lb, self.ub)

@@ -77,7 +77,7 @@ class ProcessControlEnv(EnvBase):
         ``paper`` is eq (1) of the paper.
     reward_c, epsilon : float
         In-band reward ``c`` and band half-width ``epsilon`` (default 5, 0.05).
-    reward_on : {"measured", "true"}
+    reward_on : {"measured", "noise_free"}
         Whether the reward sees the noisy measurement (as a real plant would)
         or the noise-free output.
     max_steps : int
@@ -131,8 +131,8 @@ class ProcessControlEnv(EnvBase):
             raise ValueError(f"batch_size must be [N] with N >= 1, got {list(batch_size)}")
         if reward not in REWARDS:
             raise ValueError(f"unknown reward {reward!r}; choose one of {REWARDS}")
-        if reward_on not in ("measured", "true"):
-            raise ValueError(f"reward_on must be 'measured' or 'true', got {reward_on!r}")
+        if reward_on not in ("measured", "noise_free"):
+            raise ValueError(f"reward_on must be 'measured' or 'noise_free', got {reward_on!r}")
         for name, val, lo in (("max_steps", max_steps, 1), ("settle_steps", settle_steps, 0),
                               ("history_y", history_y, 0), ("history_u", history_u, 0)):
             if int(val) != val or val < lo:

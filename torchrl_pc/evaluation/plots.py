@@ -51,6 +51,6 @@ def plot_responses(trajs: dict[str, dict[str, torch.Tensor]], *, episodes=None, 
         ax.grid(alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=8)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     return fig

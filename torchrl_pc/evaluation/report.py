@@ -26,7 +26,7 @@ __all__ = ["plant_from_summary", "evaluate_run", "controllers_for", "REPORT_METR
 
 #: Columns of the report tables: (metric key, header).
 REPORT_METRICS = (("mean_iae", "IAE"), ("mean_ise", "ISE"), ("mean_settling_step", "settle"),
-                  ("mean_overshoot", "overshoot"), ("mean_final_error", "final |e|"),
+                  ("mean_overshoot", "overshoot"), ("mean_final_error", "final abs(e)"),
                   ("mean_input_tv", "input TV"), ("mean_time_at_bounds", "at bounds"))
 
 
@@ -34,7 +34,8 @@ def plant_from_summary(summary: dict) -> LTIPlant:
     """Rebuild the run's plant from the matrices ``summary.json`` records."""
     p = summary["plant"]
     return LTIPlant(p["A"], p["B"], p["C"], p["D"], dt=p["dt"], u_bounds=tuple(p["u_bounds"]),
-                    y_bounds=tuple(p["y_bounds"]), name=p.get("name", "plant"))
+                    y_bounds=tuple(p["y_bounds"]), name=p.get("name", "plant"),
+                    time_unit=p.get("time_unit", "s"))
 
 
 def controllers_for(plant: LTIPlant, policy, *, mpc_horizon: int = 10, pi_lambda: float | None = None):
@@ -107,6 +108,7 @@ def evaluate_run(run_dir: str | Path, *, scenarios: list[str] | None = None,
         res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in ctrls.items()}
         metrics[name] = {c: r["summary"] for c, r in res.items()}
         fig = plot_responses({c: r["traj"] for c, r in res.items()}, dt=plant.dt,
+                             time_unit=plant.time_unit,
                              title=f"{name}: {sc.description}", max_episodes=3)
         fig.savefig(out / f"{name}.png", dpi=90)
         if logger is not None and hasattr(logger, "experiment"):

@@ -57,7 +57,7 @@ def distillation_column(tau: float = 75.0, dt: float = 10.0) -> LTIPlant:
     b = np.eye(2) / tau
     sys = control.ss(a, b, DISTILLATION_GAINS, np.zeros((2, 2)))
     return LTIPlant.from_control(sys, dt=dt, u_bounds=(0.0, 50.0), y_bounds=(0.0, 5.0),
-                                 name="distillation_column")
+                                 name="distillation_column", time_unit="min")
 
 
 #: Catalogue of named plants: name -> factory.

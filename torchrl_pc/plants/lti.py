@@ -108,6 +108,8 @@ class LTIPlant:
         unless told otherwise.
     name : str, optional
         A label for logs and reports.
+    time_unit : str, optional
+        Unit of ``dt`` for figures and reports (default ``"s"``).
 
     Raises
     ------
@@ -125,7 +127,7 @@ class LTIPlant:
     """
 
     def __init__(self, A, B, C, D=None, *, dt: float, u_bounds=None, y_bounds=None,
-                 name: str = "plant"):
+                 name: str = "plant", time_unit: str = "s"):
         A = _as_matrix(A, "A")
         B = _as_matrix(B, "B")
         C = _as_matrix(C, "C")
@@ -149,6 +151,7 @@ class LTIPlant:
         self.D = torch.as_tensor(D)
         self.dt = dt
         self.name = name
+        self.time_unit = time_unit
         self.u_bounds = None if u_bounds is None else Box(*u_bounds, n_u, name="u")
         self.y_bounds = None if y_bounds is None else Box(*y_bounds, n_y, name="y")
         rho = max(abs(np.linalg.eigvals(A))) if n_x else 0.0
@@ -163,7 +166,7 @@ class LTIPlant:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_control(cls, sys, dt: float | None = None, *, u_bounds=None, y_bounds=None,
-                     name: str | None = None) -> "LTIPlant":
+                     name: str | None = None, time_unit: str = "s") -> "LTIPlant":
         """Build a plant from a python-control ``TransferFunction`` or ``StateSpace``.
 
         Parameters
@@ -174,7 +177,7 @@ class LTIPlant:
         dt : float, optional
             Sample time. Required for continuous systems; for a discrete system it
             may only repeat the system's own ``dt``.
-        u_bounds, y_bounds, name
+        u_bounds, y_bounds, name, time_unit
             As in :class:`LTIPlant`.
 
         Raises
@@ -230,7 +233,7 @@ class LTIPlant:
                 dt = float(sys_dt)
             sysd = control.ss(sys) if isinstance(sys, control.TransferFunction) else sys
         return cls(sysd.A, sysd.B, sysd.C, sysd.D, dt=dt, u_bounds=u_bounds,
-                   y_bounds=y_bounds, name=name or "plant")
+                   y_bounds=y_bounds, name=name or "plant", time_unit=time_unit)
 
     # ------------------------------------------------------------------ sizes
     @property

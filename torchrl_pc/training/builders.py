@@ -71,7 +71,7 @@ def make_plant_from_config(cfg: Mapping) -> LTIPlant:
         plant = LTIPlant(plant.A, plant.B, plant.C, plant.D, dt=plant.dt,
                          u_bounds=ub or (plant.u_bounds.low.tolist(), plant.u_bounds.high.tolist()),
                          y_bounds=yb or (plant.y_bounds.low.tolist(), plant.y_bounds.high.tolist()),
-                         name=plant.name)
+                         name=plant.name, time_unit=plant.time_unit)
     return plant
 
 

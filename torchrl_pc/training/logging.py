@@ -28,9 +28,14 @@ def make_logger(cfg: Mapping, run_dir: Path, full_cfg: Mapping | None = None):
     exp_name = cfg.get("exp_name", "ddpg")
     if backend == "wandb":
         mode = cfg.get("mode", "offline")
+        if mode not in ("offline", "online", "disabled"):
+            raise ValueError(f"logger.mode must be offline, online or disabled, got {mode!r}")
         os.environ.setdefault("WANDB_SILENT", "true")
+        # Pass the mode to wandb itself: torchrl's `offline=True` sets the legacy
+        # WANDB_MODE=dryrun, which current wandb no longer treats as offline.
+        os.environ["WANDB_MODE"] = mode
         logger = get_logger("wandb", logger_name=str(run_dir), experiment_name=exp_name,
-                            offline=mode == "offline", save_dir=str(run_dir),
+                            offline=False, save_dir=str(run_dir),
                             project=cfg.get("project", "torchrl-pc"),
                             config=dict(full_cfg or {}), mode=mode, log_env_packages=False)
         return logger

@@ -118,6 +118,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
     evals_after_solve = int(vcfg.get("evals_after_solve", 0))
     max_wall = vcfg.get("max_wall_time_s")
     eval_policy = vcfg.get("policy", "live")
+    figure_every = max(int(vcfg.get("figure_every", 10)), 1)  # a figure costs ~0.3 s
     if eval_policy not in ("live", "target"):
         raise ValueError(f"eval.policy must be 'live' or 'target', got {eval_policy!r}")
 
@@ -221,13 +222,13 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
             row = {"frames": c["frames"], "updates": c["updates"],
                    "wall_s": round(time.perf_counter() - t_start, 4),
                    "train_reward": float(data["next", "reward"].mean()), "sigma": sigma,
-                   "loss_value": float(out["loss_value"]), "loss_actor": float(out["loss_actor"])}
+                   "loss_value": out["loss_value"].item(), "loss_actor": out["loss_actor"].item()}
             history.append(row)
             if logger is not None:
                 step = c["frames"]
                 logger.log_scalar("train/reward", row["train_reward"], step)
-                logger.log_scalar("train/loss_value", float(out["loss_value"]), step)
-                logger.log_scalar("train/loss_actor", float(out["loss_actor"]), step)
+                logger.log_scalar("train/loss_value", row["loss_value"], step)
+                logger.log_scalar("train/loss_actor", row["loss_actor"], step)
                 logger.log_scalar("train/sigma", sigma, step)
                 logger.log_scalar("train/updates", c["updates"], step)
 
@@ -266,10 +267,12 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                 if logger is not None:
                     for k, v in m.items():
                         logger.log_scalar(f"eval/{k}", float(v), c["frames"])
-                    fig = plot_responses({"ddpg": result["traj"]}, dt=plant.dt,
-                                         title=f"frames {c['frames']}")
-                    log_figure(logger, "eval/response", fig, c["frames"], run_dir)
-                    plt.close(fig)
+                    if result["solved"] or c["evals"] % figure_every == 1 or figure_every == 1:
+                        fig = plot_responses({"ddpg": result["traj"]}, dt=plant.dt,
+                                             time_unit=plant.time_unit,
+                                             title=f"frames {c['frames']}")
+                        log_figure(logger, "eval/response", fig, c["frames"], run_dir)
+                        plt.close(fig)
                 bar.set_postfix(updates=c["updates"], settled=f"{m['settled_fraction']:.2f}",
                                 iae=f"{m['mean_iae']:.2f}", solved=result["solved"])
                 if c["first_solved_frames"] is not None:
@@ -322,7 +325,7 @@ def _write_outputs(run_dir, c, plant, env, criterion, agent, best_actor, stop_re
     actor.load_state_dict(best_actor)
     actor.eval()
     policy_eval = criterion.evaluate(actor.action, plant, env=eval_env)
-    fig = plot_responses({"ddpg": policy_eval["traj"]}, dt=plant.dt,
+    fig = plot_responses({"ddpg": policy_eval["traj"]}, dt=plant.dt, time_unit=plant.time_unit,
                          title=f"policy.pt on the {criterion.name} criterion")
     fig.savefig(run_dir / "response.png", dpi=110)
     plt.close(fig)
@@ -341,7 +344,7 @@ def _write_outputs(run_dir, c, plant, env, criterion, agent, best_actor, stop_re
         "last_eval": c["last_metrics"],
         "policy": {"path": "policy.pt", **(c["policy_source"] or {}),
                    "metrics": policy_eval["summary"]},
-        "plant": {"name": plant.name, "dt": plant.dt, "A": plant.A.tolist(),
+        "plant": {"name": plant.name, "dt": plant.dt, "time_unit": plant.time_unit, "A": plant.A.tolist(),
                   "B": plant.B.tolist(), "C": plant.C.tolist(), "D": plant.D.tolist(),
                   "u_bounds": [env.u_box.low.tolist(), env.u_box.high.tolist()],
                   "y_bounds": [env.y_box.low.tolist(), env.y_box.high.tolist()]},

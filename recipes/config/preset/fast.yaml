@@ -4,8 +4,9 @@ env:
   num_envs: 64           # plants stepped in parallel (one tensor op)
   reward: paper          # eq (1)
   reward_c: 5.0          # in-band reward c (the paper leaves it open)
-  epsilon: 0.05          # band half-width of eq (1)
-  reward_on: measured
+  epsilon: 0.02          # band half-width of eq (1): near the criterion's 0.02 final error;
+                         # with 0.05 the flat in-band reward leaves offsets the criterion fails
+  reward_on: measured     # measured | noise_free
   max_steps: 200         # episode truncation (paper)
   settle_steps: 5        # terminate after 5 consecutive in-band steps (paper)
   setpoints: null        # default: integers in the y bounds (paper: 0..10)
@@ -43,6 +44,8 @@ optim:
   critic_lr: 1.0e-3
   critic_weight_decay: 0.0
   grad_clip: null
+  lr_after_solve: 0.1    # scale both learning rates once the criterion first holds: keeps a
+                         # solved policy solved (stability 0.18 -> 0.73 over 3 seeds)
 
 replay:
   size: 100000
@@ -64,3 +67,5 @@ eval:
   stop_when_solved: true     # stop at the first solved evaluation ...
   evals_after_solve: 0       # ... after this many more evaluations (stability measurement)
   max_wall_time_s: null
+  figure_every: 10           # log a step-response figure every this many evaluations (and at solves)
+  policy: live               # evaluate/export the live actor, or `target` (the Polyak-averaged one)

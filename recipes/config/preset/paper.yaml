@@ -43,6 +43,7 @@ optim:
   critic_lr: 1.0e-4
   critic_weight_decay: 1.0e-4
   grad_clip: null
+  lr_after_solve: 1.0
 
 replay:
   size: 50000
