@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 TORCH_SPEC := torch==2.14.1
 ARGS ?=
 
-.PHONY: venv train train-mimo evaluate test test-fast bench lint clean
+.PHONY: venv train train-mimo test test-fast bench lint clean ablations
 
 venv: $(STAMP)
 
@@ -38,7 +38,12 @@ bench: $(STAMP)
 	$(PY) benchmarks/time_to_solve.py
 
 lint: $(STAMP)
-	$(PY) -m ruff check torchrl_pc recipes tests benchmarks
+	$(PY) -m ruff check torchrl_pc recipes tests benchmarks notebooks/execute.py
+	$(PY) -m ruff format --check torchrl_pc recipes tests benchmarks notebooks/execute.py
 
 clean:
 	rm -rf $(VENV) outputs runs wandb .pytest_cache
+
+ablations: $(STAMP)
+	ABLATION_SEEDS=$${ABLATION_SEEDS:-0,1,2} ABLATION_BUDGET_S=$${ABLATION_BUDGET_S:-30} \
+		$(PY) notebooks/execute.py notebooks/ablations.ipynb

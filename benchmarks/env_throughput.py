@@ -20,7 +20,6 @@ import argparse
 import time
 
 import torch
-from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
 from torchrl_pc.envs import ProcessControlEnv
@@ -91,8 +90,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.manual_seed(0)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, {args.steps} steps")
-    print(f"{'N':>7} | {'bare steps/s':>13} | {'env.step steps/s':>16} | {'ratio':>6} | "
-          f"{'bare+reset /s':>15} | {'rollout steps/s':>15} | {'ratio':>6}")
+    print(
+        f"{'N':>7} | {'bare steps/s':>13} | {'env.step steps/s':>16} | {'ratio':>6} | "
+        f"{'bare+reset /s':>15} | {'rollout steps/s':>15} | {'ratio':>6}"
+    )
     print("-" * 98)
     for n in args.batches:
         u = torch.rand(n, 1) * 100.0
@@ -101,9 +102,11 @@ def main() -> None:
         ts = min(env_step(n, steps, u) for _ in range(args.repeats))
         tbr = min(bare_loop(n, steps, u, resets=True) for _ in range(args.repeats))
         tr = min(env_rollout(n, steps, u) for _ in range(args.repeats))
-        rate = lambda t: n * steps / t  # noqa: E731
-        print(f"{n:>7} | {rate(tb):>13.3e} | {rate(ts):>16.3e} | {ts / tb:>5.2f}x | "
-              f"{rate(tbr):>15.3e} | {rate(tr):>15.3e} | {tr / tbr:>5.2f}x")
+        rate = lambda t, n=n, steps=steps: n * steps / t  # noqa: E731
+        print(
+            f"{n:>7} | {rate(tb):>13.3e} | {rate(ts):>16.3e} | {ts / tb:>5.2f}x | "
+            f"{rate(tbr):>15.3e} | {rate(tr):>15.3e} | {tr / tbr:>5.2f}x"
+        )
 
 
 if __name__ == "__main__":

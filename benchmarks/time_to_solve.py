@@ -27,9 +27,14 @@ CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 
 
 def run(preset: str, seed: int, stability: int, max_wall: float, extra: list[str]) -> dict:
-    overrides = [f"preset={preset}", f"seed={seed}", "logger.backend=none",
-                 f"eval.evals_after_solve={stability}", f"eval.max_wall_time_s={max_wall}",
-                 *extra]
+    overrides = [
+        f"preset={preset}",
+        f"seed={seed}",
+        "logger.backend=none",
+        f"eval.evals_after_solve={stability}",
+        f"eval.max_wall_time_s={max_wall}",
+        *extra,
+    ]
     with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
         cfg = compose(config_name="ddpg_siso", overrides=overrides)
     with tempfile.TemporaryDirectory() as d:
@@ -40,34 +45,47 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--presets", nargs="+", default=["fast", "sample_efficient"])
-    parser.add_argument("--stability", type=int, default=20,
-                        help="evaluations after the first solve (0: stop at the first solve)")
+    parser.add_argument(
+        "--stability",
+        type=int,
+        default=20,
+        help="evaluations after the first solve (0: stop at the first solve)",
+    )
     parser.add_argument("--max-wall", type=float, default=120.0, help="per-run wall budget (s)")
     parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
     args = parser.parse_args()
 
-    print(f"{'preset':<17} {'seed':>4} {'solved':>6} {'wall s':>8} {'frames':>8} {'updates':>8} "
-          f"{'stability':>9}")
+    print(
+        f"{'preset':<17} {'seed':>4} {'solved':>6} {'wall s':>8} {'frames':>8} {'updates':>8} "
+        f"{'stability':>9}"
+    )
     rows = {}
     for preset in args.presets:
         for seed in args.seeds:
             s = run(preset, seed, args.stability, args.max_wall, args.set)
             stab = "-" if s["stability"] is None else f"{s['stability']:.2f}"
-            print(f"{preset:<17} {seed:>4} {str(s['solved']):>6} {s['wall_time_s']:>8.1f} "
-                  f"{s['frames']:>8} {s['updates']:>8} {stab:>9}", flush=True)
+            print(
+                f"{preset:<17} {seed:>4} {str(s['solved']):>6} {s['wall_time_s']:>8.1f} "
+                f"{s['frames']:>8} {s['updates']:>8} {stab:>9}",
+                flush=True,
+            )
             rows.setdefault(preset, []).append(s)
     print()
-    print(f"{'preset':<17} {'solved':>7} {'median s':>9} {'min-max s':>12} {'median frames':>14} "
-          f"{'min-max frames':>16} {'stability':>9}")
+    print(
+        f"{'preset':<17} {'solved':>7} {'median s':>9} {'min-max s':>12} {'median frames':>14} "
+        f"{'min-max frames':>16} {'stability':>9}"
+    )
     for preset, runs in rows.items():
         ok = [r for r in runs if r["solved"]]
         walls = [r["wall_time_s"] for r in ok] or [float("nan")]
         frames = [r["frames"] for r in ok] or [float("nan")]
         stabs = [r["stability"] for r in ok if r["stability"] is not None]
         stab = f"{statistics.mean(stabs):.2f}" if stabs else "-"
-        print(f"{preset:<17} {len(ok)}/{len(runs):<5} {statistics.median(walls):>9.1f} "
-              f"{min(walls):>5.1f}-{max(walls):<6.1f} {statistics.median(frames):>14.0f} "
-              f"{min(frames):>7.0f}-{max(frames):<8.0f} {stab:>9}")
+        print(
+            f"{preset:<17} {len(ok)}/{len(runs):<5} {statistics.median(walls):>9.1f} "
+            f"{min(walls):>5.1f}-{max(walls):<6.1f} {statistics.median(frames):>14.0f} "
+            f"{min(frames):>7.0f}-{max(frames):<8.0f} {stab:>9}"
+        )
     sys.stdout.flush()
 
 

@@ -25,9 +25,14 @@ def main(cfg: DictConfig) -> None:
     run_dir = Path(cfg.run)
     logger = make_logger(OmegaConf.to_container(cfg.logger), run_dir / "report")
     scenarios = list(cfg.scenarios) if cfg.scenarios else None
-    metrics = evaluate_run(run_dir, scenarios=scenarios, mpc_horizon=int(cfg.mpc_horizon),
-                           logger=logger)
-    if logger is not None and hasattr(logger, "experiment") and hasattr(logger.experiment, "finish"):
+    metrics = evaluate_run(
+        run_dir, scenarios=scenarios, mpc_horizon=int(cfg.mpc_horizon), logger=logger
+    )
+    if (
+        logger is not None
+        and hasattr(logger, "experiment")
+        and hasattr(logger.experiment, "finish")
+    ):
         logger.experiment.finish()
     for name, per in metrics.items():
         print(f"{name}: " + ", ".join(f"{c} IAE {s['mean_iae']:.3g}" for c, s in per.items()))

@@ -50,8 +50,11 @@ def test_one_soft_update_moves_nets_and_targets_by_tau():
     assert torch.allclose(tc1, 0.9 * tc0 + 0.1 * c1, atol=1e-6)
     # the live actor module (used by the collector) is the one being trained
     live = {p.data_ptr() for p in agent.actor_net.parameters()}
-    trained = {p.data_ptr() for p in loss.actor_network_params.values(True, True)
-               if isinstance(p, torch.nn.Parameter)}
+    trained = {
+        p.data_ptr()
+        for p in loss.actor_network_params.values(True, True)
+        if isinstance(p, torch.nn.Parameter)
+    }
     assert live == trained
 
 
@@ -77,14 +80,16 @@ def test_priorities_follow_td_error():
     assert not torch.allclose(before, after)
     td = out["td_error"].detach()
     # priority = (td_error + eps)^alpha, td_error being the squared TD error
-    uniq = {int(i): float(v) for i, v in zip(idx, td)}
+    uniq = {int(i): float(v) for i, v in zip(idx, td, strict=True)}
     for i, v in list(uniq.items())[:5]:
         assert float(rb.sampler._sum_tree[i]) == pytest.approx((v + 1e-8) ** 0.6, rel=1e-4)
     assert "priority_weight" in sample.keys()
 
 
 def test_uniform_buffer_and_mimo_update():
-    env, agent, loss, updater, opt_a, opt_c, rb = _setup(prioritized=False, plant=distillation_column())
+    env, agent, loss, updater, opt_a, opt_c, rb = _setup(
+        prioritized=False, plant=distillation_column()
+    )
     c0 = _flat(loss.value_network_params)
     sample = rb.sample()
     out = loss(sample)

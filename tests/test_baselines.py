@@ -17,8 +17,9 @@ def test_imc_pi_tuning_paper_machine():
         imc_pi_tuning(paper_machine(), 0.0)
 
 
-@pytest.mark.parametrize("make", [lambda p: PIController(p, 1.0), lambda p: MPCController(p),
-                                  DeadbeatController])
+@pytest.mark.parametrize(
+    "make", [lambda p: PIController(p, 1.0), lambda p: MPCController(p), DeadbeatController]
+)
 def test_siso_baselines_settle_inside_bounds(make):
     plant = paper_machine()
     res = siso_criterion().evaluate(make(plant), plant)

@@ -3,10 +3,8 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_pc.envs import (FiniteSetpoints, ProcessControlEnv, SetpointSchedule,
-                             compute_reward)
+from torchrl_pc.envs import ProcessControlEnv, SetpointSchedule, compute_reward
 from torchrl_pc.plants import distillation_column, paper_machine
-
 
 
 def _step(env, td, u):
@@ -15,15 +13,27 @@ def _step(env, td, u):
     return env.step(td)["next"]
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"include_error": True, "history_y": 3, "history_u": 2},
-                                    {"output_noise_var": 0.1, "input_noise_var": 0.1}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"include_error": True, "history_y": 3, "history_u": 2},
+        {"output_noise_var": 0.1, "input_noise_var": 0.1},
+    ],
+)
 def test_check_env_specs_siso(kwargs):
     check_env_specs(ProcessControlEnv(paper_machine(), batch_size=[5], seed=0, **kwargs))
 
 
 def test_check_env_specs_mimo():
-    env = ProcessControlEnv(distillation_column(), batch_size=[4], seed=0, history_y=1,
-                            history_u=1, output_noise_var=0.01)
+    env = ProcessControlEnv(
+        distillation_column(),
+        batch_size=[4],
+        seed=0,
+        history_y=1,
+        history_u=1,
+        output_noise_var=0.01,
+    )
     check_env_specs(env)
     assert env.action_spec.shape == (4, 2)
 
@@ -41,7 +51,7 @@ def test_batched_equals_single_envs():
         outs_b.append(td["y"])
     for i in range(n):
         single = ProcessControlEnv(paper_machine(), batch_size=[1], settle_steps=0)
-        tds = single.reset_to(y0[i:i + 1], ys[i:i + 1])
+        tds = single.reset_to(y0[i : i + 1], ys[i : i + 1])
         for t in range(steps):
             tds = _step(single, tds, u[t, i])
             assert torch.equal(tds["y"][0], outs_b[t][i])
@@ -63,17 +73,23 @@ def test_reward_paper_eq1_and_l1_and_polar():
     e = torch.tensor([[0.01, -0.02], [0.5, 0.0], [0.0, -0.3]])
     r = compute_reward("paper", e, e, c=3.0, epsilon=0.05)
     assert r.flatten().tolist() == pytest.approx([3.0, -0.5, -0.3])
-    assert compute_reward("l1", e, e, c=3.0, epsilon=0.05).flatten().tolist() == \
-        pytest.approx([-0.03, -0.5, -0.3])
+    assert compute_reward("l1", e, e, c=3.0, epsilon=0.05).flatten().tolist() == pytest.approx(
+        [-0.03, -0.5, -0.3]
+    )
     prev = torch.tensor([[1.0, 1.0], [1.0, 1.0], [0.0, 0.0]])
-    assert compute_reward("polar", e, prev, c=3.0, epsilon=0.05).flatten().tolist() == [3.0, 0.0, -1.0]
+    assert compute_reward("polar", e, prev, c=3.0, epsilon=0.05).flatten().tolist() == [
+        3.0,
+        0.0,
+        -1.0,
+    ]
     with pytest.raises(ValueError, match="unknown reward"):
         compute_reward("quadratic", e, e, c=1.0, epsilon=0.1)
 
 
 def test_termination_after_settle_steps_and_truncation():
-    env = ProcessControlEnv(paper_machine(), batch_size=[2], settle_steps=3, max_steps=10,
-                            epsilon=0.05, reward_c=7.0)
+    env = ProcessControlEnv(
+        paper_machine(), batch_size=[2], settle_steps=3, max_steps=10, epsilon=0.05, reward_c=7.0
+    )
     # env 0 sits at its setpoint (u = 40 holds y = 5); env 1 never reaches its setpoint.
     td = env.reset_to(torch.tensor([[5.0], [0.0]]), torch.tensor([[5.0], [10.0]]))
     flags = []
@@ -132,8 +148,9 @@ def test_initial_conditions_at_rest_within_bounds():
 
 def test_mimo_reachable_setpoints():
     p = distillation_column()
-    env = ProcessControlEnv(p, batch_size=[300], seed=0,
-                            setpoints={"kind": "reachable", "max_spread": 0.5})
+    env = ProcessControlEnv(
+        p, batch_size=[300], seed=0, setpoints={"kind": "reachable", "max_spread": 0.5}
+    )
     td = env.reset()
     ys = td["y_set"]
     assert ((ys >= 0) & (ys <= 5)).all()
@@ -161,8 +178,9 @@ def test_noise_statistics(var, key):
 
 def test_seeding_determinism():
     def run(seed):
-        env = ProcessControlEnv(paper_machine(), batch_size=[16], output_noise_var=0.1,
-                                input_noise_var=0.1)
+        env = ProcessControlEnv(
+            paper_machine(), batch_size=[16], output_noise_var=0.1, input_noise_var=0.1
+        )
         env.set_seed(seed)
         torch.manual_seed(seed)
         return env.rollout(40, break_when_any_done=False)
@@ -185,8 +203,14 @@ def test_schedule_switches_at_given_steps():
 
 
 def test_observation_layout_history():
-    env = ProcessControlEnv(paper_machine(), batch_size=[1], include_error=True, history_y=2,
-                            history_u=2, settle_steps=0)
+    env = ProcessControlEnv(
+        paper_machine(),
+        batch_size=[1],
+        include_error=True,
+        history_y=2,
+        history_u=2,
+        settle_steps=0,
+    )
     lay = env.observation_layout
     assert list(lay) == ["y", "y_set", "error", "y_history", "u_history"] and env.obs_dim == 7
     td = env.reset_to(torch.tensor([[2.0]]), torch.tensor([[5.0]]))

@@ -12,8 +12,9 @@ def test_metrics_hand_computed():
     y = torch.tensor([[[0.0], [1.0], [2.5], [2.05], [2.0], [2.0]]], dtype=torch.float64)
     ys = torch.full_like(y, 2.0)
     u = torch.tensor([[[10.0], [0.0], [5.0], [5.0], [5.0]]], dtype=torch.float64)
-    m = episode_metrics(y, ys, u, u_low=torch.zeros(1), u_high=torch.full((1,), 10.0), band=0.1,
-                        final_window=2)
+    m = episode_metrics(
+        y, ys, u, u_low=torch.zeros(1), u_high=torch.full((1,), 10.0), band=0.1, final_window=2
+    )
     assert m["iae"].item() == pytest.approx(1.0 + 0.5 + 0.05)
     assert m["ise"].item() == pytest.approx(1.0 + 0.25 + 0.0025)
     assert m["settling_step"].item() == 3  # |e| <= 0.1 from t = 3 on
@@ -21,8 +22,9 @@ def test_metrics_hand_computed():
     assert m["final_error"].item() == pytest.approx(0.0)
     assert m["input_tv"].item() == pytest.approx(15.0)
     assert m["time_at_bounds"].item() == pytest.approx(2 / 5)
-    never = episode_metrics(y[:, :3], ys[:, :3], u[:, :2], u_low=torch.zeros(1),
-                            u_high=torch.full((1,), 10.0))
+    never = episode_metrics(
+        y[:, :3], ys[:, :3], u[:, :2], u_low=torch.zeros(1), u_high=torch.full((1,), 10.0)
+    )
     assert never["settling_step"].item() == 3  # T + 1: never settled within 2 steps
 
 
@@ -37,15 +39,21 @@ def test_criterion_tells_good_from_bad():
     assert res["summary"]["settled_fraction"] == pytest.approx(3 / 33)
 
 
-@pytest.mark.parametrize("name, key, var", [("output_noise_0.1", "output", 0.1),
-                                            ("output_noise_0.3", "output", 0.3),
-                                            ("input_noise_0.1", "input", 0.1)])
+@pytest.mark.parametrize(
+    "name, key, var",
+    [
+        ("output_noise_0.1", "output", 0.1),
+        ("output_noise_0.3", "output", 0.3),
+        ("input_noise_0.1", "input", 0.1),
+    ],
+)
 def test_scenarios_produce_the_noise_they_claim(name, key, var):
     plant = paper_machine()
     sc = scenarios_for(plant)[name]
     env = sc.make_env(plant, seed=0)
-    traj = run_episodes(lambda o: torch.full((o.shape[0], 1), 40.0), env, y0=sc.y0,
-                        y_set=sc.y_set, steps=sc.steps)
+    traj = run_episodes(
+        lambda o: torch.full((o.shape[0], 1), 40.0), env, y0=sc.y0, y_set=sc.y_set, steps=sc.steps
+    )
     if key == "output":
         noise = traj["y_measured"] - traj["y"]
     else:
@@ -71,8 +79,14 @@ def test_unseen_setpoints_and_mimo_scenarios():
     mimo = scenarios_for(distillation_column())
     assert set(mimo) == {"nominal", "mimo_output_noise"}
     assert mimo["mimo_output_noise"].output_noise_var == 0.01
-    res = run_scenario(scenarios_for(paper_machine())["output_noise_0.1"],
-                       DeadbeatController(paper_machine()), paper_machine())
+    res = run_scenario(
+        scenarios_for(paper_machine())["output_noise_0.1"],
+        DeadbeatController(paper_machine()),
+        paper_machine(),
+    )
     assert res["summary"]["n_seeds"] == 5
-    assert res["summary"]["iae_seed_min"] <= res["summary"]["mean_iae"] <= \
-        res["summary"]["iae_seed_max"]
+    assert (
+        res["summary"]["iae_seed_min"]
+        <= res["summary"]["mean_iae"]
+        <= res["summary"]["iae_seed_max"]
+    )

@@ -1,6 +1,5 @@
 """The notebooks run: each is executed on a tiny budget (one seed, seconds per run)."""
 
-import os
 from pathlib import Path
 
 import nbformat
@@ -21,8 +20,13 @@ def test_notebook_executes(path: Path, monkeypatch):
     monkeypatch.setenv("TORCHRL_PC_ROOT", str(ROOT))
     monkeypatch.setenv("WANDB_MODE", "offline")
     nb = nbformat.read(path, as_version=4)
-    NotebookClient(nb, timeout=600, kernel_name="python3",
-                   resources={"metadata": {"path": str(ROOT / "notebooks")}}).execute()
-    outputs = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
-                      for o in c.get("outputs", []))
+    NotebookClient(
+        nb,
+        timeout=600,
+        kernel_name="python3",
+        resources={"metadata": {"path": str(ROOT / "notebooks")}},
+    ).execute()
+    outputs = "".join(
+        o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
+    )
     assert "| variant |" in outputs or path.name != "ablations.ipynb"

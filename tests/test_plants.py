@@ -18,10 +18,22 @@ def _forced(sysd, u):
     [
         (control.tf([2.0, 1.0], [3.0, 4.0, 1.0]), 0.5),  # continuous SISO
         (control.tf([0.3, 0.1], [1.0, -1.2, 0.5], dt=0.2), None),  # discrete SISO
-        (control.tf([[[0.878], [-0.864]], [[1.0819], [-1.0958]]],
-                    [[[75.0, 1.0], [75.0, 1.0]], [[75.0, 1.0], [75.0, 1.0]]]), 10.0),  # MIMO tf
-        (control.ss([[-1.0, 0.5], [0.0, -2.0]], [[1.0, 0.0], [0.5, 1.0]],
-                    [[1.0, 0.0], [1.0, 1.0], [0.0, 2.0]], np.zeros((3, 2))), 0.1),  # MIMO ss
+        (
+            control.tf(
+                [[[0.878], [-0.864]], [[1.0819], [-1.0958]]],
+                [[[75.0, 1.0], [75.0, 1.0]], [[75.0, 1.0], [75.0, 1.0]]],
+            ),
+            10.0,
+        ),  # MIMO tf
+        (
+            control.ss(
+                [[-1.0, 0.5], [0.0, -2.0]],
+                [[1.0, 0.0], [0.5, 1.0]],
+                [[1.0, 0.0], [1.0, 1.0], [0.0, 2.0]],
+                np.zeros((3, 2)),
+            ),
+            0.1,
+        ),  # MIMO ss
         (control.ss([[0.9]], [[1.0]], [[1.0]], [[0.5]], dt=1.0), None),  # discrete with D
     ],
 )
@@ -41,7 +53,7 @@ def test_paper_machine_difference_equation_exact():
     x = torch.tensor([[3.0]], dtype=torch.float64)
     y_prev = 3.0
     for k in range(u.shape[0]):
-        x, _ = p.step(x, u[k:k + 1])
+        x, _ = p.step(x, u[k : k + 1])
         y = float((x @ p.C.T)[0, 0])
         assert y == 0.6 * y_prev + 0.05 * float(u[k, 0])
         y_prev = y
@@ -59,8 +71,7 @@ def test_paper_machine_equals_its_transfer_function():
 
 def test_distillation_column():
     p = distillation_column()
-    np.testing.assert_allclose(p.dc_gain.numpy(), [[0.878, -0.864], [1.0819, -1.0958]],
-                               atol=1e-9)
+    np.testing.assert_allclose(p.dc_gain.numpy(), [[0.878, -0.864], [1.0819, -1.0958]], atol=1e-9)
     s = np.linalg.svd(p.dc_gain.numpy(), compute_uv=False)
     assert s[0] / s[1] == pytest.approx(142, rel=0.02)
     assert (p.n_u, p.n_y, p.dt) == (2, 2, 10.0)
@@ -74,17 +85,28 @@ def test_steady_state():
     x, y = p.steady_state(torch.tensor([[3.0]], dtype=torch.float64))
     assert float(y) == pytest.approx(6.0)
     assert torch.allclose(p.A @ x[0] + p.B @ torch.tensor([3.0], dtype=torch.float64), x[0])
-    assert float(p.rest_state(torch.tensor([4.0], dtype=torch.float64)) @ p.C.T) == pytest.approx(4.0)
+    assert float(p.rest_state(torch.tensor([4.0], dtype=torch.float64)) @ p.C.T) == pytest.approx(
+        4.0
+    )
 
 
 @pytest.mark.parametrize(
     "build, match",
     [
-        (lambda: LTIPlant.from_control(control.tf([1.0, 0.0, 0.0], [1.0, 1.0]), dt=1.0), "improper"),
-        (lambda: LTIPlant.from_control(control.tf([1.0], [1.0, 1.0])), "continuous-time system needs"),
+        (
+            lambda: LTIPlant.from_control(control.tf([1.0, 0.0, 0.0], [1.0, 1.0]), dt=1.0),
+            "improper",
+        ),
+        (
+            lambda: LTIPlant.from_control(control.tf([1.0], [1.0, 1.0])),
+            "continuous-time system needs",
+        ),
         (lambda: LTIPlant.from_control(control.tf([1.0], [1.0, 1.0]), dt=0.0), "dt must be"),
         (lambda: LTIPlant.from_control(control.tf([1.0], [1.0, 1.0]), dt=-1.0), "dt must be"),
-        (lambda: LTIPlant.from_control(control.tf([1.0], [1.0, -0.5], dt=1.0), dt=2.0), "contradicts"),
+        (
+            lambda: LTIPlant.from_control(control.tf([1.0], [1.0, -0.5], dt=1.0), dt=2.0),
+            "contradicts",
+        ),
         (lambda: LTIPlant.from_control(control.tf([np.nan], [1.0, 1.0]), dt=1.0), "non-finite"),
         (lambda: LTIPlant([[1.0, 0.0]], [[1.0]], [[1.0]], dt=1.0), "square"),
         (lambda: LTIPlant([[0.5]], [[1.0], [2.0]], [[1.0]], dt=1.0), "rows"),

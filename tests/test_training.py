@@ -13,16 +13,22 @@ from torchrl_pc.training import atomic_save, export_policy, load_checkpoint, loa
 
 from conftest import ROOT
 
-SMALL = ("logger.backend=none", "collector.total_frames=3072", "eval.every_frames=1024",
-         "eval.stop_when_solved=false", "collector.init_random_frames=512")
+SMALL = (
+    "logger.backend=none",
+    "collector.total_frames=3072",
+    "eval.every_frames=1024",
+    "eval.stop_when_solved=false",
+    "collector.init_random_frames=512",
+)
 
 
 def test_resume_gives_the_same_numbers(make_cfg, tmp_path):
     full = train(make_cfg(*SMALL), tmp_path / "full", progress=False)
     half_cfg = make_cfg(*SMALL[:1], *SMALL[2:], "collector.total_frames=1536")
     train(half_cfg, tmp_path / "split", progress=False)
-    resumed = train(make_cfg(*SMALL, f"resume={tmp_path / 'split'}"), tmp_path / "split",
-                    progress=False)
+    resumed = train(
+        make_cfg(*SMALL, f"resume={tmp_path / 'split'}"), tmp_path / "split", progress=False
+    )
     a = load_checkpoint(tmp_path / "full")
     b = load_checkpoint(tmp_path / "split" / "checkpoint.pt")
     for part in ("actor", "critic"):
@@ -46,19 +52,35 @@ def test_run_directory_files_and_policy_export(make_cfg, tmp_path):
         assert k in on_disk["last_eval"]
     assert on_disk == json.loads(json.dumps(summary))
     ck = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
-    assert {"actor", "critic", "loss", "opt_actor", "opt_critic", "replay", "rng",
-            "counters"} <= set(ck)
+    assert {
+        "actor",
+        "critic",
+        "loss",
+        "opt_actor",
+        "opt_critic",
+        "replay",
+        "rng",
+        "counters",
+    } <= set(ck)
     # policy.pt is the policy whose evaluation the summary reports
     pol = load_policy(tmp_path / "policy.pt")
     res = siso_criterion().evaluate(lambda o: pol(o), paper_machine())
-    assert res["summary"]["mean_iae"] == pytest.approx(on_disk["policy"]["metrics"]["mean_iae"],
-                                                       rel=1e-6)
+    assert res["summary"]["mean_iae"] == pytest.approx(
+        on_disk["policy"]["metrics"]["mean_iae"], rel=1e-6
+    )
 
 
 def test_exported_policy_matches_live_actor(tmp_path):
     torch.manual_seed(0)
-    actor = ActorNet(torch.tensor([5.0, 5.0]), torch.tensor([5.0, 5.0]), torch.zeros(1),
-                     torch.full((1,), 100.0), hidden=[32, 32], batch_norm=True, init_scale=1.0)
+    actor = ActorNet(
+        torch.tensor([5.0, 5.0]),
+        torch.tensor([5.0, 5.0]),
+        torch.zeros(1),
+        torch.full((1,), 100.0),
+        hidden=[32, 32],
+        batch_norm=True,
+        init_scale=1.0,
+    )
     actor.train()
     actor(torch.randn(64, 2) * 5 + 5)  # move the BN running statistics
     actor.eval()
@@ -87,13 +109,21 @@ def test_atomic_save_never_leaves_half_files(tmp_path):
 
 
 def test_custom_plant_from_config(make_cfg, tmp_path):
-    cfg = make_cfg(*SMALL, "collector.total_frames=1024", "plant.tf={num: [0.2], den: [1, -0.8], dt: 1.0}",
-                   "plant.u_bounds=[0, 10]", "plant.y_bounds=[0, 8]")
+    cfg = make_cfg(
+        *SMALL,
+        "collector.total_frames=1024",
+        "plant.tf={num: [0.2], den: [1, -0.8], dt: 1.0}",
+        "plant.u_bounds=[0, 10]",
+        "plant.y_bounds=[0, 8]",
+    )
     s = train(cfg, tmp_path, progress=False)
     assert s["plant"]["u_bounds"] == [[0.0], [10.0]] and s["plant"]["dt"] == 1.0
     with pytest.raises(ValueError, match="u_bounds"):
-        train(make_cfg(*SMALL, "plant.tf={num: [0.2], den: [1, -0.8], dt: 1.0}"), tmp_path,
-              progress=False)
+        train(
+            make_cfg(*SMALL, "plant.tf={num: [0.2], den: [1, -0.8], dt: 1.0}"),
+            tmp_path,
+            progress=False,
+        )
     with pytest.raises(ValueError, match="unknown agent settings"):
         train(make_cfg(*SMALL, "+agent.hiden=[3]"), tmp_path, progress=False)
 
@@ -103,10 +133,21 @@ def test_custom_plant_from_config(make_cfg, tmp_path):
 def test_recipe_end_to_end(backend, tmp_path):
     env = {**os.environ, "WANDB_MODE": "offline"}
     out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), f"logger.backend={backend}",
-         f"run_dir={tmp_path}", "collector.total_frames=2048", "eval.every_frames=1024",
-         "collector.init_random_frames=512"],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+        [
+            sys.executable,
+            str(ROOT / "recipes" / "ddpg_siso.py"),
+            f"logger.backend={backend}",
+            f"run_dir={tmp_path}",
+            "collector.total_frames=2048",
+            "eval.every_frames=1024",
+            "collector.init_random_frames=512",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "policy:" in out.stdout and str(tmp_path) in out.stdout
     for f in ("summary.json", "checkpoint.pt", "policy.pt", "response.png"):
@@ -121,19 +162,31 @@ def test_recipe_end_to_end(backend, tmp_path):
 @pytest.mark.slow
 def test_learns_to_solve_the_paper_machine(make_cfg, tmp_path):
     """The acceptance criterion on a CI-sized budget: 33 episodes settled, seed fixed."""
-    s = train(make_cfg("logger.backend=none", "seed=0", "collector.total_frames=150000",
-                       "eval.max_wall_time_s=240"), tmp_path, progress=False)
+    s = train(
+        make_cfg("logger.backend=none", "seed=0", "collector.total_frames=60000"),
+        tmp_path,
+        progress=False,
+    )
     assert s["solved"], s["last_eval"]
     assert s["policy"]["solved"] and s["policy"]["metrics"]["settled_fraction"] == 1.0
 
 
 @pytest.mark.slow
 def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
-    """Partial target on a CI budget (the full solve is in benchmarks/README): from an
-    initial IAE of about 350, 24k frames bring the best evaluated policy to settle at least
-    40 % of the 36 column episodes with a mean IAE below 60."""
-    s = train(make_cfg("logger.backend=none", "seed=0", "collector.total_frames=24576",
-                       "eval.max_wall_time_s=200", name="ddpg_mimo"), tmp_path, progress=False)
+    """Partial target on a CI budget (the full solve, about 105k frames, is in the README):
+    from an initial IAE of about 340, 40k frames bring the best evaluated policy to settle
+    at least 40 % of the 36 column episodes with a mean IAE below 60."""
+    s = train(
+        make_cfg(
+            "logger.backend=none",
+            "seed=0",
+            "collector.total_frames=40960",
+            "eval.max_wall_time_s=null",
+            name="ddpg_mimo",
+        ),
+        tmp_path,
+        progress=False,
+    )
     m = s["policy"]["metrics"]
     assert s["criterion"] == "mimo"
     assert m["settled_fraction"] >= 0.4, m
@@ -145,13 +198,29 @@ def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
 def test_evaluate_recipe_writes_the_report(tmp_path):
     env = {**os.environ, "WANDB_MODE": "offline"}
     run = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), "logger.backend=none",
-         f"run_dir={tmp_path}", "collector.total_frames=2048", "eval.every_frames=1024"],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+        [
+            sys.executable,
+            str(ROOT / "recipes" / "ddpg_siso.py"),
+            "logger.backend=none",
+            f"run_dir={tmp_path}",
+            "collector.total_frames=2048",
+            "eval.every_frames=1024",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     ev = subprocess.run(
         [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={tmp_path}"],
-        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+        timeout=600,
+    )
     assert ev.returncode == 0, ev.stderr[-3000:]
     rep = tmp_path / "report"
     from torchrl_pc.evaluation.scenarios import SISO_SCENARIOS

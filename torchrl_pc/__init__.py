@@ -11,5 +11,13 @@ __version__ = "0.1.0"
 
 register_gym_envs()
 
-__all__ = ["LTIPlant", "paper_machine", "distillation_column", "make_plant",
-           "ProcessControlEnv", "ProcessControlGymEnv", "register_gym_envs", "__version__"]
+__all__ = [
+    "LTIPlant",
+    "paper_machine",
+    "distillation_column",
+    "make_plant",
+    "ProcessControlEnv",
+    "ProcessControlGymEnv",
+    "register_gym_envs",
+    "__version__",
+]

@@ -21,7 +21,8 @@ env:
   setpoints:             # reachable pairs only: y_set = G(0) u_ss, u_ss in the input box
     kind: reachable
     max_spread: 0.5      # |y1 - y2| <= 0.5 (journal)
-  epsilon: 0.05          # both outputs within 0.05 for the in-band reward
+  epsilon: 0.01          # both outputs within 0.01 for the in-band reward (IAE of the solved
+                         # policy, seed 0: 17.9 with 0.05, 13.0 with 0.02, 11.6 with 0.01)
 
 loss:
   gamma: 0.95            # journal MIMO value
@@ -37,6 +38,8 @@ collector:
 
 eval:
   max_wall_time_s: 600   # the issue's budget: solved within 10 minutes on a 2-core CPU
+  evals_after_solve: 30  # keep refining (at a tenth of the learning rate) after the first solve;
+                         # policy.pt is the latest policy that passed
 
 hydra:
   run:

@@ -24,8 +24,14 @@ from torchrl.objectives import DDPGLoss, HardUpdate, SoftUpdate, ValueEstimators
 from torchrl_pc.agents.networks import ActorNet, CriticNet
 from torchrl_pc.envs.process_control import ProcessControlEnv
 
-__all__ = ["AgentConfig", "Agent", "make_agent", "make_loss", "make_target_updater",
-           "NoiseSchedule"]
+__all__ = [
+    "AgentConfig",
+    "Agent",
+    "make_agent",
+    "make_loss",
+    "make_target_updater",
+    "NoiseSchedule",
+]
 
 
 @dataclass
@@ -50,8 +56,9 @@ class AgentConfig:
         if self.exploration not in ("ou", "gaussian"):
             raise ValueError(f"exploration must be 'ou' or 'gaussian', got {self.exploration!r}")
         if not 0 <= self.sigma_end <= self.sigma_init:
-            raise ValueError(f"need 0 <= sigma_end <= sigma_init, got {self.sigma_end}, "
-                             f"{self.sigma_init}")
+            raise ValueError(
+                f"need 0 <= sigma_end <= sigma_init, got {self.sigma_end}, {self.sigma_init}"
+            )
         if self.sigma_anneal_frames < 1:
             raise ValueError(f"sigma_anneal_frames must be >= 1, got {self.sigma_anneal_frames}")
 
@@ -84,24 +91,54 @@ def make_agent(env: ProcessControlEnv, cfg: AgentConfig | None = None) -> Agent:
     cfg = cfg or AgentConfig()
     loc, scale = env.observation_loc, env.observation_scale
     low, high = env.u_box.low.float(), env.u_box.high.float()
-    actor_net = ActorNet(loc, scale, low, high, hidden=cfg.actor_hidden,
-                         batch_norm=cfg.actor_batch_norm, action_mode=cfg.action_mode,
-                         invert_margin=cfg.invert_margin, init_scale=cfg.init_scale)
-    critic_net = CriticNet(loc, scale, low, high, hidden=cfg.critic_hidden,
-                           batch_norm=cfg.critic_batch_norm, action_layer=cfg.critic_action_layer,
-                           init_scale=cfg.init_scale)
+    actor_net = ActorNet(
+        loc,
+        scale,
+        low,
+        high,
+        hidden=cfg.actor_hidden,
+        batch_norm=cfg.actor_batch_norm,
+        action_mode=cfg.action_mode,
+        invert_margin=cfg.invert_margin,
+        init_scale=cfg.init_scale,
+    )
+    critic_net = CriticNet(
+        loc,
+        scale,
+        low,
+        high,
+        hidden=cfg.critic_hidden,
+        batch_norm=cfg.critic_batch_norm,
+        action_layer=cfg.critic_action_layer,
+        init_scale=cfg.init_scale,
+    )
     actor = TensorDictModule(actor_net, in_keys=["observation"], out_keys=["action"])
-    critic = ValueOperator(critic_net, in_keys=["observation", "action"],
-                           out_keys=["state_action_value"])
+    critic = ValueOperator(
+        critic_net, in_keys=["observation", "action"], out_keys=["state_action_value"]
+    )
     sigma = cfg.sigma_init * (high - low)  # action units, per input
     if cfg.exploration == "ou":
         # dt = 1: one noise step per plant sample (TorchRL's default dt = 0.01 is tiny).
         noise = OrnsteinUhlenbeckProcessModule(
-            spec=env.action_spec, eps_init=1.0, eps_end=0.0, annealing_num_steps=1,
-            theta=cfg.ou_theta, sigma=sigma, dt=1.0, safe=True, is_init_key="is_init")
+            spec=env.action_spec,
+            eps_init=1.0,
+            eps_end=0.0,
+            annealing_num_steps=1,
+            theta=cfg.ou_theta,
+            sigma=sigma,
+            dt=1.0,
+            safe=True,
+            is_init_key="is_init",
+        )
     else:
-        noise = AdditiveGaussianModule(spec=env.action_spec, sigma_init=1.0, sigma_end=0.0,
-                                       annealing_num_steps=1, std=1.0, safe=True)
+        noise = AdditiveGaussianModule(
+            spec=env.action_spec,
+            sigma_init=1.0,
+            sigma_end=0.0,
+            annealing_num_steps=1,
+            std=1.0,
+            safe=True,
+        )
         noise.register_buffer("_std_units", sigma.clone())
         noise.std = sigma
     policy = TensorDictSequential(actor, noise)
@@ -120,12 +157,18 @@ class NoiseSchedule:
     def __init__(self, noise: torch.nn.Module, cfg: AgentConfig):
         self.noise, self.cfg = noise, cfg
         self.attr = "eps" if hasattr(noise, "eps") else "sigma"
+        self.cap: float | None = None  # an upper limit set with :meth:`limit`
         self.update(0)
+
+    def limit(self, sigma: float | None) -> None:
+        """Never exceed ``sigma`` from now on (``None`` lifts the limit)."""
+        self.cap = sigma
 
     def sigma_at(self, frames: int) -> float:
         c = self.cfg
         frac = min(max(frames, 0) / c.sigma_anneal_frames, 1.0)
-        return c.sigma_init + frac * (c.sigma_end - c.sigma_init)
+        sigma = c.sigma_init + frac * (c.sigma_end - c.sigma_init)
+        return sigma if self.cap is None else min(sigma, self.cap)
 
     def update(self, frames: int) -> float:
         sigma = self.sigma_at(frames)
@@ -142,14 +185,16 @@ def make_loss(agent: Agent, *, gamma: float, loss_function: str = "l2") -> DDPGL
     """
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-    loss = DDPGLoss(agent.actor, agent.critic, loss_function=loss_function,
-                    delay_actor=True, delay_value=True)
+    loss = DDPGLoss(
+        agent.actor, agent.critic, loss_function=loss_function, delay_actor=True, delay_value=True
+    )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
     return loss
 
 
-def make_target_updater(loss: DDPGLoss, *, kind: str = "soft", tau: float = 0.005,
-                        hard_every: int = 500):
+def make_target_updater(
+    loss: DDPGLoss, *, kind: str = "soft", tau: float = 0.005, hard_every: int = 500
+):
     """``SoftUpdate`` with rate ``tau`` or ``HardUpdate`` every ``hard_every`` updates.
 
     Call ``.step()`` after each optimisation step.

@@ -7,7 +7,7 @@ dimension before it reaches the actor's weights:
 .. math::
 
     g \\leftarrow g \\cdot \\begin{cases}
-        (p_{max} - p) / (p_{max} - p_{min}) & \\text{if } g > 0 \\text{ (suggests increasing } p) \\\\
+        (p_{max} - p) / (p_{max} - p_{min}) & \\text{if } g > 0 \\text{ (increase } p) \\\\
         (p - p_{min}) / (p_{max} - p_{min}) & \\text{otherwise}
     \\end{cases}
 
@@ -80,7 +80,10 @@ class InvertGradients(nn.Module):
         super().__init__()
         if margin < 0:
             raise ValueError(f"margin must be >= 0, got {margin}")
-        low, high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
+        low, high = (
+            torch.as_tensor(low, dtype=torch.float32),
+            torch.as_tensor(high, dtype=torch.float32),
+        )
         if not (low < high).all():
             raise ValueError(f"need low < high, got low={low.tolist()} high={high.tolist()}")
         pad = margin * (high - low)

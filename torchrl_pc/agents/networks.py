@@ -93,9 +93,19 @@ class ActorNet(nn.Module):
     torch.Size([4, 1])
     """
 
-    def __init__(self, obs_loc, obs_scale, u_low, u_high, *, hidden: Sequence[int] = (400, 300),
-                 batch_norm: bool = False, action_mode: str = "invert",
-                 invert_margin: float = 0.0, init_scale: float = 3e-3):
+    def __init__(
+        self,
+        obs_loc,
+        obs_scale,
+        u_low,
+        u_high,
+        *,
+        hidden: Sequence[int] = (400, 300),
+        batch_norm: bool = False,
+        action_mode: str = "invert",
+        invert_margin: float = 0.0,
+        init_scale: float = 3e-3,
+    ):
         super().__init__()
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; choose one of {ACTION_MODES}")
@@ -111,8 +121,11 @@ class ActorNet(nn.Module):
         self.register_buffer("u_center", (u_low + u_high) / 2)
         self.register_buffer("u_half", (u_high - u_low) / 2)
         self.action_mode = action_mode
-        self.invert = InvertGradients(u_low, u_high, margin=invert_margin) \
-            if action_mode == "invert" else None
+        self.invert = (
+            InvertGradients(u_low, u_high, margin=invert_margin)
+            if action_mode == "invert"
+            else None
+        )
 
     def action(self, obs: torch.Tensor) -> torch.Tensor:
         """The action before the training-only gradient hook (scriptable)."""
@@ -144,8 +157,18 @@ class CriticNet(nn.Module):
         (after the first hidden layer), 0 at the input.
     """
 
-    def __init__(self, obs_loc, obs_scale, u_low, u_high, *, hidden: Sequence[int] = (400, 300),
-                 batch_norm: bool = False, action_layer: int = 1, init_scale: float = 3e-3):
+    def __init__(
+        self,
+        obs_loc,
+        obs_scale,
+        u_low,
+        u_high,
+        *,
+        hidden: Sequence[int] = (400, 300),
+        batch_norm: bool = False,
+        action_layer: int = 1,
+        init_scale: float = 3e-3,
+    ):
         super().__init__()
         hidden = list(hidden)
         if not hidden:

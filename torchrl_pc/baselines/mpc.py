@@ -54,10 +54,18 @@ class MPCController:
     :meth:`reset` before each batch of episodes.
     """
 
-    def __init__(self, plant: LTIPlant, *, horizon: int = 10, output_weight: float = 1.0,
-                 move_penalty: float = 1e-3, meas_noise_var: float = 1e-2,
-                 disturbance_var: float = 1e-3, state_noise_var: float = 1e-6,
-                 eps: float = 1e-7):
+    def __init__(
+        self,
+        plant: LTIPlant,
+        *,
+        horizon: int = 10,
+        output_weight: float = 1.0,
+        move_penalty: float = 1e-3,
+        meas_noise_var: float = 1e-2,
+        disturbance_var: float = 1e-3,
+        state_noise_var: float = 1e-6,
+        eps: float = 1e-7,
+    ):
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
         if move_penalty < 0 or output_weight <= 0:
@@ -77,8 +85,9 @@ class MPCController:
         gamma = np.zeros((N * n_y, N * n_u))
         for k in range(1, N + 1):
             for j in range(k):
-                gamma[(k - 1) * n_y:k * n_y, j * n_u:(j + 1) * n_u] = \
+                gamma[(k - 1) * n_y : k * n_y, j * n_u : (j + 1) * n_u] = (
                     C @ np.linalg.matrix_power(A, k - 1 - j) @ B
+                )
         S = np.eye(N * n_u) - np.eye(N * n_u, k=-n_u)  # Delta U = S U - E u_prev
         E = np.zeros((N * n_u, n_u))
         E[:n_u] = np.eye(n_u)
@@ -102,8 +111,9 @@ class MPCController:
         self.reset()
 
     # -------------------------------------------------------------------- QP
-    def linear_term(self, x0: np.ndarray, d: np.ndarray, y_set: np.ndarray,
-                    u_prev: np.ndarray) -> np.ndarray:
+    def linear_term(
+        self, x0: np.ndarray, d: np.ndarray, y_set: np.ndarray, u_prev: np.ndarray
+    ) -> np.ndarray:
         """``q`` of the QP ``1/2 U'HU + q'U`` for one plant copy."""
         ysp = np.tile(y_set, self.N)
         free = self.phi @ x0 + np.tile(d, self.N) - ysp
@@ -115,10 +125,18 @@ class MPCController:
 
     def _solver(self):
         s = osqp.OSQP()
-        s.setup(P=sp.csc_matrix(np.triu(self.H)), q=np.zeros(self.H.shape[0]),
-                A=sp.identity(self.H.shape[0], format="csc"), l=self.lb, u=self.ub,
-                eps_abs=self.eps, eps_rel=self.eps, polishing=False, verbose=False,
-                max_iter=20000)
+        s.setup(
+            P=sp.csc_matrix(np.triu(self.H)),
+            q=np.zeros(self.H.shape[0]),
+            A=sp.identity(self.H.shape[0], format="csc"),
+            l=self.lb,
+            u=self.ub,
+            eps_abs=self.eps,
+            eps_rel=self.eps,
+            polishing=False,
+            verbose=False,
+            max_iter=20000,
+        )
         return s
 
     def solve(self, i: int, x0, d, y_set, u_prev) -> np.ndarray:
@@ -141,20 +159,20 @@ class MPCController:
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         n_y = self.n_y
         y = obs[:, :n_y].double().numpy()
-        y_set = obs[:, n_y:2 * n_y].double().numpy()
+        y_set = obs[:, n_y : 2 * n_y].double().numpy()
         n = y.shape[0]
         if self._xa is None:  # start at rest at the measured output, d = 0
             u_rest = self.plant.input_for_output(torch.as_tensor(y)).numpy()
             x_rest = self.plant.steady_state(torch.as_tensor(u_rest))[0].numpy()
             self._xa = np.hstack([x_rest, np.zeros((n, n_y))])
-            self._u_prev = np.clip(u_rest, self.lb[:self.n_u], self.ub[:self.n_u])
+            self._u_prev = np.clip(u_rest, self.lb[: self.n_u], self.ub[: self.n_u])
         else:  # predict with the applied input
             self._xa = self._xa @ self.Aa.T + self._u_prev @ self._ba.T
         innov = y - self._xa @ self.Ca.T
         self._xa = self._xa + innov @ self.L.T
         out = np.empty((n, self.n_u))
         for i in range(n):
-            x0, d = self._xa[i, :self.n_x], self._xa[i, self.n_x:]
-            out[i] = self.solve(i, x0, d, y_set[i], self._u_prev[i])[:self.n_u]
+            x0, d = self._xa[i, : self.n_x], self._xa[i, self.n_x :]
+            out[i] = self.solve(i, x0, d, y_set[i], self._u_prev[i])[: self.n_u]
         self._u_prev = out
         return torch.as_tensor(out)

@@ -66,7 +66,7 @@ def imc_pi_tuning(plant: LTIPlant, lam: float, *, decouple: bool | None = None):
     decouple = plant.n_y > 1 if decouple is None else decouple
     dec = torch.linalg.inv(plant.dc_gain) if decouple else None
     gains, taus, theta = _fopdt(plant, dec)
-    kc = [(tau + theta / 2) / (k * (lam + theta / 2)) for k, tau in zip(gains, taus)]
+    kc = [(tau + theta / 2) / (k * (lam + theta / 2)) for k, tau in zip(gains, taus, strict=True)]
     ti = [tau + theta / 2 for tau in taus]
     return kc, ti
 
@@ -87,8 +87,9 @@ class PIController:
 
     def __init__(self, plant: LTIPlant, lam: float = 1.0):
         if plant.n_u != plant.n_y:
-            raise ValueError(f"PI control here needs a square plant, got n_u={plant.n_u}, "
-                             f"n_y={plant.n_y}")
+            raise ValueError(
+                f"PI control here needs a square plant, got n_u={plant.n_u}, n_y={plant.n_y}"
+            )
         self.plant, self.lam, self.dt = plant, lam, plant.dt
         self.n = plant.n_y
         kc, ti = imc_pi_tuning(plant, lam, decouple=True)  # loops v -> y of unit gain
@@ -104,7 +105,7 @@ class PIController:
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         n = self.n
-        y, y_set = obs[:, :n].double(), obs[:, n:2 * n].double()
+        y, y_set = obs[:, :n].double(), obs[:, n : 2 * n].double()
         e = y_set - y
         if self._v is None:  # bumpless start from rest: the input that holds y
             self._v = y.clone()

@@ -3,9 +3,24 @@
 from torchrl_pc.envs.gym_adapter import GYM_IDS, ProcessControlGymEnv, register_gym_envs
 from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.envs.rewards import REWARDS, compute_reward
-from torchrl_pc.envs.setpoints import (FiniteSetpoints, ReachableSetpoints, SetpointSchedule,
-                                       UniformSetpoints, make_sampler)
+from torchrl_pc.envs.setpoints import (
+    FiniteSetpoints,
+    ReachableSetpoints,
+    SetpointSchedule,
+    UniformSetpoints,
+    make_sampler,
+)
 
-__all__ = ["ProcessControlEnv", "ProcessControlGymEnv", "register_gym_envs", "GYM_IDS",
-           "REWARDS", "compute_reward", "FiniteSetpoints", "UniformSetpoints",
-           "ReachableSetpoints", "SetpointSchedule", "make_sampler"]
+__all__ = [
+    "ProcessControlEnv",
+    "ProcessControlGymEnv",
+    "register_gym_envs",
+    "GYM_IDS",
+    "REWARDS",
+    "compute_reward",
+    "FiniteSetpoints",
+    "UniformSetpoints",
+    "ReachableSetpoints",
+    "SetpointSchedule",
+    "make_sampler",
+]

@@ -56,22 +56,30 @@ class ProcessControlGymEnv(gym.Env):
         low = self.env.u_box.low.numpy().astype(np.float32)
         high = self.env.u_box.high.numpy().astype(np.float32)
         self.action_space = gym.spaces.Box(low=low, high=high, dtype=np.float32)
-        self.observation_space = gym.spaces.Box(low=-np.inf, high=np.inf,
-                                                shape=(self.env.obs_dim,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(
+            low=-np.inf, high=np.inf, shape=(self.env.obs_dim,), dtype=np.float32
+        )
         self._td = None
 
     @staticmethod
     def _info(td) -> dict:
-        return {"y": td["y"][0].numpy().copy(), "y_set": td["y_set"][0].numpy().copy(),
-                "u": td["u"][0].numpy().copy(), "clipped": bool(td["clipped"][0, 0])}
+        return {
+            "y": td["y"][0].numpy().copy(),
+            "y_set": td["y_set"][0].numpy().copy(),
+            "u": td["u"][0].numpy().copy(),
+            "clipped": bool(td["clipped"][0, 0]),
+        }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if seed is not None:
             self.env.set_seed(int(seed), static_seed=True)
         options = options or {}
-        src = {k_out: torch.as_tensor(options[k_in], dtype=torch.float64).reshape(1, -1)
-               for k_in, k_out in (("y0", "y0"), ("y_set", "y_set0")) if k_in in options}
+        src = {
+            k_out: torch.as_tensor(options[k_in], dtype=torch.float64).reshape(1, -1)
+            for k_in, k_out in (("y0", "y0"), ("y_set", "y_set0"))
+            if k_in in options
+        }
         td = self.env.reset(TensorDict(src, batch_size=[1]) if src else None)
         self._td = td
         return td["observation"][0].numpy().copy(), self._info(td)
@@ -85,13 +93,22 @@ class ProcessControlGymEnv(gym.Env):
         nxt = self.env.step(td)["next"]
         self._td = nxt
         obs = nxt["observation"][0].numpy().copy()
-        return (obs, float(nxt["reward"][0, 0]), bool(nxt["terminated"][0, 0]),
-                bool(nxt["truncated"][0, 0]), self._info(nxt))
+        return (
+            obs,
+            float(nxt["reward"][0, 0]),
+            bool(nxt["terminated"][0, 0]),
+            bool(nxt["truncated"][0, 0]),
+            self._info(nxt),
+        )
 
 
 def register_gym_envs() -> None:
     """Register :data:`GYM_IDS` with gymnasium (idempotent)."""
     for env_id, plant in GYM_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="torchrl_pc.envs.gym_adapter:ProcessControlGymEnv",
-                         kwargs={"plant": plant}, disable_env_checker=False)
+            gym.register(
+                id=env_id,
+                entry_point="torchrl_pc.envs.gym_adapter:ProcessControlGymEnv",
+                kwargs={"plant": plant},
+                disable_env_checker=False,
+            )

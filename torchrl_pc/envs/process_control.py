@@ -38,8 +38,13 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from torchrl_pc.envs.rewards import REWARDS, compute_reward
-from torchrl_pc.envs.setpoints import (FiniteSetpoints, SetpointSampler, SetpointSchedule,
-                                       UniformSetpoints, make_sampler)
+from torchrl_pc.envs.setpoints import (
+    FiniteSetpoints,
+    SetpointSampler,
+    SetpointSchedule,
+    UniformSetpoints,
+    make_sampler,
+)
 from torchrl_pc.plants.lti import Box, LTIPlant
 
 __all__ = ["ProcessControlEnv"]
@@ -115,13 +120,31 @@ class ProcessControlEnv(EnvBase):
 
     batch_locked = True
 
-    def __init__(self, plant: LTIPlant, *, batch_size=1, u_bounds=None, y_bounds=None,
-                 reward: str = "paper", reward_c: float = 5.0, epsilon: float = 0.05,
-                 reward_on: str = "measured", max_steps: int = 200, settle_steps: int = 5,
-                 setpoints=None, initial_outputs=None, schedule: SetpointSchedule | None = None,
-                 include_setpoint: bool = True, include_error: bool = False,
-                 history_y: int = 0, history_u: int = 0, output_noise_var: float = 0.0,
-                 input_noise_var: float = 0.0, seed: int | None = None, device="cpu"):
+    def __init__(
+        self,
+        plant: LTIPlant,
+        *,
+        batch_size=1,
+        u_bounds=None,
+        y_bounds=None,
+        reward: str = "paper",
+        reward_c: float = 5.0,
+        epsilon: float = 0.05,
+        reward_on: str = "measured",
+        max_steps: int = 200,
+        settle_steps: int = 5,
+        setpoints=None,
+        initial_outputs=None,
+        schedule: SetpointSchedule | None = None,
+        include_setpoint: bool = True,
+        include_error: bool = False,
+        history_y: int = 0,
+        history_u: int = 0,
+        output_noise_var: float = 0.0,
+        input_noise_var: float = 0.0,
+        seed: int | None = None,
+        device="cpu",
+    ):
         if not isinstance(plant, LTIPlant):
             raise TypeError(f"plant must be an LTIPlant, got {type(plant).__name__}")
         if isinstance(batch_size, int):
@@ -133,12 +156,19 @@ class ProcessControlEnv(EnvBase):
             raise ValueError(f"unknown reward {reward!r}; choose one of {REWARDS}")
         if reward_on not in ("measured", "noise_free"):
             raise ValueError(f"reward_on must be 'measured' or 'noise_free', got {reward_on!r}")
-        for name, val, lo in (("max_steps", max_steps, 1), ("settle_steps", settle_steps, 0),
-                              ("history_y", history_y, 0), ("history_u", history_u, 0)):
+        for name, val, lo in (
+            ("max_steps", max_steps, 1),
+            ("settle_steps", settle_steps, 0),
+            ("history_y", history_y, 0),
+            ("history_u", history_u, 0),
+        ):
             if int(val) != val or val < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}, got {val}")
-        for name, val in (("epsilon", epsilon), ("output_noise_var", output_noise_var),
-                          ("input_noise_var", input_noise_var)):
+        for name, val in (
+            ("epsilon", epsilon),
+            ("output_noise_var", output_noise_var),
+            ("input_noise_var", input_noise_var),
+        ):
             if not math.isfinite(val) or val < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {val}")
         if not math.isfinite(reward_c):
@@ -155,12 +185,18 @@ class ProcessControlEnv(EnvBase):
         self.history_y, self.history_u = int(history_y), int(history_u)
         self.output_noise_std = math.sqrt(output_noise_var)
         self.input_noise_std = math.sqrt(input_noise_var)
-        self.setpoint_sampler = (_default_sampler(plant, self.u_box, self.y_box) if setpoints is None
-                                 else make_sampler(setpoints, plant, self.u_box, self.y_box))
+        self.setpoint_sampler = (
+            _default_sampler(plant, self.u_box, self.y_box)
+            if setpoints is None
+            else make_sampler(setpoints, plant, self.u_box, self.y_box)
+        )
         if initial_outputs is None:
             initial_outputs = "range" if plant.n_y == 1 else "reachable"
         self.initial_sampler = make_sampler(initial_outputs, plant, self.u_box, self.y_box)
-        for nm, s in (("setpoints", self.setpoint_sampler), ("initial_outputs", self.initial_sampler)):
+        for nm, s in (
+            ("setpoints", self.setpoint_sampler),
+            ("initial_outputs", self.initial_sampler),
+        ):
             if s.n_y != plant.n_y:
                 raise ValueError(f"{nm} sampler gives {s.n_y} outputs, the plant has {plant.n_y}")
         if schedule is not None and schedule.n_y != plant.n_y:
@@ -241,24 +277,33 @@ class ProcessControlEnv(EnvBase):
     def _make_specs(self):
         n, n_y, n_u = self.n_envs, self.plant.n_y, self.plant.n_u
         dev = self.device
-        self.action_spec = Bounded(low=self.u_box.low.float().expand(n, n_u),
-                                   high=self.u_box.high.float().expand(n, n_u),
-                                   shape=(n, n_u), dtype=torch.float32, device=dev)
+        self.action_spec = Bounded(
+            low=self.u_box.low.float().expand(n, n_u),
+            high=self.u_box.high.float().expand(n, n_u),
+            shape=(n, n_u),
+            dtype=torch.float32,
+            device=dev,
+        )
         f64 = lambda w: Unbounded(shape=(n, w), dtype=_F64, device=dev)  # noqa: E731
         self.observation_spec = Composite(
             observation=Unbounded(shape=(n, self.obs_dim), dtype=torch.float32, device=dev),
-            y=f64(n_y), y_measured=f64(n_y), y_set=f64(n_y), u=f64(n_u),
+            y=f64(n_y),
+            y_measured=f64(n_y),
+            y_set=f64(n_y),
+            u=f64(n_u),
             clipped=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
             step_count=Unbounded(shape=(n, 1), dtype=torch.int64, device=dev),
             is_init=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
-            shape=(n,), device=dev,
+            shape=(n,),
+            device=dev,
         )
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
         self.done_spec = Composite(
             done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
             terminated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
             truncated=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
-            shape=(n,), device=dev,
+            shape=(n,),
+            device=dev,
         )
 
     # ------------------------------------------------------------------ seeding
@@ -285,7 +330,6 @@ class ProcessControlEnv(EnvBase):
             setattr(self._s, k, state[k].clone().to(self.device))
         self._gen.set_state(state["rng"])
 
-
     # ------------------------------------------------------------------ helpers
     def _randn(self, *shape) -> torch.Tensor:
         return torch.randn(*shape, generator=self._gen, dtype=_F64, device=self.device)
@@ -310,32 +354,47 @@ class ProcessControlEnv(EnvBase):
     def _pack(self, reward=None, terminated=None, truncated=None, clipped=None, is_init=None):
         n = self.n_envs
         src = {
-            "observation": self._observation(), "y": self._s.y, "y_measured": self._s.y_meas,
-            "y_set": self._s.y_set, "u": self._s.u, "step_count": self._s.t,
+            "observation": self._observation(),
+            "y": self._s.y,
+            "y_measured": self._s.y_meas,
+            "y_set": self._s.y_set,
+            "u": self._s.u,
+            "step_count": self._s.t,
         }
         if reward is None:  # reset
             false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-            src.update(done=false, terminated=false.clone(), truncated=false.clone(),
-                       clipped=false.clone(), is_init=is_init)
+            src.update(
+                done=false,
+                terminated=false.clone(),
+                truncated=false.clone(),
+                clipped=false.clone(),
+                is_init=is_init,
+            )
         else:
-            src.update(reward=reward, done=terminated | truncated, terminated=terminated,
-                       truncated=truncated, clipped=clipped,
-                       is_init=torch.zeros(n, 1, dtype=torch.bool, device=self.device))
+            src.update(
+                reward=reward,
+                done=terminated | truncated,
+                terminated=terminated,
+                truncated=truncated,
+                clipped=clipped,
+                is_init=torch.zeros(n, 1, dtype=torch.bool, device=self.device),
+            )
         return TensorDict._new_unsafe(src, batch_size=self.batch_size, device=self.device)
 
     def _check_targets(self, value: torch.Tensor, name: str, check_box: bool) -> torch.Tensor:
         v = torch.as_tensor(value, dtype=_F64, device=self.device)
         if v.shape != (self.n_envs, self.plant.n_y):
-            raise ValueError(f"{name} must have shape [N, n_y] = [{self.n_envs}, {self.plant.n_y}], "
-                             f"got {list(v.shape)}")
+            raise ValueError(
+                f"{name} must have shape [N, n_y] = [{self.n_envs}, {self.plant.n_y}], "
+                f"got {list(v.shape)}"
+            )
         if not torch.isfinite(v).all():
             raise ValueError(f"{name} must be finite, got {v.tolist()}")
         if check_box:
             bad = ~self.y_box.contains(v)
             if bad.any():
                 raise ValueError(
-                    f"{name} outside the output bounds {self.y_box}: "
-                    f"{v[bad].tolist()}"
+                    f"{name} outside the output bounds {self.y_box}: {v[bad].tolist()}"
                 )
         return v
 
@@ -353,8 +412,11 @@ class ProcessControlEnv(EnvBase):
         for key, v in (("y0", y0), ("y_set0", y_set)):
             if v is not None:
                 v = torch.as_tensor(v, dtype=_F64, device=self.device)
-                src[key] = v.expand(self.n_envs, self.plant.n_y).clone() if v.ndim < 2 or \
-                    v.shape[0] == 1 else v
+                src[key] = (
+                    v.expand(self.n_envs, self.plant.n_y).clone()
+                    if v.ndim < 2 or v.shape[0] == 1
+                    else v
+                )
         return self.reset(TensorDict(src, batch_size=self.batch_size, device=self.device))
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -370,21 +432,35 @@ class ProcessControlEnv(EnvBase):
             mask = tensordict.get("_reset", None)
             y0 = tensordict.get("y0", None)
             y_set = tensordict.get("y_set0", None)
-        idx = torch.arange(n, device=self.device) if mask is None else \
-            mask.reshape(n).nonzero().squeeze(-1)
+        idx = (
+            torch.arange(n, device=self.device)
+            if mask is None
+            else mask.reshape(n).nonzero().squeeze(-1)
+        )
         m = idx.numel()
         # State tensors are never mutated in place (outputs alias them): copy, then write rows.
         self._s = self._s.clone()
         if m:
-            new_y0 = (self.initial_sampler.sample(m, self._gen).to(self.device) if y0 is None
-                      else self._check_targets(y0, "y0", check_box=False)[idx])
-            new_ys = (self.setpoint_sampler.sample(m, self._gen).to(self.device) if y_set is None
-                      else self._check_targets(y_set, "y_set0", check_box=True)[idx])
+            new_y0 = (
+                self.initial_sampler.sample(m, self._gen).to(self.device)
+                if y0 is None
+                else self._check_targets(y0, "y0", check_box=False)[idx]
+            )
+            new_ys = (
+                self.setpoint_sampler.sample(m, self._gen).to(self.device)
+                if y_set is None
+                else self._check_targets(y_set, "y_set0", check_box=True)[idx]
+            )
             u_rest = new_y0 @ self._y_to_u
             x0 = new_y0 @ self._y_to_x
             y_true = x0 @ self._C_T + u_rest @ self._D_T
             y_meas = self._measure(y_true)
-            self._s.x[idx], self._s.y[idx], self._s.y_meas[idx], self._s.u[idx] = x0, y_true, y_meas, u_rest
+            self._s.x[idx], self._s.y[idx], self._s.y_meas[idx], self._s.u[idx] = (
+                x0,
+                y_true,
+                y_meas,
+                u_rest,
+            )
             self._s.t[idx] = 0
             self._s.settle[idx] = 0
             self._s.y_set[idx] = new_ys
@@ -393,8 +469,11 @@ class ProcessControlEnv(EnvBase):
             if self.history_y:
                 self._s.y_hist[idx] = y_meas.unsqueeze(1).expand(m, self.history_y, -1)
             if self.history_u:
-                self._s.u_hist[idx] = u_rest.clamp(self._u_low, self._u_high).unsqueeze(1).expand(
-                    m, self.history_u, -1)
+                self._s.u_hist[idx] = (
+                    u_rest.clamp(self._u_low, self._u_high)
+                    .unsqueeze(1)
+                    .expand(m, self.history_u, -1)
+                )
         is_init = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
         is_init[idx] = True
         return self._pack(is_init=is_init)
@@ -426,8 +505,9 @@ class ProcessControlEnv(EnvBase):
         st.y, st.u = y, u_c
         st.y_meas = self._measure(y)
         err = (st.y_meas if self.reward_on == "measured" else y) - st.y_set
-        reward, band = compute_reward(self.reward_name, err, prev_err, c=self.reward_c,
-                                      epsilon=self.epsilon, return_band=True)
+        reward, band = compute_reward(
+            self.reward_name, err, prev_err, c=self.reward_c, epsilon=self.epsilon, return_band=True
+        )
         st.settle = (st.settle + 1) * band
         st.t = st.t + 1
         if self.settle_steps > 0:
@@ -480,8 +560,9 @@ def _check_sampler_in_box(sampler: SetpointSampler, box: Box) -> None:
     if isinstance(sampler, FiniteSetpoints):
         bad = ~box.contains(sampler.values)
         if bad.any():
-            raise ValueError(f"setpoints {sampler.values[bad].tolist()} lie outside the output "
-                             f"bounds {box}")
+            raise ValueError(
+                f"setpoints {sampler.values[bad].tolist()} lie outside the output bounds {box}"
+            )
     elif isinstance(sampler, UniformSetpoints):
         if not (box.contains(sampler.box.low) and box.contains(sampler.box.high)):
             raise ValueError(f"setpoint range {sampler.box} is not inside the output bounds {box}")

@@ -18,8 +18,15 @@ def in_band(error: torch.Tensor, epsilon: float) -> torch.Tensor:
     return (error.abs() <= epsilon).all(-1, keepdim=True)
 
 
-def compute_reward(name: str, error: torch.Tensor, prev_error: torch.Tensor | None, *, c: float,
-                   epsilon: float, return_band: bool = False):
+def compute_reward(
+    name: str,
+    error: torch.Tensor,
+    prev_error: torch.Tensor | None,
+    *,
+    c: float,
+    epsilon: float,
+    return_band: bool = False,
+):
     """Reward ``[N, 1]`` for the errors after a step.
 
     Parameters

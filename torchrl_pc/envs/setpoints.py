@@ -15,8 +15,14 @@ import torch
 
 from torchrl_pc.plants.lti import Box, LTIPlant
 
-__all__ = ["SetpointSampler", "FiniteSetpoints", "UniformSetpoints", "ReachableSetpoints",
-           "SetpointSchedule", "make_sampler"]
+__all__ = [
+    "SetpointSampler",
+    "FiniteSetpoints",
+    "UniformSetpoints",
+    "ReachableSetpoints",
+    "SetpointSchedule",
+    "make_sampler",
+]
 
 
 class SetpointSampler:
@@ -48,7 +54,9 @@ class FiniteSetpoints(SetpointSampler):
         if v.ndim == 1:
             v = v.unsqueeze(-1)
         if v.ndim != 2 or v.shape[0] == 0:
-            raise ValueError(f"setpoint values must be [K] or [K, n_y] with K > 0, got {tuple(v.shape)}")
+            raise ValueError(
+                f"setpoint values must be [K] or [K, n_y] with K > 0, got {tuple(v.shape)}"
+            )
         if not torch.isfinite(v).all():
             raise ValueError("setpoint values must be finite")
         self.values = v
@@ -88,8 +96,9 @@ class ReachableSetpoints(SetpointSampler):
         Keep only targets with ``max_i y_i - min_i y_i <= max_spread``.
     """
 
-    def __init__(self, plant: LTIPlant, u_bounds: Box, y_bounds: Box, *,
-                 max_spread: float | None = None):
+    def __init__(
+        self, plant: LTIPlant, u_bounds: Box, y_bounds: Box, *, max_spread: float | None = None
+    ):
         self.gain = plant.dc_gain
         self.u_bounds, self.y_bounds = u_bounds, y_bounds
         self.max_spread = max_spread
@@ -108,11 +117,14 @@ class ReachableSetpoints(SetpointSampler):
         filled = 0
         for _ in range(1000):
             m = max(4 * (n - filled), 64)
-            u = self.u_bounds.low + torch.rand(m, self.u_bounds.n, generator=generator,
-                                               dtype=torch.float64) * self.u_bounds.range
+            u = (
+                self.u_bounds.low
+                + torch.rand(m, self.u_bounds.n, generator=generator, dtype=torch.float64)
+                * self.u_bounds.range
+            )
             y = u @ self.gain.T
             y = y[self._accept(y)][: n - filled]
-            out[filled: filled + y.shape[0]] = y
+            out[filled : filled + y.shape[0]] = y
             filled += y.shape[0]
             if filled == n:
                 return out
@@ -154,14 +166,16 @@ class SetpointSchedule:
                 f"values of shape {tuple(v.shape)}"
             )
         if (st < 0).any() or (st.numel() > 1 and not (st[1:] > st[:-1]).all()):
-            raise ValueError(f"schedule steps must be >= 0 and strictly increasing, got {st.tolist()}")
+            raise ValueError(
+                f"schedule steps must be >= 0 and strictly increasing, got {st.tolist()}"
+            )
         if not torch.isfinite(v).all():
             raise ValueError("schedule values must be finite")
         self.steps, self.values = st, v
         self.n_y = v.shape[-1]
 
     def at(self, t: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
-        """Setpoints ``[N, n_y]`` at step counts ``t`` ``[N]``; ``current`` before the first change."""
+        """Setpoints ``[N, n_y]`` at step counts ``t [N]``; ``current`` before the first change."""
         k = torch.searchsorted(self.steps, t.reshape(-1), right=True) - 1  # [N]
         active = k >= 0
         kc = k.clamp_min(0)

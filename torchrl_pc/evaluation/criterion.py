@@ -23,15 +23,15 @@ from torchrl_pc.envs.setpoints import ReachableSetpoints
 from torchrl_pc.evaluation.metrics import aggregate, episode_metrics, tracking_error
 from torchrl_pc.plants.lti import LTIPlant
 
-__all__ = ["run_episodes", "SolvedCriterion", "siso_criterion", "mimo_criterion",
-           "criterion_for"]
+__all__ = ["run_episodes", "SolvedCriterion", "siso_criterion", "mimo_criterion", "criterion_for"]
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
 
 @torch.no_grad()
-def run_episodes(policy: Policy, env: ProcessControlEnv, *, y0: torch.Tensor,
-                 y_set: torch.Tensor, steps: int) -> dict[str, torch.Tensor]:
+def run_episodes(
+    policy: Policy, env: ProcessControlEnv, *, y0: torch.Tensor, y_set: torch.Tensor, steps: int
+) -> dict[str, torch.Tensor]:
     """Run ``policy`` (``obs [E, obs_dim] -> action [E, n_u]``) from given starts.
 
     A stateful controller's ``reset(n_envs)`` is called first, if it has one.
@@ -53,9 +53,14 @@ def run_episodes(policy: Policy, env: ProcessControlEnv, *, y0: torch.Tensor,
         td = env.step(td.empty().set("action", a))["next"]
         ys.append(td["y"]), yms.append(td["y_measured"]), sps.append(td["y_set"])
         us.append(td["u"]), acts.append(a), rews.append(td["reward"].squeeze(-1))
-    return {"y": torch.stack(ys, 1), "y_measured": torch.stack(yms, 1),
-            "y_set": torch.stack(sps, 1), "u": torch.stack(us, 1),
-            "action": torch.stack(acts, 1), "reward": torch.stack(rews, 1)}
+    return {
+        "y": torch.stack(ys, 1),
+        "y_measured": torch.stack(yms, 1),
+        "y_set": torch.stack(sps, 1),
+        "u": torch.stack(us, 1),
+        "action": torch.stack(acts, 1),
+        "reward": torch.stack(rews, 1),
+    }
 
 
 @dataclass
@@ -91,26 +96,38 @@ class SolvedCriterion:
 
     def settled(self, traj: dict[str, torch.Tensor]) -> torch.Tensor:
         e = tracking_error(traj["y"], traj["y_set"]).abs()
-        ok = (e[:, self.band_from:] <= self.band).all(-1).all(-1)
+        ok = (e[:, self.band_from :] <= self.band).all(-1).all(-1)
         if self.final_tol is not None:
-            ok &= e[:, -self.final_window:].mean((1, 2)) <= self.final_tol
+            ok &= e[:, -self.final_window :].mean((1, 2)) <= self.final_tol
         return ok
 
-    def evaluate(self, policy: Policy, plant: LTIPlant, *, env: ProcessControlEnv | None = None,
-                 **env_kwargs) -> dict:
+    def evaluate(
+        self, policy: Policy, plant: LTIPlant, *, env: ProcessControlEnv | None = None, **env_kwargs
+    ) -> dict:
         """Run the episodes; returns ``solved``, per-episode ``settled`` and metrics,
         their aggregate under ``summary``, and the trajectories under ``traj``."""
         env = env or self.make_env(plant, **env_kwargs)
         traj = run_episodes(policy, env, y0=self.y0, y_set=self.y_set, steps=self.steps)
         settled = self.settled(traj)
-        per_ep = episode_metrics(traj["y"], traj["y_set"], traj["u"], u_low=env.u_box.low,
-                                 u_high=env.u_box.high, band=self.band,
-                                 final_window=min(self.final_window, self.steps))
+        per_ep = episode_metrics(
+            traj["y"],
+            traj["y_set"],
+            traj["u"],
+            u_low=env.u_box.low,
+            u_high=env.u_box.high,
+            band=self.band,
+            final_window=min(self.final_window, self.steps),
+        )
         summary = aggregate(per_ep)
         summary["settled_fraction"] = float(settled.double().mean())
         summary["solved"] = bool(settled.all())
-        return {"solved": bool(settled.all()), "settled": settled, "episodes": per_ep,
-                "summary": summary, "traj": traj}
+        return {
+            "solved": bool(settled.all()),
+            "settled": settled,
+            "episodes": per_ep,
+            "summary": summary,
+            "traj": traj,
+        }
 
 
 def siso_criterion(y_bounds=(0.0, 10.0)) -> SolvedCriterion:
@@ -120,12 +137,19 @@ def siso_criterion(y_bounds=(0.0, 10.0)) -> SolvedCriterion:
     sets = torch.arange(int(lo), int(hi) + 1, dtype=torch.float64)
     y0 = starts.repeat_interleave(sets.numel()).unsqueeze(-1)
     ys = sets.repeat(starts.numel()).unsqueeze(-1)
-    return SolvedCriterion(y0, ys, steps=200, band=0.1, band_from=20, final_window=100,
-                           final_tol=0.02, name="siso")
+    return SolvedCriterion(
+        y0, ys, steps=200, band=0.1, band_from=20, final_window=100, final_tol=0.02, name="siso"
+    )
 
 
-def mimo_criterion(plant: LTIPlant, *, n_setpoints: int = 12, n_starts: int = 3,
-                   max_spread: float = 0.5, seed: int = 2017) -> SolvedCriterion:
+def mimo_criterion(
+    plant: LTIPlant,
+    *,
+    n_setpoints: int = 12,
+    n_starts: int = 3,
+    max_spread: float = 0.5,
+    seed: int = 2017,
+) -> SolvedCriterion:
     """The distillation column's 36 episodes (see the module docstring)."""
     g = torch.Generator().manual_seed(seed)
     sampler = ReachableSetpoints(plant, plant.u_bounds, plant.y_bounds, max_spread=max_spread)
@@ -133,8 +157,9 @@ def mimo_criterion(plant: LTIPlant, *, n_setpoints: int = 12, n_starts: int = 3,
     starts = sampler.sample(n_starts, g)
     y0 = starts.repeat_interleave(n_setpoints, 0)
     ys = sets.repeat(n_starts, 1)
-    return SolvedCriterion(y0, ys, steps=200, band=0.1, band_from=150, final_window=50,
-                           final_tol=None, name="mimo")
+    return SolvedCriterion(
+        y0, ys, steps=200, band=0.1, band_from=150, final_window=50, final_tol=None, name="mimo"
+    )
 
 
 def criterion_for(plant: LTIPlant, y_bounds=None) -> SolvedCriterion:

@@ -17,17 +17,25 @@ __all__ = ["tracking_error", "episode_metrics", "aggregate"]
 def tracking_error(y: torch.Tensor, y_set: torch.Tensor) -> torch.Tensor:
     """``e [E, T+1, n_y]`` as defined in the module docstring."""
     if y.shape != y_set.shape:
-        raise ValueError(f"y and y_set must have the same shape, got {tuple(y.shape)} and "
-                         f"{tuple(y_set.shape)}")
+        raise ValueError(
+            f"y and y_set must have the same shape, got {tuple(y.shape)} and {tuple(y_set.shape)}"
+        )
     e = torch.empty_like(y)
     e[:, 0] = y[:, 0] - y_set[:, 0]
     e[:, 1:] = y[:, 1:] - y_set[:, :-1]
     return e
 
 
-def episode_metrics(y: torch.Tensor, y_set: torch.Tensor, u: torch.Tensor, *,
-                    u_low: torch.Tensor, u_high: torch.Tensor, band: float = 0.1,
-                    final_window: int = 100) -> dict[str, torch.Tensor]:
+def episode_metrics(
+    y: torch.Tensor,
+    y_set: torch.Tensor,
+    u: torch.Tensor,
+    *,
+    u_low: torch.Tensor,
+    u_high: torch.Tensor,
+    band: float = 0.1,
+    final_window: int = 100,
+) -> dict[str, torch.Tensor]:
     """Per-episode metrics, each a tensor ``[E]``.
 
     - ``iae``, ``ise``: sum over ``t = 1..T`` (and outputs) of ``|e|`` and ``e^2``;
@@ -59,8 +67,9 @@ def episode_metrics(y: torch.Tensor, y_set: torch.Tensor, u: torch.Tensor, *,
     settling = last_out + 1
     step_dir = torch.sign(y_set[:, 0] - y[:, 0])  # [E, n_y]
     excursion = ((y[:, 1:] - y_set[:, :-1]) * step_dir.unsqueeze(1)).amax(1).clamp_min(0)
-    at_bound = ((u <= u_low + 1e-6 * (u_high - u_low)) |
-                (u >= u_high - 1e-6 * (u_high - u_low))).any(-1)
+    at_bound = (
+        (u <= u_low + 1e-6 * (u_high - u_low)) | (u >= u_high - 1e-6 * (u_high - u_low))
+    ).any(-1)
     w = min(final_window, t_len)
     return {
         "iae": abs_e[:, 1:].sum((1, 2)),
@@ -68,7 +77,7 @@ def episode_metrics(y: torch.Tensor, y_set: torch.Tensor, u: torch.Tensor, *,
         "ise": (e[:, 1:] ** 2).sum((1, 2)),
         "settling_step": settling.to(torch.float64),
         "overshoot": excursion.amax(-1),
-        "final_error": abs_e[:, t_len - w + 1:].mean((1, 2)),
+        "final_error": abs_e[:, t_len - w + 1 :].mean((1, 2)),
         "input_tv": (u[:, 1:] - u[:, :-1]).abs().sum((1, 2)),
         "time_at_bounds": at_bound.to(torch.float64).mean(-1),
     }

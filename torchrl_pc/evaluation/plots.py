@@ -11,8 +11,16 @@ import torch  # noqa: E402
 __all__ = ["plot_responses", "plt"]
 
 
-def plot_responses(trajs: dict[str, dict[str, torch.Tensor]], *, episodes=None, title: str = "",
-                   dt: float = 1.0, time_unit: str = "s", max_episodes: int = 6):
+def plot_responses(
+    trajs: dict[str, dict[str, torch.Tensor]],
+    *,
+    episodes=None,
+    title: str = "",
+    dt: float = 1.0,
+    time_unit: str = "s",
+    max_episodes: int = 6,
+    steps: int | None = None,
+):
     """One column per output and per input; one line colour per episode, one style per controller.
 
     Parameters
@@ -20,14 +28,31 @@ def plot_responses(trajs: dict[str, dict[str, torch.Tensor]], *, episodes=None, 
     trajs : mapping controller name -> trajectory (``y``, ``y_set``, ``u``, as from
         :func:`torchrl_pc.evaluation.run_episodes`)
     episodes : sequence of int, optional
-        Which episodes to draw (default: up to ``max_episodes`` spread over all).
+        Which episodes to draw (default: up to ``max_episodes``, spread from the largest
+        downward to the largest upward initial step).
+    steps : int, optional
+        Draw only the first ``steps`` steps (to see a fast transient).
     """
+    if steps is not None:
+        trajs = {
+            n: {
+                "y": t["y"][:, : steps + 1],
+                "y_set": t["y_set"][:, : steps + 1],
+                "u": t["u"][:, :steps],
+            }
+            for n, t in trajs.items()
+        }
     first = next(iter(trajs.values()))
     n_ep, t1, n_y = first["y"].shape
     n_u = first["u"].shape[-1]
-    if episodes is None:
-        k = min(max_episodes, n_ep)
-        episodes = torch.linspace(0, n_ep - 1, k).round().long().unique().tolist()
+    if episodes is None:  # spread over the signed size of the initial step, skipping no-step ones
+        step = (first["y_set"][:, 0, 0] - first["y"][:, 0, 0]).double()
+        order = [int(i) for i in torch.argsort(step) if abs(float(step[i])) > 1e-9] or list(
+            range(n_ep)
+        )
+        k = min(max_episodes, len(order))
+        picks = torch.linspace(0, len(order) - 1, k).round().long().unique().tolist()
+        episodes = [order[i] for i in picks]
     fig, axes = plt.subplots(2, max(n_y, n_u), figsize=(5.5 * max(n_y, n_u), 6.5), squeeze=False)
     styles = ["-", "--", ":", "-."]
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -37,8 +62,9 @@ def plot_responses(trajs: dict[str, dict[str, torch.Tensor]], *, episodes=None, 
         for j, ep in enumerate(episodes):
             col = colors[j % len(colors)]
             for i in range(n_y):
-                axes[0, i].plot(t, tr["y"][ep, :, i], ls, color=col, lw=1.2,
-                                label=name if j == 0 else None)
+                axes[0, i].plot(
+                    t, tr["y"][ep, :, i], ls, color=col, lw=1.2, label=name if j == 0 else None
+                )
                 if ci == 0:
                     axes[0, i].plot(t, tr["y_set"][ep, :, i], "k--", lw=0.8, alpha=0.6)
             for i in range(n_u):

@@ -14,7 +14,6 @@ import csv
 import json
 from pathlib import Path
 
-import torch
 
 from torchrl_pc.baselines import DeadbeatController, MPCController, PIController
 from torchrl_pc.evaluation.plots import plot_responses, plt
@@ -25,24 +24,44 @@ from torchrl_pc.training.export import load_policy
 __all__ = ["plant_from_summary", "evaluate_run", "controllers_for", "REPORT_METRICS"]
 
 #: Columns of the report tables: (metric key, header).
-REPORT_METRICS = (("mean_iae", "IAE"), ("mean_ise", "ISE"), ("mean_settling_step", "settle"),
-                  ("mean_overshoot", "overshoot"), ("mean_final_error", "final abs(e)"),
-                  ("mean_input_tv", "input TV"), ("mean_time_at_bounds", "at bounds"))
+REPORT_METRICS = (
+    ("mean_iae", "IAE"),
+    ("mean_ise", "ISE"),
+    ("mean_settling_step", "settle"),
+    ("mean_overshoot", "overshoot"),
+    ("mean_final_error", "final abs(e)"),
+    ("mean_input_tv", "input TV"),
+    ("mean_time_at_bounds", "at bounds"),
+    ("frac_settled", "settled"),
+)
 
 
 def plant_from_summary(summary: dict) -> LTIPlant:
     """Rebuild the run's plant from the matrices ``summary.json`` records."""
     p = summary["plant"]
-    return LTIPlant(p["A"], p["B"], p["C"], p["D"], dt=p["dt"], u_bounds=tuple(p["u_bounds"]),
-                    y_bounds=tuple(p["y_bounds"]), name=p.get("name", "plant"),
-                    time_unit=p.get("time_unit", "s"))
+    return LTIPlant(
+        p["A"],
+        p["B"],
+        p["C"],
+        p["D"],
+        dt=p["dt"],
+        u_bounds=tuple(p["u_bounds"]),
+        y_bounds=tuple(p["y_bounds"]),
+        name=p.get("name", "plant"),
+        time_unit=p.get("time_unit", "s"),
+    )
 
 
-def controllers_for(plant: LTIPlant, policy, *, mpc_horizon: int = 10, pi_lambda: float | None = None):
+def controllers_for(
+    plant: LTIPlant, policy, *, mpc_horizon: int = 10, pi_lambda: float | None = None
+):
     """Learned policy, IMC PI, constrained MPC, and the deadbeat law where it applies."""
     lam = pi_lambda if pi_lambda is not None else plant.dt * (1.0 if plant.n_y == 1 else 5.0)
-    ctrls = {"ddpg": policy, f"PI (IMC, lambda={lam:g})": PIController(plant, lam),
-             f"MPC (N={mpc_horizon})": MPCController(plant, horizon=mpc_horizon)}
+    ctrls = {
+        "ddpg": policy,
+        f"PI (IMC, lambda={lam:g})": PIController(plant, lam),
+        f"MPC (N={mpc_horizon})": MPCController(plant, horizon=mpc_horizon),
+    }
     if (plant.n_x, plant.n_u, plant.n_y) == (1, 1, 1):
         ctrls["deadbeat"] = DeadbeatController(plant)
     return ctrls
@@ -59,11 +78,16 @@ def _learning_curve(run_dir: Path, out: Path) -> bool:
     fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
     ax[0].plot(frames, [float(r["train_reward"]) for r in rows])
     ax[0].set(xlabel="frames", ylabel="mean reward per step", title="training reward")
-    ev = [(float(r["frames"]), float(r["eval_settled_fraction"]), float(r["eval_mean_iae"]))
-          for r in rows if r.get("eval_mean_iae") not in (None, "")]
+    ev = [
+        (float(r["frames"]), float(r["eval_settled_fraction"]), float(r["eval_mean_iae"]))
+        for r in rows
+        if r.get("eval_mean_iae") not in (None, "")
+    ]
     if ev:
         ax[1].plot([e[0] for e in ev], [e[1] for e in ev], "o-", label="settled fraction")
-        ax[1].set(xlabel="frames", ylabel="settled fraction", title="evaluations", ylim=(-0.05, 1.05))
+        ax[1].set(
+            xlabel="frames", ylabel="settled fraction", title="evaluations", ylim=(-0.05, 1.05)
+        )
         ax2 = ax[1].twinx()
         ax2.semilogy([e[0] for e in ev], [e[2] for e in ev], "s--", color="C1", label="IAE")
         ax2.set_ylabel("mean IAE")
@@ -75,8 +99,9 @@ def _learning_curve(run_dir: Path, out: Path) -> bool:
     return True
 
 
-def evaluate_run(run_dir: str | Path, *, scenarios: list[str] | None = None,
-                 mpc_horizon: int = 10, logger=None) -> dict:
+def evaluate_run(
+    run_dir: str | Path, *, scenarios: list[str] | None = None, mpc_horizon: int = 10, logger=None
+) -> dict:
     """Evaluate a run directory and write its ``report/``; returns the metrics."""
     run_dir = Path(run_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -86,8 +111,9 @@ def evaluate_run(run_dir: str | Path, *, scenarios: list[str] | None = None,
     pol = lambda obs: policy(obs.float())  # noqa: E731
     ctrls = controllers_for(plant, pol, mpc_horizon=mpc_horizon)
     if env_kwargs.get("include_setpoint", True) is False:
-        raise ValueError("the baselines read [y, y_set] from the observation: the run must "
-                         "include the setpoint")
+        raise ValueError(
+            "the baselines read [y, y_set] from the observation: the run must include the setpoint"
+        )
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
     all_sc = scenarios_for(plant)
@@ -95,21 +121,34 @@ def evaluate_run(run_dir: str | Path, *, scenarios: list[str] | None = None,
     unknown = set(names) - set(all_sc)
     if unknown:
         raise ValueError(f"unknown scenarios {sorted(unknown)} for this plant; have {list(all_sc)}")
-    metrics, md = {}, [f"# Evaluation report: {run_dir.name}", "",
-                       f"Plant `{plant.name}` (n_u={plant.n_u}, n_y={plant.n_y}, dt={plant.dt}). "
-                       f"Learned policy: `policy.pt` (from frame {summary['policy'].get('frames')},"
-                       f" solved={summary['policy'].get('solved')}). Controllers share the env, the "
-                       "episodes and the metrics; noise scenarios average every episode over "
-                       "several noise seeds (IAE range = min-max of the per-seed means).", ""]
+    metrics, md = (
+        {},
+        [
+            f"# Evaluation report: {run_dir.name}",
+            "",
+            f"Plant `{plant.name}` (n_u={plant.n_u}, n_y={plant.n_y}, dt={plant.dt}). "
+            f"Learned policy: `policy.pt` (from frame {summary['policy'].get('frames')},"
+            f" solved={summary['policy'].get('solved')}). Controllers share the env, the "
+            "episodes and the metrics; noise scenarios average every episode over "
+            "several noise seeds (IAE range = min-max of the per-seed means).",
+            "",
+        ],
+    )
     if _learning_curve(run_dir, out / "learning_curve.png"):
         md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
     for name in names:
         sc = all_sc[name]
         res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in ctrls.items()}
         metrics[name] = {c: r["summary"] for c, r in res.items()}
-        fig = plot_responses({c: r["traj"] for c, r in res.items()}, dt=plant.dt,
-                             time_unit=plant.time_unit,
-                             title=f"{name}: {sc.description}", max_episodes=3)
+        zoom = None if (sc.noisy or sc.schedule_steps is not None) else min(sc.steps, 40)
+        fig = plot_responses(
+            {c: r["traj"] for c, r in res.items()},
+            dt=plant.dt,
+            time_unit=plant.time_unit,
+            steps=zoom,
+            title=f"{name}: {sc.description}",
+            max_episodes=3,
+        )
         fig.savefig(out / f"{name}.png", dpi=90)
         if logger is not None and hasattr(logger, "experiment"):
             try:
@@ -119,14 +158,22 @@ def evaluate_run(run_dir: str | Path, *, scenarios: list[str] | None = None,
             except Exception:  # noqa: BLE001 - figures are a convenience for the logger
                 pass
         plt.close(fig)
-        md += [f"## {name}", "", sc.description + f" ({sc.y0.shape[0]} episodes x "
-               f"{len(sc.noise_seeds)} seeds, {sc.steps} steps)", "",
-               "| controller | " + " | ".join(h for _, h in REPORT_METRICS) + " | IAE range |",
-               "|---" * (len(REPORT_METRICS) + 2) + "|"]
+        md += [
+            f"## {name}",
+            "",
+            sc.description + f" ({sc.y0.shape[0]} episodes x "
+            f"{len(sc.noise_seeds)} seeds, {sc.steps} steps)",
+            "",
+            "| controller | " + " | ".join(h for _, h in REPORT_METRICS) + " | IAE range |",
+            "|---" * (len(REPORT_METRICS) + 2) + "|",
+        ]
         for c, s in metrics[name].items():
             cells = [f"{s[k]:.3g}" for k, _ in REPORT_METRICS]
-            md.append(f"| {c} | " + " | ".join(cells) +
-                      f" | {s['iae_seed_min']:.3g}-{s['iae_seed_max']:.3g} |")
+            md.append(
+                f"| {c} | "
+                + " | ".join(cells)
+                + f" | {s['iae_seed_min']:.3g}-{s['iae_seed_max']:.3g} |"
+            )
         md += ["", f"![{name}]({name}.png)", ""]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     (out / "report.md").write_text("\n".join(md) + "\n")
@@ -137,7 +184,9 @@ def evaluate_run(run_dir: str | Path, *, scenarios: list[str] | None = None,
             for name, per in metrics.items():
                 cols = ["controller"] + [h for _, h in REPORT_METRICS]
                 rows = [[c] + [s[k] for k, _ in REPORT_METRICS] for c, s in per.items()]
-                logger.experiment.log({f"report/{name}_table": wandb.Table(columns=cols, data=rows)})
+                logger.experiment.log(
+                    {f"report/{name}_table": wandb.Table(columns=cols, data=rows)}
+                )
         except Exception:  # noqa: BLE001
             pass
     return metrics

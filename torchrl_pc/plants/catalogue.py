@@ -7,8 +7,7 @@ import numpy as np
 
 from torchrl_pc.plants.lti import LTIPlant
 
-__all__ = ["paper_machine", "distillation_column", "make_plant", "PLANTS",
-           "DISTILLATION_GAINS"]
+__all__ = ["paper_machine", "distillation_column", "make_plant", "PLANTS", "DISTILLATION_GAINS"]
 
 #: Steady-state gains of the high-purity distillation column, eq (7) of the paper.
 DISTILLATION_GAINS = np.array([[0.878, -0.864], [1.0819, -1.0958]])
@@ -30,8 +29,16 @@ def paper_machine() -> LTIPlant:
     # The state is the output itself: the realisation the paper's difference
     # equation reads as (``LTIPlant.from_control`` of the same G(z) gives an
     # equivalent one with another state scaling).
-    return LTIPlant([[0.6]], [[0.05]], [[1.0]], [[0.0]], dt=1.0, u_bounds=(0.0, 100.0),
-                    y_bounds=(0.0, 10.0), name="paper_machine")
+    return LTIPlant(
+        [[0.6]],
+        [[0.05]],
+        [[1.0]],
+        [[0.0]],
+        dt=1.0,
+        u_bounds=(0.0, 100.0),
+        y_bounds=(0.0, 10.0),
+        name="paper_machine",
+    )
 
 
 def distillation_column(tau: float = 75.0, dt: float = 10.0) -> LTIPlant:
@@ -56,8 +63,14 @@ def distillation_column(tau: float = 75.0, dt: float = 10.0) -> LTIPlant:
     a = -np.eye(2) / tau
     b = np.eye(2) / tau
     sys = control.ss(a, b, DISTILLATION_GAINS, np.zeros((2, 2)))
-    return LTIPlant.from_control(sys, dt=dt, u_bounds=(0.0, 50.0), y_bounds=(0.0, 5.0),
-                                 name="distillation_column", time_unit="min")
+    return LTIPlant.from_control(
+        sys,
+        dt=dt,
+        u_bounds=(0.0, 50.0),
+        y_bounds=(0.0, 5.0),
+        name="distillation_column",
+        time_unit="min",
+    )
 
 
 #: Catalogue of named plants: name -> factory.

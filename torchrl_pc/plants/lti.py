@@ -43,17 +43,25 @@ class Box:
     """
 
     def __init__(self, low, high, n: int, *, name: str = "bounds"):
-        lo = np.broadcast_to(np.asarray(low, dtype=np.float64), (n,)).copy() if np.ndim(low) == 0 \
+        lo = (
+            np.broadcast_to(np.asarray(low, dtype=np.float64), (n,)).copy()
+            if np.ndim(low) == 0
             else np.asarray(low, dtype=np.float64).reshape(-1)
-        hi = np.broadcast_to(np.asarray(high, dtype=np.float64), (n,)).copy() if np.ndim(high) == 0 \
+        )
+        hi = (
+            np.broadcast_to(np.asarray(high, dtype=np.float64), (n,)).copy()
+            if np.ndim(high) == 0
             else np.asarray(high, dtype=np.float64).reshape(-1)
+        )
         if lo.shape != (n,) or hi.shape != (n,):
             raise ValueError(
                 f"{name} bounds must have {n} entries (one per channel), got low={lo.tolist()} "
                 f"and high={hi.tolist()}"
             )
         if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
-            raise ValueError(f"{name} bounds must be finite, got low={lo.tolist()} high={hi.tolist()}")
+            raise ValueError(
+                f"{name} bounds must be finite, got low={lo.tolist()} high={hi.tolist()}"
+            )
         if not (lo < hi).all():
             raise ValueError(
                 f"{name} bounds need low < high in every channel, got low={lo.tolist()} "
@@ -126,8 +134,19 @@ class LTIPlant:
     [0.5, 0.5, 0.5]
     """
 
-    def __init__(self, A, B, C, D=None, *, dt: float, u_bounds=None, y_bounds=None,
-                 name: str = "plant", time_unit: str = "s"):
+    def __init__(
+        self,
+        A,
+        B,
+        C,
+        D=None,
+        *,
+        dt: float,
+        u_bounds=None,
+        y_bounds=None,
+        name: str = "plant",
+        time_unit: str = "s",
+    ):
         A = _as_matrix(A, "A")
         B = _as_matrix(B, "B")
         C = _as_matrix(C, "C")
@@ -165,8 +184,16 @@ class LTIPlant:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_control(cls, sys, dt: float | None = None, *, u_bounds=None, y_bounds=None,
-                     name: str | None = None, time_unit: str = "s") -> "LTIPlant":
+    def from_control(
+        cls,
+        sys,
+        dt: float | None = None,
+        *,
+        u_bounds=None,
+        y_bounds=None,
+        name: str | None = None,
+        time_unit: str = "s",
+    ) -> "LTIPlant":
         """Build a plant from a python-control ``TransferFunction`` or ``StateSpace``.
 
         Parameters
@@ -196,7 +223,8 @@ class LTIPlant:
         """
         if not isinstance(sys, (control.TransferFunction, control.StateSpace)):
             raise TypeError(
-                f"expected a control.TransferFunction or control.StateSpace, got {type(sys).__name__}"
+                "expected a control.TransferFunction or control.StateSpace, got "
+                f"{type(sys).__name__}"
             )
         if dt is not None:
             dt = float(dt)
@@ -232,8 +260,17 @@ class LTIPlant:
             else:
                 dt = float(sys_dt)
             sysd = control.ss(sys) if isinstance(sys, control.TransferFunction) else sys
-        return cls(sysd.A, sysd.B, sysd.C, sysd.D, dt=dt, u_bounds=u_bounds,
-                   y_bounds=y_bounds, name=name or "plant", time_unit=time_unit)
+        return cls(
+            sysd.A,
+            sysd.B,
+            sysd.C,
+            sysd.D,
+            dt=dt,
+            u_bounds=u_bounds,
+            y_bounds=y_bounds,
+            name=name or "plant",
+            time_unit=time_unit,
+        )
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -311,7 +348,9 @@ class LTIPlant:
         y = x @ self.C.T + u @ self.D.T
         return x @ self.A.T + u @ self.B.T, y
 
-    def simulate(self, u: torch.Tensor, x0: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    def simulate(
+        self, u: torch.Tensor, x0: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Simulate an input sequence, as ``control.forced_response`` does.
 
         Parameters
@@ -329,8 +368,11 @@ class LTIPlant:
         if squeeze:
             u = u.unsqueeze(0)
         n, t_len, _ = u.shape
-        x = torch.zeros(n, self.n_x, dtype=self.A.dtype) if x0 is None else \
-            torch.as_tensor(x0, dtype=self.A.dtype).expand(n, self.n_x).clone()
+        x = (
+            torch.zeros(n, self.n_x, dtype=self.A.dtype)
+            if x0 is None
+            else torch.as_tensor(x0, dtype=self.A.dtype).expand(n, self.n_x).clone()
+        )
         xs, ys = [], []
         for t in range(t_len):
             xs.append(x)
@@ -344,8 +386,10 @@ class LTIPlant:
         return control.ss(self.A.numpy(), self.B.numpy(), self.C.numpy(), self.D.numpy(), self.dt)
 
     def __repr__(self) -> str:
-        return (f"LTIPlant({self.name!r}, n_x={self.n_x}, n_u={self.n_u}, n_y={self.n_y}, "
-                f"dt={self.dt}, u_bounds={self.u_bounds}, y_bounds={self.y_bounds})")
+        return (
+            f"LTIPlant({self.name!r}, n_x={self.n_x}, n_u={self.n_u}, n_y={self.n_y}, "
+            f"dt={self.dt}, u_bounds={self.u_bounds}, y_bounds={self.y_bounds})"
+        )
 
 
 def _check_transfer_function(sys: control.TransferFunction) -> None:
@@ -367,4 +411,3 @@ def _check_transfer_function(sys: control.TransferFunction) -> None:
                     f"{num.size - 1} > denominator degree {den.size - 1}): it cannot be realised "
                     "in state space; only proper transfer functions are allowed"
                 )
-

@@ -15,8 +15,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import TensorDictPrioritizedReplayBuffer
 
-__all__ = ["atomic_save", "save_checkpoint", "load_checkpoint", "replay_state",
-           "load_replay_state"]
+__all__ = ["atomic_save", "save_checkpoint", "load_checkpoint", "replay_state", "load_replay_state"]
 
 
 def atomic_save(obj, path: str | Path, *, saver=torch.save) -> None:

@@ -34,10 +34,17 @@ def make_logger(cfg: Mapping, run_dir: Path, full_cfg: Mapping | None = None):
         # Pass the mode to wandb itself: torchrl's `offline=True` sets the legacy
         # WANDB_MODE=dryrun, which current wandb no longer treats as offline.
         os.environ["WANDB_MODE"] = mode
-        logger = get_logger("wandb", logger_name=str(run_dir), experiment_name=exp_name,
-                            offline=False, save_dir=str(run_dir),
-                            project=cfg.get("project", "torchrl-pc"),
-                            config=dict(full_cfg or {}), mode=mode, log_env_packages=False)
+        logger = get_logger(
+            "wandb",
+            logger_name=str(run_dir),
+            experiment_name=exp_name,
+            offline=False,
+            save_dir=str(run_dir),
+            project=cfg.get("project", "torchrl-pc"),
+            config=dict(full_cfg or {}),
+            mode=mode,
+            log_env_packages=False,
+        )
         return logger
     return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=exp_name)
 

@@ -30,19 +30,36 @@ from tqdm.auto import tqdm
 from torchrl_pc.agents.ddpg import NoiseSchedule, make_agent, make_loss, make_target_updater
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.evaluation.plots import plot_responses, plt
-from torchrl_pc.training.builders import (agent_config, make_collector, make_environment,
-                                          make_optimizers, make_plant_from_config,
-                                          make_replay_buffer, to_plain)
-from torchrl_pc.training.checkpoint import (atomic_save, load_checkpoint, load_replay_state,
-                                            replay_state, save_checkpoint)
+from torchrl_pc.training.builders import (
+    agent_config,
+    make_collector,
+    make_environment,
+    make_optimizers,
+    make_plant_from_config,
+    make_replay_buffer,
+    to_plain,
+)
+from torchrl_pc.training.checkpoint import (
+    atomic_save,
+    load_checkpoint,
+    load_replay_state,
+    replay_state,
+    save_checkpoint,
+)
 from torchrl_pc.training.export import export_policy
 from torchrl_pc.training.logging import make_logger, log_figure
 
 __all__ = ["train", "REPLAY_KEYS"]
 
 #: What a transition keeps in the replay memory.
-REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"),
-               ("next", "done"), ("next", "terminated"))
+REPLAY_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
 
 
 def _sec(cfg, name):
@@ -83,30 +100,52 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
     env = make_environment(plant, ecfg, seed=seed)
     acfg = agent_config(_sec(cfg, "agent"))
     agent = make_agent(env, acfg)
-    loss = make_loss(agent, gamma=float(lcfg.get("gamma", 0.9)),
-                     loss_function=lcfg.get("loss_function", "l2"))
-    updater = make_target_updater(loss, kind=lcfg.get("target_update", "soft"),
-                                  tau=float(lcfg.get("tau", 0.005)),
-                                  hard_every=int(lcfg.get("hard_every", 500)))
+    loss = make_loss(
+        agent, gamma=float(lcfg.get("gamma", 0.9)), loss_function=lcfg.get("loss_function", "l2")
+    )
+    updater = make_target_updater(
+        loss,
+        kind=lcfg.get("target_update", "soft"),
+        tau=float(lcfg.get("tau", 0.005)),
+        hard_every=int(lcfg.get("hard_every", 500)),
+    )
     opt_actor, opt_critic = make_optimizers(
-        loss, actor_lr=float(ocfg.get("actor_lr", 1e-3)), critic_lr=float(ocfg.get("critic_lr", 1e-3)),
-        critic_weight_decay=float(ocfg.get("critic_weight_decay", 0.0)))
+        loss,
+        actor_lr=float(ocfg.get("actor_lr", 1e-3)),
+        critic_lr=float(ocfg.get("critic_lr", 1e-3)),
+        critic_weight_decay=float(ocfg.get("critic_weight_decay", 0.0)),
+    )
     grad_clip = ocfg.get("grad_clip")
     lr_after_solve = float(ocfg.get("lr_after_solve", 1.0))
+    sigma_after_solve = vcfg.get("sigma_after_solve")  # cap exploration once solved (or None)
     if not 0 < lr_after_solve <= 1:
         raise ValueError(f"optim.lr_after_solve must be in (0, 1], got {lr_after_solve}")
     prioritized = bool(rcfg.get("prioritized", True))
-    rb = make_replay_buffer(size=int(rcfg.get("size", 100_000)),
-                            batch_size=int(rcfg.get("batch_size", 128)), prioritized=prioritized,
-                            alpha=float(rcfg.get("alpha", 0.6)), beta=float(rcfg.get("beta", 0.4)),
-                            seed=seed)
+    rb = make_replay_buffer(
+        size=int(rcfg.get("size", 100_000)),
+        batch_size=int(rcfg.get("batch_size", 128)),
+        prioritized=prioritized,
+        alpha=float(rcfg.get("alpha", 0.6)),
+        beta=float(rcfg.get("beta", 0.4)),
+        seed=seed,
+    )
     beta0, beta1 = float(rcfg.get("beta", 0.4)), float(rcfg.get("beta_end", 1.0))
     beta_frames = max(int(rcfg.get("beta_anneal_frames", 50_000)), 1)
     noise_sched = NoiseSchedule(agent.noise, acfg)
     criterion = criterion_for(plant)
-    eval_env_kwargs = {k: ecfg[k] for k in (
-        "include_setpoint", "include_error", "history_y", "history_u", "reward", "reward_c",
-        "epsilon") if k in ecfg}
+    eval_env_kwargs = {
+        k: ecfg[k]
+        for k in (
+            "include_setpoint",
+            "include_error",
+            "history_y",
+            "history_u",
+            "reward",
+            "reward_c",
+            "epsilon",
+        )
+        if k in ecfg
+    }
     eval_env = criterion.make_env(plant, **eval_env_kwargs)
 
     frames_per_batch = int(ccfg.get("frames_per_batch", 256))
@@ -128,10 +167,22 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
             return loss.target_actor_network_params.to_module(agent.actor)
         return contextlib.nullcontext()
 
-    c = {"frames": 0, "updates": 0, "evals": 0, "next_eval": eval_every, "elapsed_s": 0.0,
-         "first_solved_frames": None, "first_solved_wall_s": None, "first_solved_updates": None,
-         "evals_after_solve": 0, "solved_after_solve": 0, "last_metrics": None,
-         "policy_source": None, "best_key": None}
+    c = {
+        "frames": 0,
+        "updates": 0,
+        "evals": 0,
+        "next_eval": eval_every,
+        "elapsed_s": 0.0,
+        "first_solved_frames": None,
+        "first_solved_wall_s": None,
+        "first_solved_updates": None,
+        "evals_after_solve": 0,
+        "solved_after_solve": 0,
+        "last_metrics": None,
+        "policy_source": None,
+        "best_key": None,
+        "sigma_cap": None,
+    }
     best_actor = None
     history: list[dict] = []  # one row per collected batch; evaluation columns when evaluated
     t_start = time.perf_counter()
@@ -148,6 +199,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         load_replay_state(rb, ck["replay"])
         c.update(ck["counters"])
         history = list(ck.get("history", []))
+        noise_sched.limit(c.get("sigma_cap"))
         noise_sched.update(c["frames"])
         if ck.get("best_actor") is not None:
             best_actor = ck["best_actor"]
@@ -158,8 +210,9 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
             prefill_env = make_environment(plant, ecfg, seed=seed + 10_000)
             steps = math.ceil(init_random_frames / prefill_env.n_envs)
             with torch.no_grad():
-                data = prefill_env.rollout(steps, RandomPolicy(prefill_env.action_spec),
-                                           break_when_any_done=False)
+                data = prefill_env.rollout(
+                    steps, RandomPolicy(prefill_env.action_spec), break_when_any_done=False
+                )
             rb.extend(data.reshape(-1).select(*REPLAY_KEYS))
 
     agent.actor_net.eval()
@@ -170,22 +223,37 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         torch.set_rng_state(ck["rng"])
 
     logger = make_logger(_sec(cfg, "logger"), run_dir, cfg)
-    bar = tqdm(total=total_frames, initial=c["frames"], disable=not progress, unit="frame",
-               dynamic_ncols=True, desc="ddpg")
+    bar = tqdm(
+        total=total_frames,
+        initial=c["frames"],
+        disable=not progress,
+        unit="frame",
+        dynamic_ncols=True,
+        desc="ddpg",
+    )
     stop_reason = "total_frames"
 
     def save_all():
         c["elapsed_s"] = time.perf_counter() - t_start
-        save_checkpoint(run_dir / "checkpoint.pt", {
-            "actor": agent.actor_net.state_dict(), "critic": agent.critic_net.state_dict(),
-            "loss": loss.state_dict(), "opt_actor": opt_actor.state_dict(),
-            "opt_critic": opt_critic.state_dict(),
-            "updater_counter": int(getattr(updater, "counter", 0)),
-            "replay": replay_state(rb), "env": env.state_tensors(),
-            "carrier": collector._carrier.to_dict(), "rng": torch.get_rng_state(),
-            "counters": dict(c), "best_actor": best_actor, "config": cfg,
-            "history": history,
-        })
+        save_checkpoint(
+            run_dir / "checkpoint.pt",
+            {
+                "actor": agent.actor_net.state_dict(),
+                "critic": agent.critic_net.state_dict(),
+                "loss": loss.state_dict(),
+                "opt_actor": opt_actor.state_dict(),
+                "opt_critic": opt_critic.state_dict(),
+                "updater_counter": int(getattr(updater, "counter", 0)),
+                "replay": replay_state(rb),
+                "env": env.state_tensors(),
+                "carrier": collector._carrier.to_dict(),
+                "rng": torch.get_rng_state(),
+                "counters": dict(c),
+                "best_actor": best_actor,
+                "config": cfg,
+                "history": history,
+            },
+        )
         _write_history(run_dir / "history.csv", history)
 
     try:
@@ -219,10 +287,15 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
             if prioritized:
                 rb.sampler._beta = beta0 + min(c["frames"] / beta_frames, 1.0) * (beta1 - beta0)
 
-            row = {"frames": c["frames"], "updates": c["updates"],
-                   "wall_s": round(time.perf_counter() - t_start, 4),
-                   "train_reward": float(data["next", "reward"].mean()), "sigma": sigma,
-                   "loss_value": out["loss_value"].item(), "loss_actor": out["loss_actor"].item()}
+            row = {
+                "frames": c["frames"],
+                "updates": c["updates"],
+                "wall_s": round(time.perf_counter() - t_start, 4),
+                "train_reward": float(data["next", "reward"].mean()),
+                "sigma": sigma,
+                "loss_value": out["loss_value"].item(),
+                "loss_actor": out["loss_actor"].item(),
+            }
             history.append(row)
             if logger is not None:
                 step = c["frames"]
@@ -248,6 +321,9 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                             for opt in (opt_actor, opt_critic):  # protect what meets the spec
                                 for group in opt.param_groups:
                                     group["lr"] *= lr_after_solve
+                            if sigma_after_solve is not None:
+                                noise_sched.limit(sigma_after_solve)
+                                c["sigma_cap"] = sigma_after_solve
                         else:
                             c["evals_after_solve"] += 1
                             c["solved_after_solve"] += 1
@@ -258,8 +334,9 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                         if c["first_solved_frames"] is not None:
                             c["evals_after_solve"] += 1
                         key = [m["settled_fraction"], -m["mean_iae"]]
-                        if c["policy_source"] is None or (not c["policy_source"]["solved"] and
-                                                          key > c["best_key"]):
+                        if c["policy_source"] is None or (
+                            not c["policy_source"]["solved"] and key > c["best_key"]
+                        ):
                             c["best_key"] = key
                             best_actor = copy.deepcopy(agent.actor_net.state_dict())
                             c["policy_source"] = {"frames": c["frames"], "solved": False}
@@ -268,13 +345,20 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                     for k, v in m.items():
                         logger.log_scalar(f"eval/{k}", float(v), c["frames"])
                     if result["solved"] or c["evals"] % figure_every == 1 or figure_every == 1:
-                        fig = plot_responses({"ddpg": result["traj"]}, dt=plant.dt,
-                                             time_unit=plant.time_unit,
-                                             title=f"frames {c['frames']}")
+                        fig = plot_responses(
+                            {"ddpg": result["traj"]},
+                            dt=plant.dt,
+                            time_unit=plant.time_unit,
+                            title=f"frames {c['frames']}",
+                        )
                         log_figure(logger, "eval/response", fig, c["frames"], run_dir)
                         plt.close(fig)
-                bar.set_postfix(updates=c["updates"], settled=f"{m['settled_fraction']:.2f}",
-                                iae=f"{m['mean_iae']:.2f}", solved=result["solved"])
+                bar.set_postfix(
+                    updates=c["updates"],
+                    settled=f"{m['settled_fraction']:.2f}",
+                    iae=f"{m['mean_iae']:.2f}",
+                    solved=result["solved"],
+                )
                 if c["first_solved_frames"] is not None:
                     if stop_when_solved and c["evals_after_solve"] >= evals_after_solve:
                         stop_reason = "solved"
@@ -287,8 +371,9 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         bar.close()
         collector.shutdown()
 
-    summary = _write_outputs(run_dir, c, plant, env, criterion, agent, best_actor, stop_reason,
-                             eval_env, eval_env_kwargs)
+    summary = _write_outputs(
+        run_dir, c, plant, env, criterion, agent, best_actor, stop_reason, eval_env, eval_env_kwargs
+    )
     if logger is not None:
         for k in ("solved", "wall_time_s", "frames", "updates"):
             logger.log_scalar(f"summary/{k}", float(summary[k]), c["frames"])
@@ -297,9 +382,20 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
     return summary
 
 
-HISTORY_COLUMNS = ("frames", "updates", "wall_s", "train_reward", "sigma", "loss_value",
-                   "loss_actor", "eval_solved", "eval_settled_fraction", "eval_mean_iae",
-                   "eval_mean_settling_step", "eval_mean_final_error")
+HISTORY_COLUMNS = (
+    "frames",
+    "updates",
+    "wall_s",
+    "train_reward",
+    "sigma",
+    "loss_value",
+    "loss_actor",
+    "eval_solved",
+    "eval_settled_fraction",
+    "eval_mean_iae",
+    "eval_mean_settling_step",
+    "eval_mean_final_error",
+)
 
 
 def _write_history(path: Path, rows: list[dict]) -> None:
@@ -312,8 +408,9 @@ def _write_history(path: Path, rows: list[dict]) -> None:
     atomic_save(None, path, saver=write)
 
 
-def _write_outputs(run_dir, c, plant, env, criterion, agent, best_actor, stop_reason, eval_env,
-                   eval_env_kwargs) -> dict:
+def _write_outputs(
+    run_dir, c, plant, env, criterion, agent, best_actor, stop_reason, eval_env, eval_env_kwargs
+) -> dict:
     if best_actor is None:  # never evaluated: evaluate and export the final policy
         final = criterion.evaluate(agent.actor_net.action, plant, env=eval_env)
         c["last_metrics"] = dict(final["summary"])
@@ -325,8 +422,12 @@ def _write_outputs(run_dir, c, plant, env, criterion, agent, best_actor, stop_re
     actor.load_state_dict(best_actor)
     actor.eval()
     policy_eval = criterion.evaluate(actor.action, plant, env=eval_env)
-    fig = plot_responses({"ddpg": policy_eval["traj"]}, dt=plant.dt, time_unit=plant.time_unit,
-                         title=f"policy.pt on the {criterion.name} criterion")
+    fig = plot_responses(
+        {"ddpg": policy_eval["traj"]},
+        dt=plant.dt,
+        time_unit=plant.time_unit,
+        title=f"policy.pt on the {criterion.name} criterion",
+    )
     fig.savefig(run_dir / "response.png", dpi=110)
     plt.close(fig)
     solved = c["first_solved_frames"] is not None
@@ -335,24 +436,39 @@ def _write_outputs(run_dir, c, plant, env, criterion, agent, best_actor, stop_re
         "wall_time_s": c["first_solved_wall_s"] if solved else c["elapsed_s"],
         "frames": c["first_solved_frames"] if solved else c["frames"],
         "updates": c["first_solved_updates"] if solved else c["updates"],
-        "total_frames": c["frames"], "total_updates": c["updates"],
-        "total_wall_time_s": c["elapsed_s"], "evaluations": c["evals"],
+        "total_frames": c["frames"],
+        "total_updates": c["updates"],
+        "total_wall_time_s": c["elapsed_s"],
+        "evaluations": c["evals"],
         "stop_reason": stop_reason,
         "evals_after_solve": c["evals_after_solve"],
-        "stability": (c["solved_after_solve"] / c["evals_after_solve"]
-                      if c["evals_after_solve"] else None),
+        "stability": (
+            c["solved_after_solve"] / c["evals_after_solve"] if c["evals_after_solve"] else None
+        ),
         "last_eval": c["last_metrics"],
-        "policy": {"path": "policy.pt", **(c["policy_source"] or {}),
-                   "metrics": policy_eval["summary"]},
-        "plant": {"name": plant.name, "dt": plant.dt, "time_unit": plant.time_unit, "A": plant.A.tolist(),
-                  "B": plant.B.tolist(), "C": plant.C.tolist(), "D": plant.D.tolist(),
-                  "u_bounds": [env.u_box.low.tolist(), env.u_box.high.tolist()],
-                  "y_bounds": [env.y_box.low.tolist(), env.y_box.high.tolist()]},
+        "policy": {
+            "path": "policy.pt",
+            **(c["policy_source"] or {}),
+            "metrics": policy_eval["summary"],
+        },
+        "plant": {
+            "name": plant.name,
+            "dt": plant.dt,
+            "time_unit": plant.time_unit,
+            "A": plant.A.tolist(),
+            "B": plant.B.tolist(),
+            "C": plant.C.tolist(),
+            "D": plant.D.tolist(),
+            "u_bounds": [env.u_box.low.tolist(), env.u_box.high.tolist()],
+            "y_bounds": [env.y_box.low.tolist(), env.y_box.high.tolist()],
+        },
         "observation_layout": {k: [v.start, v.stop] for k, v in env.observation_layout.items()},
         "criterion": criterion.name,
         "eval_env": eval_env_kwargs,
     }
-    atomic_save(summary, run_dir / "summary.json",
-                saver=lambda obj, p: Path(p).write_text(json.dumps(obj, indent=2,
-                                                                   default=_json_default)))
+    atomic_save(
+        summary,
+        run_dir / "summary.json",
+        saver=lambda obj, p: Path(p).write_text(json.dumps(obj, indent=2, default=_json_default)),
+    )
     return summary

@@ -4,8 +4,9 @@ env:
   num_envs: 64           # plants stepped in parallel (one tensor op)
   reward: paper          # eq (1)
   reward_c: 5.0          # in-band reward c (the paper leaves it open)
-  epsilon: 0.02          # band half-width of eq (1): near the criterion's 0.02 final error;
-                         # with 0.05 the flat in-band reward leaves offsets the criterion fails
+  epsilon: 0.01          # band half-width of eq (1), the journal's value: inside the band the
+                         # reward is flat, so the band sets the offset the policy leaves; 0.05
+                         # left offsets the criterion (final |e| <= 0.02) fails
   reward_on: measured     # measured | noise_free
   max_steps: 200         # episode truncation (paper)
   settle_steps: 5        # terminate after 5 consecutive in-band steps (paper)
@@ -45,7 +46,7 @@ optim:
   critic_weight_decay: 0.0
   grad_clip: null
   lr_after_solve: 0.1    # scale both learning rates once the criterion first holds: keeps a
-                         # solved policy solved (stability 0.18 -> 0.73 over 3 seeds)
+                         # solved policy solved (benchmarks/time_to_solve.py --stability 20)
 
 replay:
   size: 100000
@@ -69,3 +70,4 @@ eval:
   max_wall_time_s: null
   figure_every: 10           # log a step-response figure every this many evaluations (and at solves)
   policy: live               # evaluate/export the live actor, or `target` (the Polyak-averaged one)
+  sigma_after_solve: null    # cap the exploration sigma once solved (0.02: no gain in stability)
