@@ -15,7 +15,7 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_pc.evaluation.report import evaluate_run
-from torchrl_pc.training.logging import make_logger
+from torchrl_pc.training.logging import existing_wandb_id, make_logger
 
 
 @hydra.main(version_base="1.3", config_path="config", config_name="evaluate")
@@ -23,7 +23,10 @@ def main(cfg: DictConfig) -> None:
     if not cfg.run:
         raise SystemExit("usage: python recipes/evaluate.py run=<run_dir>")
     run_dir = Path(cfg.run)
-    logger = make_logger(OmegaConf.to_container(cfg.logger), run_dir / "report")
+    # With wandb, figures and tables join the training run's own wandb run (same id).
+    logger = make_logger(
+        OmegaConf.to_container(cfg.logger), run_dir, wandb_id=existing_wandb_id(run_dir)
+    )
     scenarios = list(cfg.scenarios) if cfg.scenarios else None
     metrics = evaluate_run(
         run_dir, scenarios=scenarios, mpc_horizon=int(cfg.mpc_horizon), logger=logger

@@ -18,8 +18,20 @@ __all__ = ["make_logger", "log_figure", "BACKENDS"]
 BACKENDS = ("wandb", "csv", "tensorboard", "none")
 
 
-def make_logger(cfg: Mapping, run_dir: Path, full_cfg: Mapping | None = None):
-    """A TorchRL logger writing under ``run_dir`` (``None`` for ``backend: none``)."""
+def existing_wandb_id(run_dir: Path) -> str | None:
+    """The id of the wandb run a training run wrote under ``run_dir/wandb`` (or None)."""
+    runs = sorted(Path(run_dir).glob("wandb/*-run-*"))
+    return runs[-1].name.rsplit("-", 1)[-1] if runs else None
+
+
+def make_logger(
+    cfg: Mapping, run_dir: Path, full_cfg: Mapping | None = None, *, wandb_id: str | None = None
+):
+    """A TorchRL logger writing under ``run_dir`` (``None`` for ``backend: none``).
+
+    ``wandb_id`` continues an existing wandb run (the evaluation adds its figures and
+    tables to the training run's own wandb run).
+    """
     backend = (cfg.get("backend") or "none").lower()
     if backend not in BACKENDS:
         raise ValueError(f"unknown logger.backend {backend!r}; choose one of {BACKENDS}")
@@ -38,12 +50,14 @@ def make_logger(cfg: Mapping, run_dir: Path, full_cfg: Mapping | None = None):
             "wandb",
             logger_name=str(run_dir),
             experiment_name=exp_name,
-            offline=False,
-            save_dir=str(run_dir),
-            project=cfg.get("project", "torchrl-pc"),
-            config=dict(full_cfg or {}),
-            mode=mode,
-            log_env_packages=False,
+            wandb_kwargs={
+                "offline": False,
+                "project": cfg.get("project", "torchrl-pc"),
+                "config": dict(full_cfg or {}),
+                "mode": mode,
+                "log_env_packages": False,
+                "id": wandb_id,
+            },
         )
         return logger
     return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=exp_name)
