@@ -37,7 +37,7 @@ loss:
   gamma: 0.9             # shorter horizon than the paper's 0.99: the plant settles in ~10 steps
   loss_function: l2
   target_update: soft    # soft (tau) | hard (copy every hard_every updates, the paper's text)
-  tau: 0.005
+  tau: 0.002             # slow targets: stability after the first solve 0.88 -> 0.98 (5 seeds)
   hard_every: 500
 
 optim:
