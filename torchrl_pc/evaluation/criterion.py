@@ -23,7 +23,14 @@ from torchrl_pc.envs.setpoints import ReachableSetpoints
 from torchrl_pc.evaluation.metrics import aggregate, episode_metrics, tracking_error
 from torchrl_pc.plants.lti import LTIPlant
 
-__all__ = ["run_episodes", "SolvedCriterion", "siso_criterion", "mimo_criterion", "criterion_for"]
+__all__ = [
+    "run_episodes",
+    "trajectory_metrics",
+    "SolvedCriterion",
+    "siso_criterion",
+    "mimo_criterion",
+    "criterion_for",
+]
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
@@ -61,6 +68,21 @@ def run_episodes(
         "action": torch.stack(acts, 1),
         "reward": torch.stack(rews, 1),
     }
+
+
+def trajectory_metrics(
+    traj: dict[str, torch.Tensor], env: ProcessControlEnv, *, band: float, final_window: int = 100
+) -> dict[str, torch.Tensor]:
+    """:func:`episode_metrics` of a :func:`run_episodes` trajectory, with the env's input bounds."""
+    return episode_metrics(
+        traj["y"],
+        traj["y_set"],
+        traj["u"],
+        u_low=env.u_box.low,
+        u_high=env.u_box.high,
+        band=band,
+        final_window=final_window,
+    )
 
 
 @dataclass
@@ -109,14 +131,8 @@ class SolvedCriterion:
         env = env or self.make_env(plant, **env_kwargs)
         traj = run_episodes(policy, env, y0=self.y0, y_set=self.y_set, steps=self.steps)
         settled = self.settled(traj)
-        per_ep = episode_metrics(
-            traj["y"],
-            traj["y_set"],
-            traj["u"],
-            u_low=env.u_box.low,
-            u_high=env.u_box.high,
-            band=self.band,
-            final_window=min(self.final_window, self.steps),
+        per_ep = trajectory_metrics(
+            traj, env, band=self.band, final_window=min(self.final_window, self.steps)
         )
         summary = aggregate(per_ep)
         summary["settled_fraction"] = float(settled.double().mean())

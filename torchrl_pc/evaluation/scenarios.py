@@ -26,8 +26,8 @@ import torch
 
 from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.envs.setpoints import SetpointSchedule
-from torchrl_pc.evaluation.criterion import criterion_for, run_episodes
-from torchrl_pc.evaluation.metrics import aggregate, episode_metrics
+from torchrl_pc.evaluation.criterion import criterion_for, run_episodes, trajectory_metrics
+from torchrl_pc.evaluation.metrics import aggregate
 from torchrl_pc.plants.lti import LTIPlant
 
 __all__ = ["Scenario", "scenarios_for", "run_scenario", "SISO_SCENARIOS", "MIMO_SCENARIOS"]
@@ -183,14 +183,7 @@ def run_scenario(
     for seed in scenario.noise_seeds:
         env = scenario.make_env(plant, seed, **env_kwargs)
         traj = run_episodes(policy, env, y0=scenario.y0, y_set=scenario.y_set, steps=scenario.steps)
-        m = episode_metrics(
-            traj["y"],
-            traj["y_set"],
-            traj["u"],
-            u_low=env.u_box.low,
-            u_high=env.u_box.high,
-            band=criterion_band,
-        )
+        m = trajectory_metrics(traj, env, band=criterion_band)
         m["settled"] = rule.settled(traj)
         per_seed.append(aggregate(m))
         all_eps.append(m)
