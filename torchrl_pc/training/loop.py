@@ -327,9 +327,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                         else:
                             c["evals_after_solve"] += 1
                             c["solved_after_solve"] += 1
-                        best_actor = copy.deepcopy(agent.actor_net.state_dict())
-                        c["policy_source"] = {"frames": c["frames"], "solved": True}
-                        export_policy(agent.actor_net, run_dir / "policy.pt")
+                        best_actor = _keep_policy(agent, c, run_dir, solved=True)
                     else:
                         if c["first_solved_frames"] is not None:
                             c["evals_after_solve"] += 1
@@ -338,9 +336,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                             not c["policy_source"]["solved"] and key > c["best_key"]
                         ):
                             c["best_key"] = key
-                            best_actor = copy.deepcopy(agent.actor_net.state_dict())
-                            c["policy_source"] = {"frames": c["frames"], "solved": False}
-                            export_policy(agent.actor_net, run_dir / "policy.pt")
+                            best_actor = _keep_policy(agent, c, run_dir, solved=False)
                 if logger is not None:
                     for k, v in m.items():
                         logger.log_scalar(f"eval/{k}", float(v), c["frames"])
@@ -408,15 +404,20 @@ def _write_history(path: Path, rows: list[dict]) -> None:
     atomic_save(None, path, saver=write)
 
 
+def _keep_policy(agent, c: dict, run_dir: Path, *, solved: bool) -> dict:
+    """Export the current actor as ``policy.pt``, record where it came from, return its weights."""
+    c["policy_source"] = {"frames": c["frames"], "solved": solved}
+    export_policy(agent.actor_net, run_dir / "policy.pt")
+    return copy.deepcopy(agent.actor_net.state_dict())
+
+
 def _write_outputs(
     run_dir, c, plant, env, criterion, agent, best_actor, stop_reason, eval_env, eval_env_kwargs
 ) -> dict:
     if best_actor is None:  # never evaluated: evaluate and export the final policy
         final = criterion.evaluate(agent.actor_net.action, plant, env=eval_env)
         c["last_metrics"] = dict(final["summary"])
-        c["policy_source"] = {"frames": c["frames"], "solved": final["solved"]}
-        export_policy(agent.actor_net, run_dir / "policy.pt")
-        best_actor = agent.actor_net.state_dict()
+        best_actor = _keep_policy(agent, c, run_dir, solved=final["solved"])
     # The exported policy's own evaluation, for the summary and the figure.
     actor = copy.deepcopy(agent.actor_net)
     actor.load_state_dict(best_actor)
