@@ -128,25 +128,29 @@ def test_custom_plant_from_config(make_cfg, tmp_path):
         train(make_cfg(*SMALL, "+agent.hiden=[3]"), tmp_path, progress=False)
 
 
+def _recipe(script, cwd, *overrides, timeout=300):
+    """Run ``recipes/<script>`` as a user would, in a subprocess with wandb offline."""
+    return subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / script), *overrides],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "WANDB_MODE": "offline"},
+        cwd=cwd,
+        timeout=timeout,
+    )
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("backend", ["csv", "wandb"])
 def test_recipe_end_to_end(backend, tmp_path):
-    env = {**os.environ, "WANDB_MODE": "offline"}
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "recipes" / "ddpg_siso.py"),
-            f"logger.backend={backend}",
-            f"run_dir={tmp_path}",
-            "collector.total_frames=2048",
-            "eval.every_frames=1024",
-            "collector.init_random_frames=512",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=tmp_path,
-        timeout=300,
+    out = _recipe(
+        "ddpg_siso.py",
+        tmp_path,
+        f"logger.backend={backend}",
+        f"run_dir={tmp_path}",
+        "collector.total_frames=2048",
+        "eval.every_frames=1024",
+        "collector.init_random_frames=512",
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "policy:" in out.stdout and str(tmp_path) in out.stdout
@@ -196,31 +200,16 @@ def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
 
 @pytest.mark.slow
 def test_evaluate_recipe_writes_the_report(tmp_path):
-    env = {**os.environ, "WANDB_MODE": "offline"}
-    run = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "recipes" / "ddpg_siso.py"),
-            "logger.backend=none",
-            f"run_dir={tmp_path}",
-            "collector.total_frames=2048",
-            "eval.every_frames=1024",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=tmp_path,
-        timeout=300,
+    run = _recipe(
+        "ddpg_siso.py",
+        tmp_path,
+        "logger.backend=none",
+        f"run_dir={tmp_path}",
+        "collector.total_frames=2048",
+        "eval.every_frames=1024",
     )
     assert run.returncode == 0, run.stderr[-3000:]
-    ev = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={tmp_path}"],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=tmp_path,
-        timeout=600,
-    )
+    ev = _recipe("evaluate.py", tmp_path, f"run={tmp_path}", timeout=600)
     assert ev.returncode == 0, ev.stderr[-3000:]
     rep = tmp_path / "report"
     from torchrl_pc.evaluation.scenarios import SISO_SCENARIOS
