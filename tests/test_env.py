@@ -86,6 +86,16 @@ def test_reward_paper_eq1_and_l1_and_polar():
         compute_reward("quadratic", e, e, c=1.0, epsilon=0.1)
 
 
+def test_reward_precision_slopes_the_band_and_leaves_the_outside():
+    e = torch.tensor([[0.0, 0.0], [0.01, -0.03], [0.05, 0.05], [0.5, 0.0]])
+    r = compute_reward("paper", e, e, c=4.0, epsilon=0.05, precision=0.5).flatten().tolist()
+    # in band: c (1 - p mean|e| / eps) = 4 (1 - 0.5 * 0.02 / 0.05) = 3.2; at the edge c (1 - p)
+    assert r == pytest.approx([4.0, 3.2, 2.0, -0.5])
+    assert compute_reward("paper", e, e, c=4.0, epsilon=0.05, precision=0.0).tolist() == (
+        compute_reward("paper", e, e, c=4.0, epsilon=0.05).tolist()
+    )
+
+
 def test_termination_after_settle_steps_and_truncation():
     env = ProcessControlEnv(
         paper_machine(), batch_size=[2], settle_steps=3, max_steps=10, epsilon=0.05, reward_c=7.0
@@ -227,6 +237,31 @@ def test_observation_layout_history():
     assert env.observation_loc.shape == env.observation_scale.shape == (7,)
 
 
+def test_history_holds_commanded_inputs_and_noisy_rest_samples():
+    """The controller sees what it commanded (not the input noise) and, at reset, past
+    samples of the rest output, each with its own measurement noise."""
+    env = ProcessControlEnv(
+        paper_machine(),
+        batch_size=[2000],
+        history_y=3,
+        history_u=2,
+        input_noise_var=0.1,
+        output_noise_var=0.2,
+        settle_steps=0,
+        seed=0,
+    )
+    lay = env.observation_layout
+    td = env.reset_to(torch.full((2000, 1), 4.0), torch.full((2000, 1), 5.0))
+    hist = td["observation"][:, lay["y_history"]].double()
+    assert hist.mean().item() == pytest.approx(4.0, abs=0.02)
+    assert hist.var(0).tolist() == pytest.approx([0.2] * 3, rel=0.1)
+    assert torch.corrcoef(hist.T)[0, 1].abs().item() < 0.1  # independent samples
+    td = _step(env, td, torch.full((2000, 1), 70.0))
+    u_hist = td["observation"][:, lay["u_history"]]
+    assert (u_hist[:, 0] == 70.0).all() and (u_hist[:, 1] == 32.0).all()  # rest input 4 / 0.125
+    assert td["u"].double().var().item() == pytest.approx(0.1, rel=0.15)  # the plant got noise
+
+
 @pytest.mark.parametrize(
     "kwargs, match",
     [
@@ -238,6 +273,9 @@ def test_observation_layout_history():
         ({"max_steps": 0}, "max_steps"),
         ({"output_noise_var": -1.0}, "output_noise_var"),
         ({"reward_on": "oracle"}, "reward_on"),
+        ({"reward_precision": 1.5}, "reward_precision must be in"),
+        ({"reward_precision": float("nan")}, "reward_precision must be in"),
+        ({"reward": "l1", "reward_precision": 0.5}, "applies to reward 'paper' only"),
     ],
 )
 def test_bad_construction_raises(kwargs, match):

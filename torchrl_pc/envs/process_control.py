@@ -23,6 +23,11 @@ block                  width           present when
 ``u_history``          ``d_a * n_u``   ``history_u = d_a > 0`` (``u_{t-1}..u_{t-d_a}``)
 =====================  ==============  =======================================
 
+The input history holds the inputs the controller commanded (clipped to the
+box), not the input noise the plant received. Before ``t = 0`` the plant rests
+at ``y_0``: the output history holds rest samples, each measured with its own
+noise, and the input history the rest input.
+
 ``env.observation_layout`` gives each block's slice, and
 ``env.observation_loc`` / ``env.observation_scale`` centre and scale each
 entry from the bounds, for networks that normalise their input.
@@ -82,6 +87,9 @@ class ProcessControlEnv(EnvBase):
         ``paper`` is eq (1) of the paper.
     reward_c, epsilon : float
         In-band reward ``c`` and band half-width ``epsilon`` (default 5, 0.05).
+    reward_precision : float in [0, 1]
+        Slope of the in-band reward of ``paper`` (default 0: eq (1) exactly);
+        see :func:`torchrl_pc.envs.rewards.compute_reward`.
     reward_on : {"measured", "noise_free"}
         Whether the reward sees the noisy measurement (as a real plant would)
         or the noise-free output.
@@ -130,6 +138,7 @@ class ProcessControlEnv(EnvBase):
         reward: str = "paper",
         reward_c: float = 5.0,
         epsilon: float = 0.05,
+        reward_precision: float = 0.0,
         reward_on: str = "measured",
         max_steps: int = 200,
         settle_steps: int = 5,
@@ -171,6 +180,12 @@ class ProcessControlEnv(EnvBase):
         ):
             if not math.isfinite(val) or val < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {val}")
+        if not 0.0 <= reward_precision <= 1.0:  # also False for NaN
+            raise ValueError(f"reward_precision must be in [0, 1], got {reward_precision}")
+        if reward_precision and reward != "paper":
+            raise ValueError(
+                f"reward_precision applies to reward 'paper' only, got reward {reward!r}"
+            )
         if not math.isfinite(reward_c):
             raise ValueError(f"reward_c must be finite, got {reward_c}")
         super().__init__(device=device, batch_size=batch_size)
@@ -179,6 +194,7 @@ class ProcessControlEnv(EnvBase):
         self.u_box = _resolve_box(u_bounds, plant.u_bounds, plant.n_u, "u")
         self.y_box = _resolve_box(y_bounds, plant.y_bounds, plant.n_y, "y")
         self.reward_name, self.reward_c, self.epsilon = reward, float(reward_c), float(epsilon)
+        self.reward_precision = float(reward_precision)
         self.reward_on = reward_on
         self.max_steps, self.settle_steps = int(max_steps), int(settle_steps)
         self.include_setpoint, self.include_error = include_setpoint, include_error
@@ -466,8 +482,10 @@ class ProcessControlEnv(EnvBase):
             self._s.y_set[idx] = new_ys
             if self.schedule is not None:
                 self._s.y_set[idx] = self.schedule.at(self._s.t.squeeze(-1), self._s.y_set)[idx]
-            if self.history_y:
-                self._s.y_hist[idx] = y_meas.unsqueeze(1).expand(m, self.history_y, -1)
+            if self.history_y:  # at rest before t = 0: past samples, each with its own noise
+                self._s.y_hist[idx] = self._measure(
+                    y_true.unsqueeze(1).expand(m, self.history_y, -1)
+                )
             if self.history_u:
                 self._s.u_hist[idx] = (
                     u_rest.clamp(self._u_low, self._u_high)
@@ -491,12 +509,12 @@ class ProcessControlEnv(EnvBase):
         clipped = u_c != u
         if n_u > 1:
             clipped = clipped.any(-1, keepdim=True)
-        if self.input_noise_std > 0:
-            u_c = u_c + self.input_noise_std * self._randn(n, n_u)
         if self.history_y:
             st.y_hist = torch.cat([st.y_meas.unsqueeze(1), st.y_hist[:, :-1]], 1)
-        if self.history_u:
+        if self.history_u:  # the input the controller commanded (it cannot see input noise)
             st.u_hist = torch.cat([u_c.unsqueeze(1), st.u_hist[:, :-1]], 1)
+        if self.input_noise_std > 0:
+            u_c = u_c + self.input_noise_std * self._randn(n, n_u)
         prev_err = st.y_meas - st.y_set if self.reward_name == "polar" else None
         st.x = torch.addmm(u_c @ self._B_T, st.x, self._A_T)
         y = st.x @ self._C_T
@@ -506,7 +524,13 @@ class ProcessControlEnv(EnvBase):
         st.y_meas = self._measure(y)
         err = (st.y_meas if self.reward_on == "measured" else y) - st.y_set
         reward, band = compute_reward(
-            self.reward_name, err, prev_err, c=self.reward_c, epsilon=self.epsilon, return_band=True
+            self.reward_name,
+            err,
+            prev_err,
+            c=self.reward_c,
+            epsilon=self.epsilon,
+            precision=self.reward_precision,
+            return_band=True,
         )
         st.settle = (st.settle + 1) * band
         st.t = st.t + 1

@@ -25,6 +25,7 @@ def compute_reward(
     *,
     c: float,
     epsilon: float,
+    precision: float = 0.0,
     return_band: bool = False,
 ):
     """Reward ``[N, 1]`` for the errors after a step.
@@ -41,6 +42,12 @@ def compute_reward(
         Error after and before the step (``prev_error`` is used by ``polar`` only).
     c, epsilon : float
         Band reward and band half-width.
+    precision : float in [0, 1]
+        ``paper`` only. Eq (1) is flat inside the band, so nothing rewards an
+        offset smaller than ``epsilon``; with ``precision = p`` the in-band
+        reward falls linearly from ``c`` at ``e = 0`` to ``c (1 - p)`` at the
+        band's edge: ``c (1 - p mean_i |e_i| / epsilon)``. ``p = 0`` (default)
+        is eq (1) exactly.
     return_band : bool
         Also return the ``[N, 1]`` in-band mask.
 
@@ -49,13 +56,19 @@ def compute_reward(
     >>> e = torch.tensor([[0.005], [0.5]])
     >>> compute_reward("paper", e, e, c=5.0, epsilon=0.01).flatten().tolist()
     [5.0, -0.5]
+    >>> compute_reward("paper", e, e, c=5.0, epsilon=0.01, precision=0.5).flatten().tolist()
+    [3.75, -0.5]
     """
     abs_e = error.abs()
     siso = abs_e.shape[-1] == 1  # skip the reductions over one output
     band = abs_e <= epsilon if siso else (abs_e <= epsilon).all(-1, keepdim=True)
     l1 = abs_e if siso else abs_e.sum(-1, keepdim=True)
     if name == "paper":
-        r = torch.where(band, c, -l1)
+        if precision:
+            n_y = abs_e.shape[-1]
+            r = torch.where(band, c * (1.0 - (precision / (epsilon * n_y)) * l1), -l1)
+        else:
+            r = torch.where(band, c, -l1)
     elif name == "l1":
         r = -l1
     elif name == "polar":
