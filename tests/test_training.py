@@ -1,3 +1,4 @@
+import csv
 import json
 import os
 import subprocess
@@ -173,6 +174,31 @@ def test_learns_to_solve_the_paper_machine(make_cfg, tmp_path):
     )
     assert s["solved"], s["last_eval"]
     assert s["policy"]["solved"] and s["policy"]["metrics"]["settled_fraction"] == 1.0
+
+
+@pytest.mark.slow
+def test_keep_best_solved_exports_the_lowest_iae_solved_policy(make_cfg, tmp_path):
+    s = train(
+        make_cfg(
+            "logger.backend=none",
+            "seed=0",
+            "collector.total_frames=24576",
+            "eval.stop_when_solved=false",
+            "eval.keep=best_solved",
+        ),
+        tmp_path,
+        progress=False,
+    )
+    rows = [r for r in csv.DictReader(open(tmp_path / "history.csv")) if r.get("eval_solved")]
+    solved = [r for r in rows if float(r["eval_solved"]) == 1.0]
+    assert s["solved"] and len(solved) >= 2, "the budget must give several solved evaluations"
+    best = min(solved, key=lambda r: float(r["eval_mean_iae"]))
+    assert s["policy"]["frames"] == int(best["frames"]) and s["policy"]["solved"]
+    assert s["policy"]["iae"] == pytest.approx(float(best["eval_mean_iae"]))
+    # policy.pt is that actor: its own evaluation gives the same IAE
+    assert s["policy"]["metrics"]["mean_iae"] == pytest.approx(s["policy"]["iae"], rel=1e-5)
+    with pytest.raises(ValueError, match="eval.keep"):
+        train(make_cfg(*SMALL, "eval.keep=best"), tmp_path / "bad", progress=False)
 
 
 @pytest.mark.slow

@@ -143,6 +143,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
             "reward",
             "reward_c",
             "epsilon",
+            "reward_precision",
         )
         if k in ecfg
     }
@@ -160,6 +161,9 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
     figure_every = max(int(vcfg.get("figure_every", 10)), 1)  # a figure costs ~0.3 s
     if eval_policy not in ("live", "target"):
         raise ValueError(f"eval.policy must be 'live' or 'target', got {eval_policy!r}")
+    keep = vcfg.get("keep", "last_solved")
+    if keep not in ("last_solved", "best_solved"):
+        raise ValueError(f"eval.keep must be 'last_solved' or 'best_solved', got {keep!r}")
 
     def eval_weights():
         """Evaluate (and export) the live actor, or the slowly moving target actor."""
@@ -327,7 +331,16 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                         else:
                             c["evals_after_solve"] += 1
                             c["solved_after_solve"] += 1
-                        best_actor = _keep_policy(agent, c, run_dir, solved=True)
+                        src = c["policy_source"]
+                        if (
+                            keep == "last_solved"
+                            or not src
+                            or not src["solved"]
+                            or m["mean_iae"] < src["iae"]
+                        ):
+                            best_actor = _keep_policy(
+                                agent, c, run_dir, solved=True, iae=m["mean_iae"]
+                            )
                     else:
                         if c["first_solved_frames"] is not None:
                             c["evals_after_solve"] += 1
@@ -336,7 +349,9 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                             not c["policy_source"]["solved"] and key > c["best_key"]
                         ):
                             c["best_key"] = key
-                            best_actor = _keep_policy(agent, c, run_dir, solved=False)
+                            best_actor = _keep_policy(
+                                agent, c, run_dir, solved=False, iae=m["mean_iae"]
+                            )
                 if logger is not None:
                     for k, v in m.items():
                         logger.log_scalar(f"eval/{k}", float(v), c["frames"])
@@ -404,9 +419,9 @@ def _write_history(path: Path, rows: list[dict]) -> None:
     atomic_save(None, path, saver=write)
 
 
-def _keep_policy(agent, c: dict, run_dir: Path, *, solved: bool) -> dict:
+def _keep_policy(agent, c: dict, run_dir: Path, *, solved: bool, iae: float) -> dict:
     """Export the current actor as ``policy.pt``, record where it came from, return its weights."""
-    c["policy_source"] = {"frames": c["frames"], "solved": solved}
+    c["policy_source"] = {"frames": c["frames"], "solved": solved, "iae": iae}
     export_policy(agent.actor_net, run_dir / "policy.pt")
     return copy.deepcopy(agent.actor_net.state_dict())
 
@@ -417,7 +432,9 @@ def _write_outputs(
     if best_actor is None:  # never evaluated: evaluate and export the final policy
         final = criterion.evaluate(agent.actor_net.action, plant, env=eval_env)
         c["last_metrics"] = dict(final["summary"])
-        best_actor = _keep_policy(agent, c, run_dir, solved=final["solved"])
+        best_actor = _keep_policy(
+            agent, c, run_dir, solved=final["solved"], iae=c["last_metrics"]["mean_iae"]
+        )
     # The exported policy's own evaluation, for the summary and the figure.
     actor = copy.deepcopy(agent.actor_net)
     actor.load_state_dict(best_actor)
