@@ -2,7 +2,14 @@ import pytest
 import torch
 from torchrl.modules import RandomPolicy
 
-from torchrl_pc.agents import AgentConfig, NoiseSchedule, make_agent, make_loss, make_target_updater
+from torchrl_pc.agents import (
+    AgentConfig,
+    ExportedPolicy,
+    NoiseSchedule,
+    make_agent,
+    make_loss,
+    make_target_updater,
+)
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import distillation_column, paper_machine
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
@@ -117,3 +124,25 @@ def test_batch_norm_nets_act_on_batch_of_one_in_eval():
     agent = make_agent(env, AgentConfig(actor_batch_norm=True, critic_batch_norm=True))
     agent.actor_net.eval()
     assert agent.actor_net(env.reset()["observation"]).shape == (1, 1)
+
+
+def test_velocity_form_actor_moves_from_the_previous_input():
+    env = ProcessControlEnv(distillation_column(), batch_size=[8], history_u=2, seed=0)
+    cfg = AgentConfig(actor_hidden=[16], critic_hidden=[16], max_move=0.1, init_scale=1.0)
+    agent = make_agent(env, cfg)
+    net = agent.actor_net
+    td = env.reset()
+    obs = td["observation"]
+    u_prev = obs[:, env.observation_layout["u_history"]][:, :2]
+    u = net.action(obs)
+    move = u - u_prev
+    assert move.abs().max() <= 0.1 * 50.0 + 1e-4 and move.abs().max() > 0.1  # moves, bounded
+    z = net.head(net.body(net.normalize(obs)))
+    assert torch.allclose(move, 5.0 * torch.tanh(z), atol=1e-5)
+    exported = ExportedPolicy(net)
+    scripted = torch.jit.script(exported)
+    assert torch.allclose(scripted(obs), u.clamp(0.0, 50.0), atol=1e-6)
+    with pytest.raises(ValueError, match="history_u >= 1"):
+        make_agent(ProcessControlEnv(paper_machine(), batch_size=[2]), AgentConfig(max_move=0.1))
+    with pytest.raises(ValueError, match="max_move must be in"):
+        make_agent(env, AgentConfig(max_move=0.0))

@@ -46,6 +46,7 @@ class AgentConfig:
     action_mode: str = "invert"
     invert_margin: float = 0.1
     init_scale: float = 3e-3
+    max_move: float | None = None  # velocity-form actor: largest move per step (fraction of range)
     exploration: str = "ou"  # "ou" | "gaussian"
     ou_theta: float = 0.15
     sigma_init: float = 0.1  # exploration scale at the start, as a fraction of the action range
@@ -77,6 +78,19 @@ class Agent:
     critic_net: CriticNet
 
 
+def _u_prev_index(env: ProcessControlEnv, cfg: AgentConfig) -> int | None:
+    """Where ``u_{t-1}`` sits in the observation, for the velocity-form actor."""
+    if cfg.max_move is None:
+        return None
+    block = env.observation_layout.get("u_history")
+    if block is None:
+        raise ValueError(
+            f"agent.max_move={cfg.max_move} (velocity-form actor) adds its move to u_(t-1): "
+            "the env must observe it, set env.history_u >= 1"
+        )
+    return block.start
+
+
 def make_agent(env: ProcessControlEnv, cfg: AgentConfig | None = None) -> Agent:
     """Build actor, critic and exploration policy for ``env``.
 
@@ -101,6 +115,8 @@ def make_agent(env: ProcessControlEnv, cfg: AgentConfig | None = None) -> Agent:
         action_mode=cfg.action_mode,
         invert_margin=cfg.invert_margin,
         init_scale=cfg.init_scale,
+        max_move=cfg.max_move,
+        u_prev_index=_u_prev_index(env, cfg),
     )
     critic_net = CriticNet(
         loc,

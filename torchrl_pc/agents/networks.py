@@ -84,6 +84,17 @@ class ActorNet(nn.Module):
         Widening of the bounds used by eq (5)'s scaling (fraction of the range).
     init_scale : float
         Final layer initialised in ``[-init_scale, init_scale]``.
+    max_move : float, optional
+        Velocity form: the network outputs a move and the action is
+        ``u_{t-1} + max_move (u_high - u_low) tanh(z)``, with ``u_{t-1}`` read
+        from the observation at ``u_prev_index``. Integral action is then built
+        in: a zero move holds the input exactly, so a small steady error needs
+        only a small move, not an input accurate to ``1e-5`` of its range (what
+        an ill-conditioned plant asks of an absolute action). ``None``
+        (default): the network outputs the action itself, as in the paper.
+    u_prev_index : int, optional
+        Start of ``u_{t-1}`` (``n_u`` entries) in the observation; required
+        with ``max_move`` (``env.observation_layout["u_history"].start``).
 
     Examples
     --------
@@ -105,6 +116,8 @@ class ActorNet(nn.Module):
         action_mode: str = "invert",
         invert_margin: float = 0.0,
         init_scale: float = 3e-3,
+        max_move: float | None = None,
+        u_prev_index: int | None = None,
     ):
         super().__init__()
         if action_mode not in ACTION_MODES:
@@ -112,6 +125,17 @@ class ActorNet(nn.Module):
         u_low = torch.as_tensor(u_low, dtype=torch.float32)
         u_high = torch.as_tensor(u_high, dtype=torch.float32)
         obs_dim, n_u = int(torch.as_tensor(obs_loc).numel()), u_low.numel()
+        if max_move is not None:
+            if not 0.0 < max_move <= 1.0:  # also False for NaN
+                raise ValueError(f"max_move must be in (0, 1] of the input range, got {max_move}")
+            if u_prev_index is None or not 0 <= u_prev_index <= obs_dim - n_u:
+                raise ValueError(
+                    f"max_move needs u_prev_index, the start of u_(t-1) in the observation "
+                    f"(0 .. {obs_dim - n_u}), got {u_prev_index}"
+                )
+        self.incremental = max_move is not None
+        self.u_prev_index = int(u_prev_index) if self.incremental else 0
+        self.n_u = n_u
         self.normalize = _Affine(obs_loc, obs_scale)
         hidden = list(hidden)
         self.body = nn.Sequential(*_mlp([obs_dim, *hidden], batch_norm))
@@ -120,6 +144,7 @@ class ActorNet(nn.Module):
         self.register_buffer("u_high", u_high.clone())
         self.register_buffer("u_center", (u_low + u_high) / 2)
         self.register_buffer("u_half", (u_high - u_low) / 2)
+        self.register_buffer("u_move", (u_high - u_low) * (max_move or 0.0))
         self.action_mode = action_mode
         self.invert = (
             InvertGradients(u_low, u_high, margin=invert_margin)
@@ -130,9 +155,13 @@ class ActorNet(nn.Module):
     def action(self, obs: torch.Tensor) -> torch.Tensor:
         """The action before the training-only gradient hook (scriptable)."""
         z = self.head(self.body(self.normalize(obs)))
-        if self.action_mode == "tanh":
-            z = torch.tanh(z)
-        p = self.u_center + self.u_half * z
+        if self.incremental:
+            u_prev = obs[:, self.u_prev_index : self.u_prev_index + self.n_u]
+            p = u_prev + self.u_move * torch.tanh(z)
+        else:
+            if self.action_mode == "tanh":
+                z = torch.tanh(z)
+            p = self.u_center + self.u_half * z
         if self.action_mode == "clip":
             p = torch.clamp(p, self.u_low, self.u_high)
         return p
@@ -210,10 +239,18 @@ class ExportedPolicy(nn.Module):
         self.register_buffer("u_high", actor.u_high.clone())
         self.register_buffer("u_center", actor.u_center.clone())
         self.register_buffer("u_half", actor.u_half.clone())
+        self.register_buffer("u_move", actor.u_move.clone())
         self.squash = actor.action_mode == "tanh"
+        self.incremental = actor.incremental
+        self.u_prev_index, self.n_u = actor.u_prev_index, actor.n_u
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         z = self.head(self.body(self.normalize(obs)))
-        if self.squash:
-            z = torch.tanh(z)
-        return torch.clamp(self.u_center + self.u_half * z, self.u_low, self.u_high)
+        if self.incremental:
+            u_prev = obs[:, self.u_prev_index : self.u_prev_index + self.n_u]
+            p = u_prev + self.u_move * torch.tanh(z)
+        else:
+            if self.squash:
+                z = torch.tanh(z)
+            p = self.u_center + self.u_half * z
+        return torch.clamp(p, self.u_low, self.u_high)
