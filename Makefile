@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 TORCH_SPEC := torch==2.14.1
 ARGS ?=
 
-.PHONY: venv train train-mimo test test-fast bench lint clean ablations
+.PHONY: venv train train-mimo report report-mimo test test-fast bench lint clean ablations
 
 venv: $(STAMP)
 
@@ -27,6 +27,15 @@ train: $(STAMP)
 train-mimo: $(STAMP)
 	$(PY) recipes/ddpg_mimo.py $(ARGS)
 
+# The evaluation of the README: train the reported controller, then its report/ vs PI, MPC.
+report: $(STAMP)
+	$(PY) recipes/ddpg_siso.py preset=noise_robust run_dir=runs/siso_robust $(ARGS)
+	$(PY) recipes/evaluate.py run=runs/siso_robust
+
+report-mimo: $(STAMP)
+	$(PY) recipes/ddpg_mimo.py run_dir=runs/mimo $(ARGS)
+	$(PY) recipes/evaluate.py run=runs/mimo
+
 test: $(STAMP)
 	$(PY) -m pytest -q $(ARGS)
 
@@ -36,6 +45,7 @@ test-fast: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py
 	$(PY) benchmarks/time_to_solve.py
+	$(PY) benchmarks/tracking_quality.py
 
 lint: $(STAMP)
 	$(PY) -m ruff check torchrl_pc recipes tests benchmarks notebooks/execute.py

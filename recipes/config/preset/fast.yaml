@@ -4,6 +4,7 @@ env:
   num_envs: 64           # plants stepped in parallel (one tensor op)
   reward: paper          # eq (1)
   reward_c: 5.0          # in-band reward c (the paper leaves it open)
+  reward_precision: 0.0  # in-band slope (0: eq (1) exactly, flat in the band)
   epsilon: 0.01          # band half-width of eq (1), the journal's value: inside the band the
                          # reward is flat, so the band sets the offset the policy leaves; 0.05
                          # left offsets the criterion (final |e| <= 0.02) fails
@@ -27,6 +28,7 @@ agent:
   action_mode: invert          # inverting gradients, eq (5)
   invert_margin: 0.1           # widen eq (5)'s bounds by 10 % of the range each side
   init_scale: 0.003            # final layers U[-3e-3, 3e-3]
+  max_move: null               # velocity-form actor (u_{t-1} + move), fraction of range per step
   exploration: ou              # Ornstein-Uhlenbeck noise (paper)
   ou_theta: 0.15
   sigma_init: 0.1              # OU sigma as a fraction of the action range, annealed ...
@@ -69,5 +71,6 @@ eval:
   evals_after_solve: 0       # ... after this many more evaluations (stability measurement)
   max_wall_time_s: null
   figure_every: 10           # log a step-response figure every this many evaluations (and at solves)
+  keep: last_solved          # policy.pt: the last solved evaluation's actor, or best_solved (lowest IAE)
   policy: live               # evaluate/export the live actor, or `target` (the Polyak-averaged one)
   sigma_after_solve: null    # cap the exploration sigma once solved (0.02: no gain in stability)

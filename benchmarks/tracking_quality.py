@@ -1,0 +1,104 @@
+"""Tracking quality of trained policies over seeds, beside PI, MPC and deadbeat.
+
+Run:  python benchmarks/tracking_quality.py [--recipe ddpg_siso] [--preset noise_robust]
+      [--seeds 0 1 2 3 4] [--scenarios nominal unseen_setpoints output_noise_0.1 ...]
+      [--set key=value ...]
+
+For each seed it trains the recipe (hydra compose of recipes/config/<recipe>.yaml,
+logger off) and runs the exported ``policy.pt`` through the evaluation scenarios
+of :mod:`torchrl_pc.evaluation.scenarios`; the classical controllers run once on
+the same episodes. Prints one row per seed (IAE per scenario, and the share of
+settled episodes where it is not 1) and the median over seeds. Targets of the
+"Evaluation and baselines" issue (SISO): nominal IAE <= 1.2x deadbeat's, output
+noise IAE <= MPC's, every unseen setpoint settled.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import statistics
+import tempfile
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+
+from torchrl_pc.evaluation.report import controllers_for, plant_from_summary
+from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
+from torchrl_pc.training import load_policy, train
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
+SISO = ["nominal", "unseen_setpoints", "output_noise_0.1", "output_noise_0.3", "input_noise_0.1"]
+
+
+def evaluate(run_dir: Path, scenarios: list[str], baselines: bool) -> dict[str, dict]:
+    summary = json.loads((run_dir / "summary.json").read_text())
+    plant = plant_from_summary(summary)
+    kw = summary.get("eval_env", {})
+    policy = load_policy(run_dir / "policy.pt")
+    ctrls = controllers_for(plant, lambda obs: policy(obs.float()))
+    if not baselines:
+        ctrls = {"ddpg": ctrls["ddpg"]}
+    all_sc = scenarios_for(plant)
+    out: dict[str, dict] = {}
+    for name in scenarios:
+        for cname, ctrl in ctrls.items():
+            s = run_scenario(all_sc[name], ctrl, plant, **kw)["summary"]
+            out.setdefault(cname, {})[name] = (s["mean_iae"], s["frac_settled"])
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--recipe", default="ddpg_siso")
+    parser.add_argument("--preset", default="noise_robust")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument("--scenarios", nargs="+", default=None)
+    parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
+    args = parser.parse_args()
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # keep the table on stdout clean
+    scenarios = args.scenarios or (SISO if args.recipe == "ddpg_siso" else ["nominal"])
+
+    head = f"{'controller':<20} {'seed':>4} {'solved':>6} {'wall s':>7}"
+    print(head + "".join(f" {s:>18}" for s in scenarios))
+    rows: list[dict] = []
+    for i, seed in enumerate(args.seeds):
+        overrides = [f"preset={args.preset}", f"seed={seed}", "logger.backend=none", *args.set]
+        with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
+            cfg = compose(config_name=args.recipe, overrides=overrides)
+        with tempfile.TemporaryDirectory() as d:
+            s = train(cfg, d, progress=False)
+            res = evaluate(Path(d), scenarios, baselines=i == 0)
+        for cname, per in res.items():
+            if cname != "ddpg":  # the baselines do not depend on the seed: print them once
+                print(
+                    f"{cname:<20} {'-':>4} {'-':>6} {'-':>7}"
+                    + "".join(_cell(*per[sc]) for sc in scenarios)
+                )
+        ddpg = res["ddpg"]
+        rows.append(ddpg)
+        print(
+            f"{'ddpg ' + args.preset:<20} {seed:>4} {str(s['solved']):>6} "
+            f"{s['total_wall_time_s']:>7.1f}" + "".join(_cell(*ddpg[sc]) for sc in scenarios),
+            flush=True,
+        )
+    print(
+        f"{'median':<20} {'':>4} {'':>6} {'':>7}"
+        + "".join(
+            _cell(
+                statistics.median(r[sc][0] for r in rows),
+                statistics.median(r[sc][1] for r in rows),
+            )
+            for sc in scenarios
+        )
+    )
+
+
+def _cell(iae: float, settled: float) -> str:
+    txt = f"{iae:.2f}" if settled == 1.0 else f"{iae:.2f} ({settled:.0%})"
+    return f" {txt:>18}"
+
+
+if __name__ == "__main__":
+    main()
