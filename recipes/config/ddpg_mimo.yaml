@@ -38,8 +38,9 @@ collector:
 
 eval:
   max_wall_time_s: 600   # the issue's budget: solved within 10 minutes on a 2-core CPU
-  evals_after_solve: 30  # keep refining (at a tenth of the learning rate) after the first solve;
-                         # policy.pt is the latest policy that passed
+  evals_after_solve: 150 # keep refining (at a tenth of the learning rate) after the first solve,
+  keep: best_solved      # and export the solved policy with the lowest IAE (seed 1: 9.1 vs the
+                         # first solve's 20; the IAE drifts by 2x between evaluations)
 
 hydra:
   run:
