@@ -249,3 +249,28 @@ def test_evaluate_recipe_writes_the_report(tmp_path):
     assert {"ddpg", "deadbeat"} <= set(metrics["nominal"])
     text = (rep / "report.md").read_text()
     assert "| controller |" in text and "![nominal](nominal.png)" in text
+
+
+@pytest.mark.slow
+def test_noise_robust_policy_beats_mpc_under_output_noise(make_cfg, tmp_path):
+    """The evaluation issue's noise target on a CI budget: the noise_robust preset, cut to
+    40k frames (it first solves at about 25k), filters measurement noise of variance 0.1
+    better than the constrained MPC, while still solving the nominal criterion."""
+    from torchrl_pc.baselines import MPCController
+    from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
+
+    s = train(
+        make_cfg(
+            "logger.backend=none", "seed=0", "preset=noise_robust", "collector.total_frames=40960"
+        ),
+        tmp_path,
+        progress=False,
+    )
+    assert s["solved"] and s["policy"]["solved"], s["last_eval"]
+    policy = load_policy(tmp_path / "policy.pt")
+    plant = paper_machine()
+    sc = scenarios_for(plant)["output_noise_0.1"]
+    kw = s["eval_env"]
+    ddpg = run_scenario(sc, lambda o: policy(o.float()), plant, **kw)["summary"]["mean_iae"]
+    mpc = run_scenario(sc, MPCController(plant, horizon=10), plant, **kw)["summary"]["mean_iae"]
+    assert ddpg < mpc, (ddpg, mpc)
