@@ -336,7 +336,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                             keep == "last_solved"
                             or not src
                             or not src["solved"]
-                            or m["mean_iae"] < src["iae"]
+                            or m["mean_iae"] < src.get("iae", math.inf)
                         ):
                             best_actor = _keep_policy(
                                 agent, c, run_dir, solved=True, iae=m["mean_iae"]
