@@ -60,6 +60,28 @@ class _Affine(nn.Module):
         return (x - self.loc) / self.scale
 
 
+def _head_to_action(
+    z: torch.Tensor,
+    obs: torch.Tensor,
+    incremental: bool,
+    squash: bool,
+    u_prev_index: int,
+    n_u: int,
+    u_center: torch.Tensor,
+    u_half: torch.Tensor,
+    u_move: torch.Tensor,
+) -> torch.Tensor:
+    """The actor head's output ``z`` as an action: ``u_{t-1} + u_move tanh(z)`` (velocity
+    form), else ``u_center + u_half z`` (``z`` squashed first with ``squash``). One
+    function for the training actor and the scripted export."""
+    if incremental:
+        u_prev = obs[:, u_prev_index : u_prev_index + n_u]
+        return u_prev + u_move * torch.tanh(z)
+    if squash:
+        z = torch.tanh(z)
+    return u_center + u_half * z
+
+
 class ActorNet(nn.Module):
     """Deterministic policy ``obs [B, obs_dim] -> action [B, n_u]`` in engineering units.
 
@@ -155,13 +177,17 @@ class ActorNet(nn.Module):
     def action(self, obs: torch.Tensor) -> torch.Tensor:
         """The action before the training-only gradient hook (scriptable)."""
         z = self.head(self.body(self.normalize(obs)))
-        if self.incremental:
-            u_prev = obs[:, self.u_prev_index : self.u_prev_index + self.n_u]
-            p = u_prev + self.u_move * torch.tanh(z)
-        else:
-            if self.action_mode == "tanh":
-                z = torch.tanh(z)
-            p = self.u_center + self.u_half * z
+        p = _head_to_action(
+            z,
+            obs,
+            self.incremental,
+            self.action_mode == "tanh",
+            self.u_prev_index,
+            self.n_u,
+            self.u_center,
+            self.u_half,
+            self.u_move,
+        )
         if self.action_mode == "clip":
             p = torch.clamp(p, self.u_low, self.u_high)
         return p
@@ -246,11 +272,15 @@ class ExportedPolicy(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         z = self.head(self.body(self.normalize(obs)))
-        if self.incremental:
-            u_prev = obs[:, self.u_prev_index : self.u_prev_index + self.n_u]
-            p = u_prev + self.u_move * torch.tanh(z)
-        else:
-            if self.squash:
-                z = torch.tanh(z)
-            p = self.u_center + self.u_half * z
+        p = _head_to_action(
+            z,
+            obs,
+            self.incremental,
+            self.squash,
+            self.u_prev_index,
+            self.n_u,
+            self.u_center,
+            self.u_half,
+            self.u_move,
+        )
         return torch.clamp(p, self.u_low, self.u_high)
