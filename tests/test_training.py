@@ -222,6 +222,14 @@ def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
     assert m["settled_fraction"] >= 0.4, m
     assert m["mean_iae"] < 60.0, m
     assert s["plant"]["dt"] == 10.0 and s["plant"]["u_bounds"] == [[0.0, 0.0], [50.0, 50.0]]
+    # The recipe judges the actor inside its integrating setpoint trim; the report shows both.
+    assert s["trim"] == {"gain": 0.2, "window": 0.1}
+    from torchrl_pc.evaluation.report import evaluate_run
+
+    metrics = evaluate_run(tmp_path, scenarios=["nominal"])
+    nominal = metrics["nominal"]
+    assert {"ddpg", "ddpg + trim", "MPC (N=10)"} <= set(nominal)
+    assert nominal["ddpg + trim"]["mean_iae"] == pytest.approx(m["mean_iae"], rel=1e-4)
 
 
 @pytest.mark.slow

@@ -41,6 +41,9 @@ eval:
   evals_after_solve: 150 # keep refining (at a tenth of the learning rate) after the first solve,
   keep: best_solved      # and export the solved policy with the lowest IAE (seed 1: 9.1 vs the
                          # first solve's 20; the IAE drifts by 2x between evaluations)
+  trim_gain: 0.2         # deploy (and judge, and select) the actor inside an integrating setpoint
+                         # trim (torchrl_pc.agents.integral_trim): it removes the weak-direction
+                         # droop the bare actor leaves (seed 0 IAE 9.2 -> 3.4); null: the bare actor
 
 hydra:
   run:

@@ -1,4 +1,5 @@
-"""Agent parts: networks, the inverted-gradient hook, and the DDPG assembly."""
+"""Agent parts: networks, the inverted-gradient hook, the DDPG assembly, and the
+integrating setpoint trim for offset-free deployment."""
 
 from torchrl_pc.agents.ddpg import (
     Agent,
@@ -8,6 +9,7 @@ from torchrl_pc.agents.ddpg import (
     make_loss,
     make_target_updater,
 )
+from torchrl_pc.agents.integral_trim import IntegralTrim
 from torchrl_pc.agents.inverting_gradients import InvertGradients, invert_gradients
 from torchrl_pc.agents.networks import ACTION_MODES, ActorNet, CriticNet, ExportedPolicy
 
@@ -18,6 +20,7 @@ __all__ = [
     "make_agent",
     "make_loss",
     "make_target_updater",
+    "IntegralTrim",
     "InvertGradients",
     "invert_gradients",
     "ACTION_MODES",

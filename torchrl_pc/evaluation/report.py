@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 
 
+from torchrl_pc.agents.integral_trim import IntegralTrim
 from torchrl_pc.baselines import DeadbeatController, MPCController, PIController
 from torchrl_pc.evaluation.plots import plot_responses, plt
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
@@ -53,15 +54,40 @@ def plant_from_summary(summary: dict) -> LTIPlant:
 
 
 def controllers_for(
-    plant: LTIPlant, policy, *, mpc_horizon: int = 10, pi_lambda: float | None = None
+    plant: LTIPlant,
+    policy,
+    *,
+    mpc_horizon: int = 10,
+    pi_lambda: float | None = None,
+    trim: dict | None = None,
+    layout: dict[str, slice] | None = None,
 ):
-    """Learned policy, IMC PI, constrained MPC, and the deadbeat law where it applies."""
+    """Learned policy, IMC PI, constrained MPC, and the deadbeat law where it applies.
+
+    With ``trim`` (``{"gain", "window"}``, as a run's summary records it) and the
+    observation ``layout``, the learned policy also appears inside its
+    :class:`~torchrl_pc.agents.IntegralTrim` as ``"ddpg + trim"``, the controller
+    that run was judged as; ``"ddpg"`` stays the bare actor.
+    """
     lam = pi_lambda if pi_lambda is not None else plant.dt * (1.0 if plant.n_y == 1 else 5.0)
-    ctrls = {
-        "ddpg": policy,
-        f"PI (IMC, lambda={lam:g})": PIController(plant, lam),
-        f"MPC (N={mpc_horizon})": MPCController(plant, horizon=mpc_horizon),
-    }
+    ctrls = {"ddpg": policy}
+    if trim is not None:
+        if layout is None:
+            raise ValueError("a trimmed policy needs the observation layout")
+        ctrls["ddpg + trim"] = IntegralTrim(
+            policy,
+            layout,
+            gain=trim["gain"],
+            window=trim["window"],
+            y_low=plant.y_bounds.low if plant.y_bounds is not None else None,
+            y_high=plant.y_bounds.high if plant.y_bounds is not None else None,
+        )
+    ctrls.update(
+        {
+            f"PI (IMC, lambda={lam:g})": PIController(plant, lam),
+            f"MPC (N={mpc_horizon})": MPCController(plant, horizon=mpc_horizon),
+        }
+    )
     if (plant.n_x, plant.n_u, plant.n_y) == (1, 1, 1):
         ctrls["deadbeat"] = DeadbeatController(plant)
     return ctrls
@@ -109,7 +135,10 @@ def evaluate_run(
     env_kwargs = summary.get("eval_env", {})
     policy = load_policy(run_dir / "policy.pt")
     pol = lambda obs: policy(obs.float())  # noqa: E731
-    ctrls = controllers_for(plant, pol, mpc_horizon=mpc_horizon)
+    layout = {k: slice(*v) for k, v in summary.get("observation_layout", {}).items()}
+    ctrls = controllers_for(
+        plant, pol, mpc_horizon=mpc_horizon, trim=summary.get("trim"), layout=layout
+    )
     if env_kwargs.get("include_setpoint", True) is False:
         raise ValueError(
             "the baselines read [y, y_set] from the observation: the run must include the setpoint"

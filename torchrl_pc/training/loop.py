@@ -28,6 +28,7 @@ from torchrl.modules import RandomPolicy
 from tqdm.auto import tqdm
 
 from torchrl_pc.agents.ddpg import NoiseSchedule, make_agent, make_loss, make_target_updater
+from torchrl_pc.agents.integral_trim import IntegralTrim
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.evaluation.plots import plot_responses, plt
 from torchrl_pc.training.builders import (
@@ -148,6 +149,22 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         if k in ecfg
     }
     eval_env = criterion.make_env(plant, **eval_env_kwargs)
+    trim = _trim_config(vcfg)
+
+    def deployed(action_fn):
+        """The controller the criterion judges: the actor, inside the trim when configured."""
+        if trim is None:
+            return action_fn
+        return IntegralTrim(
+            action_fn,
+            eval_env.observation_layout,
+            gain=trim["gain"],
+            window=trim["window"],
+            y_low=eval_env.y_box.low,
+            y_high=eval_env.y_box.high,
+        )
+
+    deployed(agent.actor_net.action)  # a bad trim setting fails here, not at the first evaluation
 
     frames_per_batch = int(ccfg.get("frames_per_batch", 256))
     updates_per_batch = int(ccfg.get("updates_per_batch", 32))
@@ -313,7 +330,9 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                 c["next_eval"] += eval_every
                 c["evals"] += 1
                 with eval_weights():  # the live actor, or the target actor's weights in it
-                    result = criterion.evaluate(agent.actor_net.action, plant, env=eval_env)
+                    result = criterion.evaluate(
+                        deployed(agent.actor_net.action), plant, env=eval_env
+                    )
                     m = dict(result["summary"])
                     c["last_metrics"] = m
                     row.update({f"eval_{k}": float(v) for k, v in m.items()})
@@ -383,7 +402,18 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         collector.shutdown()
 
     summary = _write_outputs(
-        run_dir, c, plant, env, criterion, agent, best_actor, stop_reason, eval_env, eval_env_kwargs
+        run_dir,
+        c,
+        plant,
+        env,
+        criterion,
+        agent,
+        best_actor,
+        stop_reason,
+        eval_env,
+        eval_env_kwargs,
+        deployed,
+        trim,
     )
     if logger is not None:
         for k in ("solved", "wall_time_s", "frames", "updates"):
@@ -426,11 +456,30 @@ def _keep_policy(agent, c: dict, run_dir: Path, *, solved: bool, iae: float) -> 
     return copy.deepcopy(agent.actor_net.state_dict())
 
 
+def _trim_config(vcfg: dict) -> dict | None:
+    """``eval.trim_gain`` (None: no trim) and ``eval.trim_window`` as the summary records them."""
+    gain = vcfg.get("trim_gain")
+    if gain is None:
+        return None
+    return {"gain": float(gain), "window": float(vcfg.get("trim_window", 0.1))}
+
+
 def _write_outputs(
-    run_dir, c, plant, env, criterion, agent, best_actor, stop_reason, eval_env, eval_env_kwargs
+    run_dir,
+    c,
+    plant,
+    env,
+    criterion,
+    agent,
+    best_actor,
+    stop_reason,
+    eval_env,
+    eval_env_kwargs,
+    deployed,
+    trim,
 ) -> dict:
     if best_actor is None:  # never evaluated: evaluate and export the final policy
-        final = criterion.evaluate(agent.actor_net.action, plant, env=eval_env)
+        final = criterion.evaluate(deployed(agent.actor_net.action), plant, env=eval_env)
         c["last_metrics"] = dict(final["summary"])
         best_actor = _keep_policy(
             agent, c, run_dir, solved=final["solved"], iae=c["last_metrics"]["mean_iae"]
@@ -439,7 +488,7 @@ def _write_outputs(
     actor = copy.deepcopy(agent.actor_net)
     actor.load_state_dict(best_actor)
     actor.eval()
-    policy_eval = criterion.evaluate(actor.action, plant, env=eval_env)
+    policy_eval = criterion.evaluate(deployed(actor.action), plant, env=eval_env)
     fig = plot_responses(
         {"ddpg": policy_eval["traj"]},
         dt=plant.dt,
@@ -483,6 +532,7 @@ def _write_outputs(
         "observation_layout": {k: [v.start, v.stop] for k, v in env.observation_layout.items()},
         "criterion": criterion.name,
         "eval_env": eval_env_kwargs,
+        "trim": trim,
     }
     atomic_save(
         summary,

@@ -74,3 +74,5 @@ eval:
   keep: last_solved          # policy.pt: the last solved evaluation's actor, or best_solved (lowest IAE)
   policy: live               # evaluate/export the live actor, or `target` (the Polyak-averaged one)
   sigma_after_solve: null    # cap the exploration sigma once solved (0.02: no gain in stability)
+  trim_gain: null            # judge the actor inside an integrating setpoint trim with this gain per
+  trim_window: 0.1           # sample (null: the bare actor), integrating only while |e| <= window

@@ -1,0 +1,102 @@
+import pytest
+import torch
+
+from torchrl_pc.agents import IntegralTrim
+from torchrl_pc.evaluation import criterion_for
+from torchrl_pc.evaluation.criterion import run_episodes
+from torchrl_pc.plants import distillation_column
+
+
+def _droop_policy(plant, weak_fraction=0.9):
+    """Static feedforward ``u = G(1)^-1 y_set`` that delivers only ``weak_fraction`` of the
+    weak output direction: the offset the learned column policies leave."""
+    g = plant.dc_gain
+    u_, _, _ = torch.linalg.svd(g)
+    weak = u_[:, 1:2]
+    shrink = torch.eye(2, dtype=torch.float64) - (1 - weak_fraction) * weak @ weak.T
+    gain = torch.linalg.solve(g, shrink).T.float()  # y_set [E, 2] -> u [E, 2]
+
+    def policy(obs):
+        return obs[:, 2:4] @ gain
+
+    return policy
+
+
+def test_trim_removes_the_weak_direction_offset_on_the_column():
+    plant = distillation_column()
+    crit = criterion_for(plant)
+    env = crit.make_env(plant)
+    policy = _droop_policy(plant)
+    args = dict(y0=crit.y0, y_set=crit.y_set, steps=crit.steps)
+    bare = run_episodes(policy, env, **args)
+    trim = IntegralTrim(
+        policy,
+        env.observation_layout,
+        gain=0.2,
+        window=0.1,
+        y_low=env.y_box.low,
+        y_high=env.y_box.high,
+    )
+    trimmed = run_episodes(trim, env, **args)
+    e_bare = (bare["y"][:, -20:] - bare["y_set"][:, -20:]).abs().amax()
+    e_trim = (trimmed["y"][:, -20:] - trimmed["y_set"][:, -20:]).abs().amax()
+    assert e_bare > 0.01, e_bare  # the droop leaves a visible offset ...
+    assert e_trim < 1e-4, e_trim  # ... which the trim drives to zero
+    lo, hi = env.u_box.low, env.u_box.high
+    assert ((trimmed["u"] >= lo) & (trimmed["u"] <= hi)).all()
+
+
+def test_trim_integrates_only_inside_the_window_and_shifts_the_error_block():
+    layout = {"y": slice(0, 1), "y_set": slice(1, 2), "error": slice(2, 3)}
+    seen = []
+
+    def policy(obs):
+        seen.append(obs.clone())
+        return torch.zeros(obs.shape[0], 1)
+
+    trim = IntegralTrim(policy, layout, gain=0.5, window=0.1)
+    trim.reset(1)
+    obs = lambda y, ys: torch.tensor([[y, ys, y - ys]])  # noqa: E731
+    trim(obs(0.0, 1.0))  # |e| = 1 > window: no integration
+    trim(obs(0.95, 1.0))  # |e| = 0.05: z = 0.025
+    trim(obs(0.95, 1.0))
+    assert torch.allclose(seen[1][0], torch.tensor([0.95, 1.0, -0.05]))
+    assert torch.allclose(seen[2][0], torch.tensor([0.95, 1.025, 0.95 - 1.025]))
+    trim.reset(1)
+    trim(obs(0.95, 1.0))
+    assert torch.allclose(seen[3][0, 1], torch.tensor(1.0))  # reset zeroes the trim
+
+
+def test_trim_keeps_the_shifted_setpoint_in_the_output_box():
+    layout = {"y": slice(0, 1), "y_set": slice(1, 2)}
+    seen = []
+    trim = IntegralTrim(
+        lambda o: seen.append(o.clone()) or torch.zeros(1, 1),
+        layout,
+        gain=1.0,
+        window=1.0,
+        y_low=torch.tensor([0.0]),
+        y_high=torch.tensor([10.0]),
+    )
+    trim.reset(1)
+    for _ in range(5):  # the output cannot reach 10: the trim must not wind up past the box
+        trim(torch.tensor([[9.5, 10.0]]))
+    assert all(float(o[0, 1]) <= 10.0 for o in seen)
+    assert float(trim.z.abs().max()) == 0.0
+
+
+@pytest.mark.parametrize(
+    "kwargs, layout, match",
+    [
+        ({"gain": 0.0}, None, "gain must be in"),
+        ({"gain": float("nan")}, None, "gain must be in"),
+        ({"gain": 1.5}, None, "gain must be in"),
+        ({"window": 0.0}, None, "window must be > 0"),
+        ({"window": float("nan")}, None, "window must be > 0"),
+        ({}, {"y": slice(0, 1)}, "needs the 'y_set' block"),
+    ],
+)
+def test_trim_rejects_bad_settings(kwargs, layout, match):
+    layout = layout or {"y": slice(0, 1), "y_set": slice(1, 2)}
+    with pytest.raises(ValueError, match=match):
+        IntegralTrim(lambda o: o, layout, **kwargs)

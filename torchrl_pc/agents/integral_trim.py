@@ -1,0 +1,124 @@
+"""Offset-free deployment of a learned policy: an integrating trim on the setpoint it sees.
+
+A feedforward policy ``u = pi(y, y_set, ...)`` has no integrator: whatever
+steady error its training left stays. On the distillation column that error
+is a droop along the plant's weak output direction (the learned steady input
+reaches about 90 % of what the weak direction needs), and it is most of the
+policy's IAE. The classical remedy is an outer integrating loop that shifts
+the setpoint handed to the inner controller until the measured error is gone:
+
+.. math::
+
+    \\tilde y_{set,t} = y_{set,t} + z_t, \\qquad
+    z_{t+1} = z_t + k \\, e_t \\, [\\,|e_t| \\le w\\,], \\qquad e_t = y_{set,t} - y_t
+
+per output, with conditional integration (only while ``|e| <= w``, so the
+transients of a setpoint change do not wind the trim up) and the shifted
+setpoint kept in the output box (the policy never saw targets outside it). The
+policy is used as trained, and in steady state the error is zero whenever the
+closed loop of policy and plant settles. The MPC it is compared with gets its
+offset-free tracking the same way, from an integrating disturbance model.
+
+It integrates the measured output, so measurement noise enters the trim: on
+the paper machine under output noise 0.1 it raises the learned policy's IAE
+(2.66 -> 9.5 with ``k = 0.2``); use it where the offset, not the noise,
+dominates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+
+__all__ = ["IntegralTrim"]
+
+
+class IntegralTrim:
+    """Wrap ``policy(obs) -> action`` with an integrating setpoint trim (see the module).
+
+    Parameters
+    ----------
+    policy : callable
+        ``obs [E, obs_dim] -> action [E, n_u]``.
+    layout : dict of str to slice
+        The env's ``observation_layout``; needs ``y`` and ``y_set`` blocks
+        (an ``error`` block, if present, is recomputed from the shifted setpoint).
+
+    Keyword Arguments
+    -----------------
+    gain : float
+        Integral gain ``k`` per sample, in ``(0, 1]``.
+    window : float
+        Integrate an output's error only while ``|e| <= window`` (> 0).
+    y_low, y_high : tensor ``[n_y]``, optional
+        Output box the shifted setpoint is clamped to.
+
+    Call :meth:`reset` (``run_episodes`` does) before each batch of episodes.
+
+    Examples
+    --------
+    >>> layout = {"y": slice(0, 1), "y_set": slice(1, 2)}
+    >>> droop = lambda obs: 0.9 * obs[:, 1:2]  # reaches 90 % of the setpoint
+    >>> ctrl = IntegralTrim(droop, layout, gain=0.5, window=1.0)
+    >>> ctrl.reset(1)
+    >>> y = torch.zeros(1, 1)
+    >>> for _ in range(50):
+    ...     y = ctrl(torch.cat([y, torch.ones(1, 1)], -1))  # a plant y = u
+    >>> round(float(y), 4)
+    1.0
+    """
+
+    def __init__(
+        self,
+        policy: Callable[[torch.Tensor], torch.Tensor],
+        layout: dict[str, slice],
+        *,
+        gain: float = 0.2,
+        window: float = 0.1,
+        y_low: torch.Tensor | None = None,
+        y_high: torch.Tensor | None = None,
+    ):
+        for block in ("y", "y_set"):
+            if block not in layout:
+                raise ValueError(
+                    f"the trim needs the {block!r} block in the observation, have {list(layout)}"
+                )
+        if not 0.0 < gain <= 1.0:  # also False for NaN
+            raise ValueError(f"gain must be in (0, 1] per sample, got {gain}")
+        if not window > 0.0:
+            raise ValueError(f"window must be > 0, got {window}")
+        self.policy, self.gain, self.window = policy, float(gain), float(window)
+        self.y, self.y_set = layout["y"], layout["y_set"]
+        self.error = layout.get("error")
+        self.y_low, self.y_high = y_low, y_high
+        self.z: torch.Tensor | None = None
+
+    def reset(self, n_envs: int) -> None:
+        """Zero the trim of ``n_envs`` plant copies."""
+        self.z = None
+        self.n_envs = int(n_envs)
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        y, y_set = obs[:, self.y], obs[:, self.y_set]
+        if self.z is None:
+            self.z = torch.zeros_like(y_set)
+        fed = self._clamp(y_set + self.z)
+        obs = obs.clone()
+        obs[:, self.y_set] = fed
+        if self.error is not None:
+            obs[:, self.error] = y - fed
+        action = self.policy(obs)
+        e = y_set - y
+        z = self.z + self.gain * torch.where(e.abs() <= self.window, e, torch.zeros_like(e))
+        self.z = (
+            self._clamp(y_set + z) - y_set
+        )  # anti-windup: the shifted setpoint stays in the box
+        return action
+
+    def _clamp(self, v: torch.Tensor) -> torch.Tensor:
+        if self.y_low is None and self.y_high is None:
+            return v
+        lo = None if self.y_low is None else torch.as_tensor(self.y_low, dtype=v.dtype)
+        hi = None if self.y_high is None else torch.as_tensor(self.y_high, dtype=v.dtype)
+        return torch.clamp(v, lo, hi)
