@@ -199,6 +199,8 @@ def test_keep_best_solved_exports_the_lowest_iae_solved_policy(make_cfg, tmp_pat
     assert s["policy"]["metrics"]["mean_iae"] == pytest.approx(s["policy"]["iae"], rel=1e-5)
     with pytest.raises(ValueError, match="eval.keep"):
         train(make_cfg(*SMALL, "eval.keep=best"), tmp_path / "bad", progress=False)
+    with pytest.raises(ValueError, match="gain must be in"):  # fails before any training
+        train(make_cfg(*SMALL, "eval.trim_gain=2.0"), tmp_path / "bad_trim", progress=False)
 
 
 @pytest.mark.slow
