@@ -3,6 +3,8 @@
 Run:  python benchmarks/tracking_quality.py [--recipe ddpg_siso] [--preset noise_robust]
       [--seeds 0 1 2 3 4] [--scenarios nominal unseen_setpoints output_noise_0.1 ...]
       [--set key=value ...]
+The column:  python benchmarks/tracking_quality.py --recipe ddpg_mimo --preset fast
+      --seeds 0 1 2 --scenarios nominal mimo_output_noise
 
 For each seed it trains the recipe (hydra compose of recipes/config/<recipe>.yaml,
 logger off) and runs the exported ``policy.pt`` through the evaluation scenarios
@@ -10,7 +12,8 @@ of :mod:`torchrl_pc.evaluation.scenarios`; the classical controllers run once on
 the same episodes. Prints one row per seed (IAE per scenario, and the share of
 settled episodes where it is not 1) and the median over seeds. Targets of the
 "Evaluation and baselines" issue (SISO): nominal IAE <= 1.2x deadbeat's, output
-noise IAE <= MPC's, every unseen setpoint settled.
+noise IAE <= MPC's, every unseen setpoint settled; (MIMO) IAE <= 1.2x MPC's. A run
+trained with ``eval.trim_gain`` gets a ``ddpg + trim`` row beside the bare actor's.
 """
 
 from __future__ import annotations
@@ -37,9 +40,12 @@ def evaluate(run_dir: Path, scenarios: list[str], baselines: bool) -> dict[str, 
     plant = plant_from_summary(summary)
     kw = summary.get("eval_env", {})
     policy = load_policy(run_dir / "policy.pt")
-    ctrls = controllers_for(plant, lambda obs: policy(obs.float()))
+    layout = {k: slice(*v) for k, v in summary["observation_layout"].items()}
+    ctrls = controllers_for(
+        plant, lambda obs: policy(obs.float()), trim=summary.get("trim"), layout=layout
+    )
     if not baselines:
-        ctrls = {"ddpg": ctrls["ddpg"]}
+        ctrls = {c: f for c, f in ctrls.items() if c.startswith("ddpg")}
     all_sc = scenarios_for(plant)
     out: dict[str, dict] = {}
     for name in scenarios:
@@ -62,7 +68,7 @@ def main() -> None:
 
     head = f"{'controller':<20} {'seed':>4} {'solved':>6} {'wall s':>7}"
     print(head + "".join(f" {s:>18}" for s in scenarios))
-    rows: list[dict] = []
+    rows: dict[str, list[dict]] = {}
     for i, seed in enumerate(args.seeds):
         overrides = [f"preset={args.preset}", f"seed={seed}", "logger.backend=none", *args.set]
         with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
@@ -71,28 +77,32 @@ def main() -> None:
             s = train(cfg, d, progress=False)
             res = evaluate(Path(d), scenarios, baselines=i == 0)
         for cname, per in res.items():
-            if cname != "ddpg":  # the baselines do not depend on the seed: print them once
+            if not cname.startswith("ddpg"):  # the baselines do not depend on the seed
                 print(
                     f"{cname:<20} {'-':>4} {'-':>6} {'-':>7}"
                     + "".join(_cell(*per[sc]) for sc in scenarios)
                 )
-        ddpg = res["ddpg"]
-        rows.append(ddpg)
+        for cname, per in res.items():
+            if cname.startswith("ddpg"):
+                rows.setdefault(cname, []).append(per)
+                label = cname if args.preset == "fast" else f"{cname} {args.preset}"
+                print(
+                    f"{label:<20} {seed:>4} {str(s['solved']):>6} "
+                    f"{s['total_wall_time_s']:>7.1f}"
+                    + "".join(_cell(*per[sc]) for sc in scenarios),
+                    flush=True,
+                )
+    for cname, per_seed in rows.items():
         print(
-            f"{'ddpg ' + args.preset:<20} {seed:>4} {str(s['solved']):>6} "
-            f"{s['total_wall_time_s']:>7.1f}" + "".join(_cell(*ddpg[sc]) for sc in scenarios),
-            flush=True,
-        )
-    print(
-        f"{'median':<20} {'':>4} {'':>6} {'':>7}"
-        + "".join(
-            _cell(
-                statistics.median(r[sc][0] for r in rows),
-                statistics.median(r[sc][1] for r in rows),
+            f"{'median' if len(rows) == 1 else 'median ' + cname:<20} {'':>4} {'':>6} {'':>7}"
+            + "".join(
+                _cell(
+                    statistics.median(r[sc][0] for r in per_seed),
+                    statistics.median(r[sc][1] for r in per_seed),
+                )
+                for sc in scenarios
             )
-            for sc in scenarios
         )
-    )
 
 
 def _cell(iae: float, settled: float) -> str:

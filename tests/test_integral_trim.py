@@ -100,3 +100,21 @@ def test_trim_rejects_bad_settings(kwargs, layout, match):
     layout = layout or {"y": slice(0, 1), "y_set": slice(1, 2)}
     with pytest.raises(ValueError, match=match):
         IntegralTrim(lambda o: o, layout, **kwargs)
+
+
+def test_trimmed_actor_keeps_one_trim_per_plant_and_restarts_it_at_is_init():
+    from torchrl_pc.agents import TrimmedActor
+
+    layout = {"y": slice(0, 1), "y_set": slice(1, 2)}
+    act = TrimmedActor(lambda o: o[:, 1:2].clone(), layout, gain=0.5, window=1.0)
+    obs = torch.tensor([[0.9, 1.0], [0.8, 1.0]])
+    first = torch.tensor([[True], [True]])
+    act(obs, first)  # z = 0.05, 0.1
+    assert torch.allclose(act.state, torch.tensor([[0.05], [0.1]]))
+    out = act(obs, torch.tensor([[False], [True]]))  # copy 1 starts a new episode
+    assert torch.allclose(out, torch.tensor([[1.05], [1.0]]))
+    saved = act.state
+    act.state = None
+    act(obs, first)
+    act.state = saved  # restoring the state (a checkpoint) gives the same next action
+    assert torch.allclose(act(obs, ~first), torch.tensor([[1.1], [1.1]]))

@@ -23,12 +23,15 @@ SMALL = (
 )
 
 
-def test_resume_gives_the_same_numbers(make_cfg, tmp_path):
-    full = train(make_cfg(*SMALL), tmp_path / "full", progress=False)
-    half_cfg = make_cfg(*SMALL[:1], *SMALL[2:], "collector.total_frames=1536")
+@pytest.mark.parametrize("extra", [(), ("eval.trim_gain=0.2", "collector.trim=true")])
+def test_resume_gives_the_same_numbers(make_cfg, tmp_path, extra):
+    full = train(make_cfg(*SMALL, *extra), tmp_path / "full", progress=False)
+    half_cfg = make_cfg(*SMALL[:1], *SMALL[2:], *extra, "collector.total_frames=1536")
     train(half_cfg, tmp_path / "split", progress=False)
     resumed = train(
-        make_cfg(*SMALL, f"resume={tmp_path / 'split'}"), tmp_path / "split", progress=False
+        make_cfg(*SMALL, *extra, f"resume={tmp_path / 'split'}"),
+        tmp_path / "split",
+        progress=False,
     )
     a = load_checkpoint(tmp_path / "full")
     b = load_checkpoint(tmp_path / "split" / "checkpoint.pt")

@@ -30,8 +30,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import torch
+from torch import nn
 
-__all__ = ["IntegralTrim"]
+__all__ = ["IntegralTrim", "TrimmedActor"]
 
 
 class IntegralTrim:
@@ -122,3 +123,42 @@ class IntegralTrim:
         lo = None if self.y_low is None else torch.as_tensor(self.y_low, dtype=v.dtype)
         hi = None if self.y_high is None else torch.as_tensor(self.y_high, dtype=v.dtype)
         return torch.clamp(v, lo, hi)
+
+
+class TrimmedActor(nn.Module):
+    """An :class:`IntegralTrim` with one trim per plant copy, for a collector.
+
+    ``forward(observation [N, obs_dim], is_init [N, 1]) -> action [N, n_u]``: the trim
+    of each copy restarts where ``is_init`` is set (a new episode), so the batched
+    env's independent resets keep their own integrators. The actor is not a
+    submodule (its weights stay the agent's); :attr:`state` is the trim state to
+    checkpoint.
+
+    Examples
+    --------
+    >>> layout = {"y": slice(0, 1), "y_set": slice(1, 2)}
+    >>> act = TrimmedActor(lambda o: o[:, 1:2], layout, gain=0.5, window=1.0)
+    >>> obs, init = torch.tensor([[0.9, 1.0], [0.0, 2.0]]), torch.tensor([[True], [True]])
+    >>> act(obs, init).tolist(), act(obs, ~init).tolist()
+    ([[1.0], [2.0]], [[1.0499999523162842], [2.0]])
+    """
+
+    def __init__(self, actor: Callable[[torch.Tensor], torch.Tensor], layout, **trim_kwargs):
+        super().__init__()
+        self.trim = IntegralTrim(actor, layout, **trim_kwargs)
+
+    @property
+    def state(self) -> torch.Tensor | None:
+        return self.trim.z
+
+    @state.setter
+    def state(self, z: torch.Tensor | None) -> None:
+        self.trim.z = None if z is None else z.clone()
+
+    def forward(self, observation: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
+        z = self.trim.z
+        n_y = self.trim.y_set.stop - self.trim.y_set.start
+        if z is None or z.shape[0] != observation.shape[0]:
+            z = observation.new_zeros(observation.shape[0], n_y)
+        self.trim.z = torch.where(is_init.reshape(-1, 1), torch.zeros_like(z), z)
+        return self.trim(observation)

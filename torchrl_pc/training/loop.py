@@ -23,12 +23,13 @@ from pathlib import Path
 
 import torch
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import RandomPolicy
 from tqdm.auto import tqdm
 
 from torchrl_pc.agents.ddpg import NoiseSchedule, make_agent, make_loss, make_target_updater
-from torchrl_pc.agents.integral_trim import IntegralTrim
+from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.evaluation.plots import plot_responses, plt
 from torchrl_pc.training.builders import (
@@ -165,6 +166,24 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         )
 
     deployed(agent.actor_net.action)  # a bad trim setting fails here, not at the first evaluation
+    collect_policy, trimmed_actor = agent.policy, None
+    if ccfg.get("trim", False):  # collect with the actor inside its trim (behaviour policy only)
+        if trim is None:
+            raise ValueError("collector.trim needs eval.trim_gain (the trim to collect with)")
+        trimmed_actor = TrimmedActor(
+            agent.actor_net,
+            env.observation_layout,
+            gain=trim["gain"],
+            window=trim["window"],
+            y_low=env.y_box.low,
+            y_high=env.y_box.high,
+        )
+        collect_policy = TensorDictSequential(
+            TensorDictModule(
+                trimmed_actor, in_keys=["observation", "is_init"], out_keys=["action"]
+            ),
+            agent.noise,
+        )
 
     frames_per_batch = int(ccfg.get("frames_per_batch", 256))
     updates_per_batch = int(ccfg.get("updates_per_batch", 32))
@@ -237,10 +256,12 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
             rb.extend(data.reshape(-1).select(*REPLAY_KEYS))
 
     agent.actor_net.eval()
-    collector = make_collector(env, agent.policy, frames_per_batch=frames_per_batch)
+    collector = make_collector(env, collect_policy, frames_per_batch=frames_per_batch)
     if resume:  # the collector reset the env and drew noise on construction: restore after it
         env.load_state_tensors(ck["env"])
         collector._carrier = TensorDict(ck["carrier"], batch_size=env.batch_size)
+        if trimmed_actor is not None:
+            trimmed_actor.state = ck.get("trim_state")
         torch.set_rng_state(ck["rng"])
 
     logger = make_logger(_sec(cfg, "logger"), run_dir, cfg)
@@ -268,6 +289,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
                 "replay": replay_state(rb),
                 "env": env.state_tensors(),
                 "carrier": collector._carrier.to_dict(),
+                "trim_state": None if trimmed_actor is None else trimmed_actor.state,
                 "rng": torch.get_rng_state(),
                 "counters": dict(c),
                 "best_actor": best_actor,

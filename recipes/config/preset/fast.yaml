@@ -64,6 +64,7 @@ collector:
   updates_per_batch: 32      # update-to-data ratio 1/8
   init_random_frames: 1024   # random-policy transitions before learning (Algorithm 1, line 2)
   total_frames: 200000
+  trim: false                # collect with the actor inside the eval trim (needs eval.trim_gain)
 
 eval:
   every_frames: 1024         # evaluate the solved criterion this often (~50 ms each)
