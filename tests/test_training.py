@@ -208,7 +208,7 @@ def test_keep_best_solved_exports_the_lowest_iae_solved_policy(make_cfg, tmp_pat
 
 @pytest.mark.slow
 def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
-    """Partial target on a CI budget (the full solve, about 105k frames, is in the README):
+    """Partial target on a CI budget (the full solve, about 124k frames, is in the README):
     from an initial IAE of about 340, 40k frames bring the best evaluated policy to settle
     at least 40 % of the 36 column episodes with a mean IAE below 60."""
     s = train(

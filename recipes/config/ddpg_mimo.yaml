@@ -47,12 +47,12 @@ optim:
 
 eval:
   max_wall_time_s: 600   # the issue's budget: solved within 10 minutes on a 2-core CPU
-  evals_after_solve: 150 # keep refining (at a tenth of the learning rate) after the first solve,
+  evals_after_solve: 150 # keep refining (at lr_after_solve x the learning rate) after the first solve,
   keep: best_solved      # and export the solved policy with the lowest IAE (seed 1: 9.1 vs the
                          # first solve's 20; the IAE drifts by 2x between evaluations)
   trim_gain: 0.2         # deploy (and judge, and select) the actor inside an integrating setpoint
                          # trim (torchrl_pc.agents.integral_trim): it removes the weak-direction
-                         # droop the bare actor leaves (seed 0 IAE 9.2 -> 3.4); null: the bare actor
+                         # droop the bare actor leaves (seed 0 IAE 9.2 -> 3.1); null: the bare actor
 
 hydra:
   run:

@@ -19,6 +19,13 @@ policy is used as trained, and in steady state the error is zero whenever the
 closed loop of policy and plant settles. The MPC it is compared with gets its
 offset-free tracking the same way, from an integrating disturbance model.
 
+The training loop can judge and select the actor inside the trim
+(``eval.trim_gain``) and collect with it (``collector.trim``, through
+:class:`TrimmedActor`): the critic still learns the bare actor's value
+off-policy, but the replay buffer then holds offset-free steady states. On the
+column the three together take the IAE from 9.2 (the earlier bare actor) to 2.4, against
+the MPC's 2.64 (README, seeds 0-2).
+
 It integrates the measured output, so measurement noise enters the trim: on
 the paper machine under output noise 0.1 it raises the learned policy's IAE
 (2.66 -> 9.5 with ``k = 0.2``); use it where the offset, not the noise,
@@ -112,9 +119,8 @@ class IntegralTrim:
         action = self.policy(obs)
         e = y_set - y
         z = self.z + self.gain * torch.where(e.abs() <= self.window, e, torch.zeros_like(e))
-        self.z = (
-            self._clamp(y_set + z) - y_set
-        )  # anti-windup: the shifted setpoint stays in the box
+        # Anti-windup: the shifted setpoint stays in the box.
+        self.z = self._clamp(y_set + z) - y_set
         return action
 
     def _clamp(self, v: torch.Tensor) -> torch.Tensor:
