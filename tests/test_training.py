@@ -204,6 +204,8 @@ def test_keep_best_solved_exports_the_lowest_iae_solved_policy(make_cfg, tmp_pat
         train(make_cfg(*SMALL, "eval.keep=best"), tmp_path / "bad", progress=False)
     with pytest.raises(ValueError, match="gain must be in"):  # fails before any training
         train(make_cfg(*SMALL, "eval.trim_gain=2.0"), tmp_path / "bad_trim", progress=False)
+    with pytest.raises(ValueError, match="collector.trim needs eval.trim_gain"):
+        train(make_cfg(*SMALL, "collector.trim=true"), tmp_path / "bad_ct", progress=False)
 
 
 @pytest.mark.slow

@@ -156,14 +156,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         """The controller the criterion judges: the actor, inside the trim when configured."""
         if trim is None:
             return action_fn
-        return IntegralTrim(
-            action_fn,
-            eval_env.observation_layout,
-            gain=trim["gain"],
-            window=trim["window"],
-            y_low=eval_env.y_box.low,
-            y_high=eval_env.y_box.high,
-        )
+        return IntegralTrim(action_fn, eval_env.observation_layout, **_trim_kwargs(trim, eval_env))
 
     deployed(agent.actor_net.action)  # a bad trim setting fails here, not at the first evaluation
     collect_policy, trimmed_actor = agent.policy, None
@@ -171,12 +164,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         if trim is None:
             raise ValueError("collector.trim needs eval.trim_gain (the trim to collect with)")
         trimmed_actor = TrimmedActor(
-            agent.actor_net,
-            env.observation_layout,
-            gain=trim["gain"],
-            window=trim["window"],
-            y_low=env.y_box.low,
-            y_high=env.y_box.high,
+            agent.actor_net, env.observation_layout, **_trim_kwargs(trim, env)
         )
         collect_policy = TensorDictSequential(
             TensorDictModule(
@@ -484,6 +472,11 @@ def _trim_config(vcfg: dict) -> dict | None:
     if gain is None:
         return None
     return {"gain": float(gain), "window": float(vcfg.get("trim_window", 0.1))}
+
+
+def _trim_kwargs(trim: dict, env) -> dict:
+    """The trim's settings, clamped to ``env``'s output box."""
+    return {**trim, "y_low": env.y_box.low, "y_high": env.y_box.high}
 
 
 def _write_outputs(
