@@ -289,3 +289,54 @@ def test_noise_robust_policy_beats_mpc_under_output_noise(make_cfg, tmp_path):
     ddpg = run_scenario(sc, lambda o: policy(o.float()), plant, **kw)["summary"]["mean_iae"]
     mpc = run_scenario(sc, MPCController(plant, horizon=10), plant, **kw)["summary"]["mean_iae"]
     assert ddpg < mpc, (ddpg, mpc)
+
+
+def test_gain_scale_multiplies_the_plant_gain():
+    from torchrl_pc.training.builders import make_plant_from_config
+
+    p = make_plant_from_config({"name": "paper_machine", "gain_scale": 2.0})
+    assert float(p.dc_gain[0, 0]) == pytest.approx(0.25)
+    assert p.u_bounds.high.tolist() == [100.0] and p.y_bounds.high.tolist() == [10.0]
+    for bad in (0.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="gain_scale"):
+            make_plant_from_config({"name": "paper_machine", "gain_scale": bad})
+
+
+@pytest.mark.slow
+def test_init_from_relearns_after_the_plant_gain_doubles(make_cfg, tmp_path):
+    """Online re-learning (the journal's plant change): the policy solved on the paper
+    machine fails once its gain doubles; started from it, training solves the changed
+    plant again (measured: 10,240 frames, against 30,720 from scratch; README)."""
+    base = train(make_cfg("logger.backend=none", "seed=0"), tmp_path / "base", progress=False)
+    assert base["solved"]
+    doubled = ("plant.gain_scale=2", "logger.backend=none", "seed=0")
+    from torchrl_pc.training.builders import make_plant_from_config
+
+    plant = make_plant_from_config({"name": "paper_machine", "gain_scale": 2.0})
+    old = load_policy(tmp_path / "base" / "policy.pt")
+    before = siso_criterion((0.0, 10.0)).evaluate(lambda o: old(o.float()), plant)
+    assert not before["solved"]  # the plant change breaks the trained policy
+    s = train(
+        make_cfg(
+            *doubled,
+            f"init_from={tmp_path / 'base'}",
+            "collector.init_random_frames=0",
+            "agent.sigma_init=0.02",
+            "collector.total_frames=30720",
+        ),
+        tmp_path / "relearn",
+        progress=False,
+    )
+    assert s["solved"] and s["frames"] <= 20480, (s["frames"], s["last_eval"])
+    with pytest.raises(ValueError, match="not both"):
+        train(
+            make_cfg(*doubled, f"init_from={tmp_path / 'base'}", f"resume={tmp_path / 'base'}"),
+            tmp_path / "x",
+            progress=False,
+        )
+    with pytest.raises(ValueError, match="do not fit"):
+        train(
+            make_cfg(*doubled, f"init_from={tmp_path / 'base'}", "env.history_u=2"),
+            tmp_path / "y",
+            progress=False,
+        )

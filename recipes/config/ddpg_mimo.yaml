@@ -6,6 +6,7 @@ defaults:
 
 seed: 0
 resume: null
+init_from: null          # a trained run to start from (online re-learning; see ddpg_siso.yaml)
 run_dir: null
 
 plant:
@@ -16,6 +17,7 @@ plant:
   tf: null
   u_bounds: null         # catalogue: u in [0, 50]
   y_bounds: null         # catalogue: y in [0, 5]
+  gain_scale: 1.0
 
 env:
   setpoints:             # reachable pairs only: y_set = G(0) u_ss, u_ss in the input box

@@ -7,6 +7,8 @@ defaults:
 
 seed: 0                  # seeds torch and the env's own generator
 resume: null             # a run directory (or its checkpoint.pt) to continue from
+init_from: null          # or a trained run to start from (its networks; fresh replay and optimisers):
+                         # online re-learning after a plant change, e.g. plant.gain_scale=2
 run_dir: null            # where the run writes; default: hydra's outputs/<date>/<time>
 
 plant:
@@ -16,6 +18,7 @@ plant:
                          #   or {num, den, sample_time: 1.0} (continuous, zero-order hold)
   u_bounds: null         # [low, high]; required with tf, else the catalogue's
   y_bounds: null
+  gain_scale: 1.0        # multiplies the plant's gain (B and D); 2: the journal's plant change
 
 logger:
   backend: wandb         # wandb | csv | tensorboard | none

@@ -8,6 +8,7 @@ or a plain mapping with the sections of ``recipes/config/ddpg_siso.yaml``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import control
@@ -54,8 +55,31 @@ def make_plant_from_config(cfg: Mapping) -> LTIPlant:
     time), ``tf: {num, den, sample_time}`` a continuous one discretised by
     zero-order hold at ``sample_time``. ``u_bounds`` / ``y_bounds`` override or
     supply the bounds. MIMO: ``num``/``den`` as nested lists ``[n_y][n_u][coeffs]``.
+    ``gain_scale`` (default 1) multiplies the plant's gain (its ``B`` and ``D``): the
+    journal's plant change for online re-learning is ``gain_scale=2``.
     """
     cfg = to_plain(cfg)
+    scale = cfg.get("gain_scale", 1.0)
+    scale = 1.0 if scale is None else float(scale)
+    if not math.isfinite(scale) or scale == 0.0:
+        raise ValueError(f"plant.gain_scale must be finite and non-zero, got {scale}")
+    plant = _plant_from_config(cfg)
+    if scale == 1.0:
+        return plant
+    return LTIPlant(
+        plant.A,
+        plant.B * scale,
+        plant.C,
+        plant.D * scale,
+        dt=plant.dt,
+        u_bounds=(plant.u_bounds.low.tolist(), plant.u_bounds.high.tolist()),
+        y_bounds=(plant.y_bounds.low.tolist(), plant.y_bounds.high.tolist()),
+        name=f"{plant.name} (gain x{scale:g})",
+        time_unit=plant.time_unit,
+    )
+
+
+def _plant_from_config(cfg: dict) -> LTIPlant:
     ub, yb = cfg.get("u_bounds"), cfg.get("y_bounds")
     tf = cfg.get("tf")
     if tf:

@@ -95,7 +95,11 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
     seed = int(cfg.get("seed", 0))
     ecfg, lcfg, ocfg = _sec(cfg, "env"), _sec(cfg, "loss"), _sec(cfg, "optim")
     rcfg, ccfg, vcfg = _sec(cfg, "replay"), _sec(cfg, "collector"), _sec(cfg, "eval")
-    resume = cfg.get("resume")
+    resume, init_from = cfg.get("resume"), cfg.get("init_from")
+    if resume and init_from:
+        raise ValueError(
+            "give resume (continue a run) or init_from (start from its policy), not both"
+        )
 
     torch.manual_seed(seed)
     plant = make_plant_from_config(_sec(cfg, "plant"))
@@ -233,6 +237,8 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
             best_actor = ck["best_actor"]
         t_start -= c["elapsed_s"]
     else:
+        if init_from:  # online re-learning: start from a trained run's networks and targets
+            _init_networks(agent, loss, init_from)
         # Algorithm 1, line 2: fill the replay memory with a random policy.
         if init_random_frames > 0:
             prefill_env = make_environment(plant, ecfg, seed=seed + 10_000)
@@ -464,6 +470,20 @@ def _keep_policy(agent, c: dict, run_dir: Path, *, solved: bool, iae: float) -> 
     c["policy_source"] = {"frames": c["frames"], "solved": solved, "iae": iae}
     export_policy(agent.actor_net, run_dir / "policy.pt")
     return copy.deepcopy(agent.actor_net.state_dict())
+
+
+def _init_networks(agent, loss, source) -> None:
+    """Load actor, critic and their targets from the checkpoint of a trained run."""
+    ck = load_checkpoint(source)
+    try:
+        agent.actor_net.load_state_dict(ck["actor"])
+        agent.critic_net.load_state_dict(ck["critic"])
+        loss.load_state_dict(ck["loss"])
+    except RuntimeError as err:
+        raise ValueError(
+            f"init_from={source}: its networks do not fit this run's observation and action "
+            f"layout or network sizes (train with the same env and agent sections): {err}"
+        ) from err
 
 
 def _trim_config(vcfg: dict) -> dict | None:
