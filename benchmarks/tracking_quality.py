@@ -27,7 +27,7 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
-from torchrl_pc.evaluation.report import controllers_for, plant_from_summary
+from torchrl_pc.evaluation.report import controllers_for, layout_from_summary, plant_from_summary
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.training import load_policy, train
 
@@ -40,9 +40,11 @@ def evaluate(run_dir: Path, scenarios: list[str], baselines: bool) -> dict[str, 
     plant = plant_from_summary(summary)
     kw = summary.get("eval_env", {})
     policy = load_policy(run_dir / "policy.pt")
-    layout = {k: slice(*v) for k, v in summary["observation_layout"].items()}
     ctrls = controllers_for(
-        plant, lambda obs: policy(obs.float()), trim=summary.get("trim"), layout=layout
+        plant,
+        lambda obs: policy(obs.float()),
+        trim=summary.get("trim"),
+        layout=layout_from_summary(summary),
     )
     if not baselines:
         ctrls = {c: f for c, f in ctrls.items() if c.startswith("ddpg")}

@@ -39,7 +39,16 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
-__all__ = ["IntegralTrim", "TrimmedActor"]
+__all__ = ["IntegralTrim", "TrimmedActor", "trim_settings"]
+
+
+def trim_settings(trim: dict, y_box=None) -> dict:
+    """Keyword arguments of :class:`IntegralTrim` from a recorded ``{"gain", "window"}``
+    (``summary.json``'s ``trim``) and an output box (anything with ``low``/``high``)."""
+    out = {"gain": trim["gain"], "window": trim["window"]}
+    if y_box is not None:
+        out.update(y_low=y_box.low, y_high=y_box.high)
+    return out
 
 
 class IntegralTrim:
@@ -105,7 +114,6 @@ class IntegralTrim:
     def reset(self, n_envs: int) -> None:
         """Zero the trim of ``n_envs`` plant copies."""
         self.z = None
-        self.n_envs = int(n_envs)
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         y, y_set = obs[:, self.y], obs[:, self.y_set]
@@ -162,9 +170,7 @@ class TrimmedActor(nn.Module):
         self.trim.z = None if z is None else z.clone()
 
     def forward(self, observation: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
-        z = self.trim.z
-        n_y = self.trim.y_set.stop - self.trim.y_set.start
-        if z is None or z.shape[0] != observation.shape[0]:
-            z = observation.new_zeros(observation.shape[0], n_y)
-        self.trim.z = torch.where(is_init.reshape(-1, 1), torch.zeros_like(z), z)
+        z = self.trim.z  # None before the first call: the trim starts every copy at zero
+        if z is not None:
+            self.trim.z = torch.where(is_init.reshape(-1, 1), torch.zeros_like(z), z)
         return self.trim(observation)

@@ -15,14 +15,20 @@ import json
 from pathlib import Path
 
 
-from torchrl_pc.agents.integral_trim import IntegralTrim
+from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
 from torchrl_pc.baselines import DeadbeatController, MPCController, PIController
 from torchrl_pc.evaluation.plots import plot_responses, plt
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.training.export import load_policy
 
-__all__ = ["plant_from_summary", "evaluate_run", "controllers_for", "REPORT_METRICS"]
+__all__ = [
+    "plant_from_summary",
+    "layout_from_summary",
+    "evaluate_run",
+    "controllers_for",
+    "REPORT_METRICS",
+]
 
 #: Columns of the report tables: (metric key, header).
 REPORT_METRICS = (
@@ -35,6 +41,11 @@ REPORT_METRICS = (
     ("mean_time_at_bounds", "at bounds"),
     ("frac_settled", "settled"),
 )
+
+
+def layout_from_summary(summary: dict) -> dict[str, slice]:
+    """The run's observation layout (block name -> slice) from ``summary.json``."""
+    return {k: slice(*v) for k, v in summary.get("observation_layout", {}).items()}
 
 
 def plant_from_summary(summary: dict) -> LTIPlant:
@@ -74,14 +85,7 @@ def controllers_for(
     if trim is not None:
         if layout is None:
             raise ValueError("a trimmed policy needs the observation layout")
-        ctrls["ddpg + trim"] = IntegralTrim(
-            policy,
-            layout,
-            gain=trim["gain"],
-            window=trim["window"],
-            y_low=plant.y_bounds.low if plant.y_bounds is not None else None,
-            y_high=plant.y_bounds.high if plant.y_bounds is not None else None,
-        )
+        ctrls["ddpg + trim"] = IntegralTrim(policy, layout, **trim_settings(trim, plant.y_bounds))
     ctrls.update(
         {
             f"PI (IMC, lambda={lam:g})": PIController(plant, lam),
@@ -135,9 +139,12 @@ def evaluate_run(
     env_kwargs = summary.get("eval_env", {})
     policy = load_policy(run_dir / "policy.pt")
     pol = lambda obs: policy(obs.float())  # noqa: E731
-    layout = {k: slice(*v) for k, v in summary.get("observation_layout", {}).items()}
     ctrls = controllers_for(
-        plant, pol, mpc_horizon=mpc_horizon, trim=summary.get("trim"), layout=layout
+        plant,
+        pol,
+        mpc_horizon=mpc_horizon,
+        trim=summary.get("trim"),
+        layout=layout_from_summary(summary),
     )
     if env_kwargs.get("include_setpoint", True) is False:
         raise ValueError(

@@ -29,7 +29,7 @@ from torchrl.modules import RandomPolicy
 from tqdm.auto import tqdm
 
 from torchrl_pc.agents.ddpg import NoiseSchedule, make_agent, make_loss, make_target_updater
-from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor
+from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor, trim_settings
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.evaluation.plots import plot_responses, plt
 from torchrl_pc.training.builders import (
@@ -160,7 +160,9 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         """The controller the criterion judges: the actor, inside the trim when configured."""
         if trim is None:
             return action_fn
-        return IntegralTrim(action_fn, eval_env.observation_layout, **_trim_kwargs(trim, eval_env))
+        return IntegralTrim(
+            action_fn, eval_env.observation_layout, **trim_settings(trim, eval_env.y_box)
+        )
 
     deployed(agent.actor_net.action)  # a bad trim setting fails here, not at the first evaluation
     collect_policy, trimmed_actor = agent.policy, None
@@ -168,7 +170,7 @@ def train(cfg, run_dir: str | Path, *, progress: bool = True) -> dict:
         if trim is None:
             raise ValueError("collector.trim needs eval.trim_gain (the trim to collect with)")
         trimmed_actor = TrimmedActor(
-            agent.actor_net, env.observation_layout, **_trim_kwargs(trim, env)
+            agent.actor_net, env.observation_layout, **trim_settings(trim, env.y_box)
         )
         collect_policy = TensorDictSequential(
             TensorDictModule(
@@ -492,11 +494,6 @@ def _trim_config(vcfg: dict) -> dict | None:
     if gain is None:
         return None
     return {"gain": float(gain), "window": float(vcfg.get("trim_window", 0.1))}
-
-
-def _trim_kwargs(trim: dict, env) -> dict:
-    """The trim's settings, clamped to ``env``'s output box."""
-    return {**trim, "y_low": env.y_box.low, "y_high": env.y_box.high}
 
 
 def _write_outputs(
