@@ -4,6 +4,8 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
+import torchrl_pc.training.config  # noqa: F401  (registers the schema with hydra)
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "recipes" / "config"
 

@@ -10,31 +10,32 @@ from torchrl_pc.agents import (
     make_loss,
     make_target_updater,
 )
+from torchrl_pc.agents.ddpg import ddpg_update
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import distillation_column, paper_machine
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
-from torchrl_pc.training.loop import REPLAY_KEYS
+from torchrl_pc.training.run import REPLAY_KEYS
 
 
 def _setup(kind="soft", tau=0.1, hard_every=3, prioritized=True, plant=None, **agent_kw):
     torch.manual_seed(0)
     env = ProcessControlEnv(plant or paper_machine(), batch_size=[16], seed=0)
     agent = make_agent(env, AgentConfig(actor_hidden=[16, 16], critic_hidden=[16, 16], **agent_kw))
-    loss = make_loss(agent, gamma=0.9)
+    loss = make_loss(agent, gamma=0.9, loss_function="l2")
     updater = make_target_updater(loss, kind=kind, tau=tau, hard_every=hard_every)
-    opt_a, opt_c = make_optimizers(loss, actor_lr=1e-2, critic_lr=1e-2)
-    rb = make_replay_buffer(size=1000, batch_size=64, prioritized=prioritized)
+    opt_a, opt_c = make_optimizers(loss, actor_lr=1e-2, critic_lr=1e-2, critic_weight_decay=0.0)
+    rb = make_replay_buffer(
+        size=1000, batch_size=64, prioritized=prioritized, alpha=0.6, beta=0.4, seed=0
+    )
     data = env.rollout(20, RandomPolicy(env.action_spec), break_when_any_done=False)
     rb.extend(data.reshape(-1).select(*REPLAY_KEYS))
     return env, agent, loss, updater, opt_a, opt_c, rb
 
 
 def _update(loss, updater, opt_a, opt_c, rb, sample=None):
+    """The loop's own update step (``TrainingRun.update`` does the same per sample)."""
     sample = rb.sample() if sample is None else sample
-    out = loss(sample)
-    opt_a.zero_grad(), opt_c.zero_grad()
-    (out["loss_value"] + out["loss_actor"]).backward()
-    opt_a.step(), opt_c.step()
+    ddpg_update(loss, sample, opt_actor=opt_a, opt_critic=opt_c, grad_clip=None)
     rb.update_tensordict_priority(sample)
     updater.step()
     return sample
@@ -144,5 +145,5 @@ def test_velocity_form_actor_moves_from_the_previous_input():
     assert torch.allclose(scripted(obs), u.clamp(0.0, 50.0), atol=1e-6)
     with pytest.raises(ValueError, match="history_u >= 1"):
         make_agent(ProcessControlEnv(paper_machine(), batch_size=[2]), AgentConfig(max_move=0.1))
-    with pytest.raises(ValueError, match="max_move must be in"):
+    with pytest.raises(ValueError, match="agent.max_move"):
         make_agent(env, AgentConfig(max_move=0.0))

@@ -128,7 +128,7 @@ def test_custom_plant_from_config(make_cfg, tmp_path):
             tmp_path,
             progress=False,
         )
-    with pytest.raises(ValueError, match="unknown agent settings"):
+    with pytest.raises(ValueError, match="unknown key agent.hiden"):
         train(make_cfg(*SMALL, "+agent.hiden=[3]"), tmp_path, progress=False)
 
 
@@ -202,7 +202,7 @@ def test_keep_best_solved_exports_the_lowest_iae_solved_policy(make_cfg, tmp_pat
     assert s["policy"]["metrics"]["mean_iae"] == pytest.approx(s["policy"]["iae"], rel=1e-5)
     with pytest.raises(ValueError, match="eval.keep"):
         train(make_cfg(*SMALL, "eval.keep=best"), tmp_path / "bad", progress=False)
-    with pytest.raises(ValueError, match="gain must be in"):  # fails before any training
+    with pytest.raises(ValueError, match=r"eval.trim_gain=2.0: must be in \(0.0, 1.0\]"):
         train(make_cfg(*SMALL, "eval.trim_gain=2.0"), tmp_path / "bad_trim", progress=False)
     with pytest.raises(ValueError, match="collector.trim needs eval.trim_gain"):
         train(make_cfg(*SMALL, "collector.trim=true"), tmp_path / "bad_ct", progress=False)
@@ -334,7 +334,7 @@ def test_init_from_relearns_after_the_plant_gain_doubles(make_cfg, tmp_path):
             tmp_path / "x",
             progress=False,
         )
-    with pytest.raises(ValueError, match="do not fit"):
+    with pytest.raises(ValueError, match="init_from=.*does not fit"):
         train(
             make_cfg(*doubled, f"init_from={tmp_path / 'base'}", "env.history_u=2"),
             tmp_path / "y",

@@ -1,28 +1,23 @@
 # DDPG on the high-purity distillation column (eq 7), the paper's MIMO example.
-# Starts from the SISO fast preset and overrides what the column needs.
+# Starts from the schema's defaults (torchrl_pc/training/config.py, the fast preset) and
+# overrides what the column needs.
 defaults:
+  - train_schema
   - preset: fast
   - _self_
-
-seed: 0
-resume: null
-init_from: null          # a trained run to start from (online re-learning; see ddpg_siso.yaml)
-run_dir: null
 
 plant:
   name: distillation_column
   kwargs:
     tau: 75.0            # minutes (Skogestad's column; the paper leaves tau open)
     dt: 10.0             # minutes: a 200-step episode spans 2000 min, about 27 tau
-  tf: null
-  u_bounds: null         # catalogue: u in [0, 50]
-  y_bounds: null         # catalogue: y in [0, 5]
-  gain_scale: 1.0
+                         # catalogue bounds: u in [0, 50], y in [0, 5]
 
 env:
   setpoints:             # reachable pairs only: y_set = G(0) u_ss, u_ss in the input box
     kind: reachable
     max_spread: 0.5      # |y1 - y2| <= 0.5 (journal)
+    values: null         # (a finite sampler's key, e.g. from preset=paper: unused here)
   epsilon: 0.01          # both outputs within 0.01 for the in-band reward (IAE of the solved
                          # policy, seed 0: 17.9 with 0.05, 13.0 with 0.02, 11.6 with 0.01)
 
@@ -30,9 +25,6 @@ loss:
   gamma: 0.95            # journal MIMO value
 
 logger:
-  backend: wandb
-  mode: offline
-  project: torchrl-pc
   exp_name: ddpg_mimo
 
 collector:

@@ -17,12 +17,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, ValueOperator
 from torchrl.objectives import DDPGLoss, HardUpdate, SoftUpdate, ValueEstimators
 
-from torchrl_pc.agents.networks import ActorNet, CriticNet
+from torchrl_pc.agents.networks import ACTION_MODES, ActorNet, CriticNet
 from torchrl_pc.envs.process_control import ProcessControlEnv
+from torchrl_pc.validation import check_choice, check_hidden, check_int, check_range
 
 __all__ = [
     "AgentConfig",
@@ -31,37 +33,65 @@ __all__ = [
     "make_loss",
     "make_target_updater",
     "NoiseSchedule",
+    "ddpg_update",
 ]
 
 
 @dataclass
 class AgentConfig:
-    """Network and exploration settings (every field maps to a config entry)."""
+    """The ``agent`` section: networks and exploration (defaults: the ``fast`` recipe).
+
+    Every field is validated at construction; errors name the key as ``agent.<field>``.
+    """
 
     actor_hidden: list[int] = field(default_factory=lambda: [64, 64])
+    """Actor hidden widths; small nets update 2-3x faster than the paper's 400-300 on a CPU."""
     critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
+    """Critic hidden widths."""
     actor_batch_norm: bool = False
+    """Batch-normalise the actor (the paper does; it prevents learning here, notebooks/)."""
     critic_batch_norm: bool = False
+    """Batch-normalise the critic."""
     critic_action_layer: int = 0
+    """Hidden layer the action joins the critic at: 0 (input) solves 3x faster than DDPG's 1."""
     action_mode: str = "invert"
+    """How the actor meets the bounds: ``invert`` (eq 5), ``tanh``, ``clip`` or ``none``."""
     invert_margin: float = 0.1
+    """Widen eq (5)'s bounds by this fraction of the range each side (0: eq 5 exactly)."""
     init_scale: float = 3e-3
-    max_move: float | None = None  # velocity-form actor: largest move per step (fraction of range)
-    exploration: str = "ou"  # "ou" | "gaussian"
+    """Final layers drawn from U[-init_scale, init_scale]."""
+    max_move: float | None = None
+    """Velocity-form actor: ``u = u_(t-1) + move``, move bounded by this fraction of the range."""
+    exploration: str = "ou"
+    """Exploration noise: ``ou`` (Ornstein-Uhlenbeck, the paper) or ``gaussian``."""
     ou_theta: float = 0.15
-    sigma_init: float = 0.1  # exploration scale at the start, as a fraction of the action range
+    """Mean reversion of the OU process per sample."""
+    sigma_init: float = 0.1
+    """Exploration scale at the start, as a fraction of the action range, annealed ..."""
     sigma_end: float = 0.02
+    """... linearly down to this ..."""
     sigma_anneal_frames: int = 50_000
+    """... over this many frames."""
 
     def __post_init__(self):
-        if self.exploration not in ("ou", "gaussian"):
-            raise ValueError(f"exploration must be 'ou' or 'gaussian', got {self.exploration!r}")
-        if not 0 <= self.sigma_end <= self.sigma_init:
+        check_hidden("agent.actor_hidden", self.actor_hidden)
+        check_hidden("agent.critic_hidden", self.critic_hidden)
+        check_int("agent.critic_action_layer", self.critic_action_layer)
+        if self.critic_action_layer > len(self.critic_hidden) - 1:
             raise ValueError(
-                f"need 0 <= sigma_end <= sigma_init, got {self.sigma_end}, {self.sigma_init}"
+                f"agent.critic_action_layer={self.critic_action_layer}: must be in "
+                f"[0, {len(self.critic_hidden) - 1}] (one less than agent.critic_hidden's length)"
             )
-        if self.sigma_anneal_frames < 1:
-            raise ValueError(f"sigma_anneal_frames must be >= 1, got {self.sigma_anneal_frames}")
+        check_choice("agent.action_mode", self.action_mode, ACTION_MODES)
+        check_range("agent.invert_margin", self.invert_margin, low=0.0)
+        check_range("agent.init_scale", self.init_scale, low=0.0, low_open=True)
+        if self.max_move is not None:
+            check_range("agent.max_move", self.max_move, low=0.0, high=1.0, low_open=True)
+        check_choice("agent.exploration", self.exploration, ("ou", "gaussian"))
+        check_range("agent.ou_theta", self.ou_theta, low=0.0, low_open=True)
+        check_range("agent.sigma_init", self.sigma_init, low=0.0)
+        check_range("agent.sigma_end", self.sigma_end, low=0.0, high=self.sigma_init)
+        check_int("agent.sigma_anneal_frames", self.sigma_anneal_frames, low=1)
 
 
 @dataclass
@@ -193,7 +223,7 @@ class NoiseSchedule:
         return sigma
 
 
-def make_loss(agent: Agent, *, gamma: float, loss_function: str = "l2") -> DDPGLoss:
+def make_loss(agent: Agent, *, gamma: float, loss_function: str) -> DDPGLoss:
     """TorchRL's ``DDPGLoss`` with target actor and target critic, TD(0) targets.
 
     The loss writes the *squared* TD error to ``"td_error"`` (the priority) and
@@ -208,9 +238,7 @@ def make_loss(agent: Agent, *, gamma: float, loss_function: str = "l2") -> DDPGL
     return loss
 
 
-def make_target_updater(
-    loss: DDPGLoss, *, kind: str = "soft", tau: float = 0.005, hard_every: int = 500
-):
+def make_target_updater(loss: DDPGLoss, *, kind: str, tau: float, hard_every: int):
     """``SoftUpdate`` with rate ``tau`` or ``HardUpdate`` every ``hard_every`` updates.
 
     Call ``.step()`` after each optimisation step.
@@ -224,3 +252,31 @@ def make_target_updater(
             raise ValueError(f"hard_every must be >= 1, got {hard_every}")
         return HardUpdate(loss, value_network_update_interval=hard_every)
     raise ValueError(f"target update kind must be 'soft' or 'hard', got {kind!r}")
+
+
+def ddpg_update(
+    loss: DDPGLoss,
+    batch: TensorDictBase,
+    *,
+    opt_actor: torch.optim.Optimizer,
+    opt_critic: torch.optim.Optimizer,
+    grad_clip: float | None,
+) -> TensorDictBase:
+    """One DDPG gradient step on a sampled ``batch``: both losses, both optimisers.
+
+    The critic regresses on the TD(0) target of the target networks and the actor
+    ascends ``Q(s, pi(s))`` through its action hook (eq 5); ``grad_clip`` (or None)
+    clips each network's gradient norm. Writes ``"td_error"`` into ``batch`` (the
+    new priority) and returns the loss tensordict. Target updates and priorities
+    are the caller's (:meth:`torchrl_pc.training.run.TrainingRun.update`).
+    """
+    out = loss(batch)
+    opt_critic.zero_grad(set_to_none=True)
+    opt_actor.zero_grad(set_to_none=True)
+    (out["loss_value"] + out["loss_actor"]).backward()
+    if grad_clip is not None:
+        for opt in (opt_critic, opt_actor):
+            torch.nn.utils.clip_grad_norm_(opt.param_groups[0]["params"], grad_clip)
+    opt_critic.step()
+    opt_actor.step()
+    return out

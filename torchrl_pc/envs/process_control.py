@@ -263,6 +263,25 @@ class ProcessControlEnv(EnvBase):
         return out
 
     @property
+    def observation_options(self) -> dict:
+        """The settings that define what a policy sees and how it is scored.
+
+        Observation blocks and reward: an env built on any plant with these keyword
+        arguments gives a policy trained here the same inputs (the evaluation env,
+        ``summary.json``'s ``eval_env``, the report).
+        """
+        return {
+            "include_setpoint": self.include_setpoint,
+            "include_error": self.include_error,
+            "history_y": self.history_y,
+            "history_u": self.history_u,
+            "reward": self.reward_name,
+            "reward_c": self.reward_c,
+            "epsilon": self.epsilon,
+            "reward_precision": self.reward_precision,
+        }
+
+    @property
     def obs_dim(self) -> int:
         return max(s.stop for s in self.observation_layout.values())
 

@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib as mpl
+import torch
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
+__all__ = ["plot_responses", "new_figure"]
 
-__all__ = ["plot_responses", "plt"]
+
+def new_figure(nrows: int, ncols: int, *, figsize) -> tuple[Figure, object]:
+    """A figure and its axes grid, outside pyplot: no backend is chosen or changed.
+
+    The figure saves with ``fig.savefig`` and is freed with its last reference, so a
+    notebook's backend and its open figures are left alone.
+    """
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, squeeze=False)
 
 
 def plot_responses(
@@ -53,9 +61,9 @@ def plot_responses(
         k = min(max_episodes, len(order))
         picks = torch.linspace(0, len(order) - 1, k).round().long().unique().tolist()
         episodes = [order[i] for i in picks]
-    fig, axes = plt.subplots(2, max(n_y, n_u), figsize=(5.5 * max(n_y, n_u), 6.5), squeeze=False)
+    fig, axes = new_figure(2, max(n_y, n_u), figsize=(5.5 * max(n_y, n_u), 6.5))
     styles = ["-", "--", ":", "-."]
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = mpl.rcParams["axes.prop_cycle"].by_key()["color"]
     t = torch.arange(t1) * dt
     for ci, (name, tr) in enumerate(trajs.items()):
         ls = styles[ci % len(styles)]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
 from torchrl_pc.baselines import DeadbeatController, MPCController, PIController
-from torchrl_pc.evaluation.plots import plot_responses, plt
+from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.training.export import load_policy
@@ -105,7 +105,8 @@ def _learning_curve(run_dir: Path, out: Path) -> bool:
     if not rows:
         return False
     frames = [float(r["frames"]) for r in rows]
-    fig, ax = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig, ax = new_figure(1, 2, figsize=(11, 3.8))
+    ax = ax[0]
     ax[0].plot(frames, [float(r["train_reward"]) for r in rows])
     ax[0].set(xlabel="frames", ylabel="mean reward per step", title="training reward")
     ev = [
@@ -125,7 +126,6 @@ def _learning_curve(run_dir: Path, out: Path) -> bool:
         a.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
-    plt.close(fig)
     return True
 
 
@@ -193,7 +193,6 @@ def evaluate_run(
                 logger.experiment.log({f"report/{name}": wandb.Image(fig)})
             except Exception:  # noqa: BLE001 - figures are a convenience for the logger
                 pass
-        plt.close(fig)
         md += [
             f"## {name}",
             "",

@@ -183,6 +183,39 @@ class LTIPlant:
         self._spectral_radius = float(rho)
 
     # ------------------------------------------------------------------ construction
+    def replace(self, **changes) -> "LTIPlant":
+        """A copy with some constructor arguments changed (validated like a new plant).
+
+        ``changes`` takes the constructor's names: ``A``, ``B``, ``C``, ``D``, ``dt``,
+        ``u_bounds``, ``y_bounds`` (as ``(low, high)``), ``name``, ``time_unit``.
+
+        Examples
+        --------
+        >>> p = LTIPlant([[0.6]], [[0.05]], [[1.0]], dt=1.0, u_bounds=(0, 100), y_bounds=(0, 10))
+        >>> q = p.replace(B=p.B * 2, name="doubled")
+        >>> float(q.dc_gain[0, 0]), q.u_bounds.high.tolist()
+        (0.25, [100.0])
+        """
+        box = lambda b: None if b is None else (b.low.tolist(), b.high.tolist())  # noqa: E731
+        args = {
+            "A": self.A,
+            "B": self.B,
+            "C": self.C,
+            "D": self.D,
+            "dt": self.dt,
+            "u_bounds": box(self.u_bounds),
+            "y_bounds": box(self.y_bounds),
+            "name": self.name,
+            "time_unit": self.time_unit,
+        }
+        unknown = set(changes) - set(args)
+        if unknown:
+            raise ValueError(
+                f"LTIPlant.replace: unknown {sorted(unknown)}; allowed: {sorted(args)}"
+            )
+        args.update(changes)
+        return LTIPlant(args.pop("A"), args.pop("B"), args.pop("C"), args.pop("D"), **args)
+
     @classmethod
     def from_control(
         cls,

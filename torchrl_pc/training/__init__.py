@@ -1,7 +1,6 @@
-"""Training: config-driven builders, the loop, checkpoints, export and logging."""
+"""Training: the typed config, builders, the run's phases, the loop, checkpoints, export."""
 
 from torchrl_pc.training.builders import (
-    agent_config,
     make_collector,
     make_environment,
     make_optimizers,
@@ -9,11 +8,14 @@ from torchrl_pc.training.builders import (
     make_replay_buffer,
 )
 from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint
+from torchrl_pc.training.config import TrainConfig, make_config
 from torchrl_pc.training.export import export_policy, load_policy
 from torchrl_pc.training.loop import train
+from torchrl_pc.training.run import TrainingRun
 
 __all__ = [
-    "agent_config",
+    "TrainConfig",
+    "make_config",
     "make_collector",
     "make_environment",
     "make_optimizers",
@@ -24,4 +26,5 @@ __all__ = [
     "export_policy",
     "load_policy",
     "train",
+    "TrainingRun",
 ]

@@ -1,8 +1,9 @@
 """Atomic checkpoints that load with ``torch.load(..., weights_only=True)``.
 
-Everything is stored as tensors and plain containers: network and optimiser
-state dicts, the replay buffer's storage and priorities, the env's state and
-generator, the collector's carried tensordict, the global RNG, and counters.
+Everything is stored as tensors and plain containers (what
+:meth:`torchrl_pc.training.run.TrainingRun.state_dict` gathers: network and
+optimiser state dicts, the replay buffer's storage and priorities, the env's state
+and generator, the collector's carried tensordict, the RNGs and counters).
 """
 
 from __future__ import annotations
@@ -12,10 +13,8 @@ import tempfile
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
-from torchrl.data import TensorDictPrioritizedReplayBuffer
 
-__all__ = ["atomic_save", "save_checkpoint", "load_checkpoint", "replay_state", "load_replay_state"]
+__all__ = ["atomic_save", "save_checkpoint", "load_checkpoint"]
 
 
 def atomic_save(obj, path: str | Path, *, saver=torch.save) -> None:
@@ -33,55 +32,33 @@ def atomic_save(obj, path: str | Path, *, saver=torch.save) -> None:
         raise
 
 
-def replay_state(rb) -> dict:
-    """Storage content, write cursor and (for PER) the priority trees as tensors."""
-    storage = rb.storage
-    n = len(storage)
-    out = {"len": n, "cursor": int(rb._writer._cursor), "write_count": int(rb._writer._write_count)}
-    if rb._rng is not None:
-        out["rng"] = rb._rng.get_state()
-    if n:
-        out["data"] = storage._storage[:n].to_dict()
-    if isinstance(rb, TensorDictPrioritizedReplayBuffer) and n:
-        s = rb.sampler
-        idx = torch.arange(n)
-        out["sum_tree"] = torch.as_tensor(s._sum_tree[idx])
-        out["min_tree"] = torch.as_tensor(s._min_tree[idx])
-        mp = s._max_priority
-        out["max_priority"] = [torch.as_tensor(v) for v in mp] if isinstance(mp, tuple) else mp
-        out["beta"] = float(s._beta)
-    return out
-
-
-def load_replay_state(rb, state: dict) -> None:
-    """Inverse of :func:`replay_state` on a freshly built, empty buffer of the same kind."""
-    if "rng" in state and rb._rng is not None:
-        rb._rng.set_state(state["rng"])
-    n = state["len"]
-    if not n:
-        return
-    data = TensorDict(state["data"], batch_size=[n])
-    rb.extend(data)  # initialises the storage and writes rows 0..n-1 in order
-    rb._writer._cursor = state["cursor"]
-    rb._writer._write_count = state["write_count"]
-    if "sum_tree" in state:
-        s = rb.sampler
-        idx = torch.arange(n)
-        s._sum_tree[idx] = state["sum_tree"]
-        s._min_tree[idx] = state["min_tree"]
-        mp = state["max_priority"]
-        s._max_priority = tuple(mp) if isinstance(mp, list) else mp
-        s._beta = state["beta"]
-
-
 def save_checkpoint(path: str | Path, payload: dict) -> None:
+    """Save a checkpoint dict atomically (``torch.save`` through a temporary file)."""
     atomic_save(payload, path)
 
 
-def load_checkpoint(path: str | Path) -> dict:
-    path = Path(path)
-    if path.is_dir():
-        path = path / "checkpoint.pt"
-    if not path.exists():
-        raise FileNotFoundError(f"no checkpoint at {path}")
-    return torch.load(path, weights_only=True, map_location="cpu")
+def load_checkpoint(path: str | Path, *, key: str = "checkpoint") -> dict:
+    """Load ``checkpoint.pt`` (or a run directory's) with ``weights_only=True``.
+
+    ``key`` names the setting the path came from (``resume``, ``init_from``) in the
+    ``ValueError`` raised when there is no checkpoint there or it cannot be read
+    (truncated, corrupted, or not a checkpoint).
+    """
+    given = Path(path)
+    path = given / "checkpoint.pt" if given.is_dir() else given
+    if not path.is_file():
+        why = "the directory has none" if given.is_dir() else "no such file or directory"
+        raise ValueError(
+            f"{key}={given}: no checkpoint.pt there ({why}); give the run directory of a "
+            "training run, or its checkpoint.pt"
+        )
+    try:
+        state = torch.load(path, weights_only=True, map_location="cpu")
+    except Exception as err:  # truncated zip, pickle garbage, unsafe objects
+        raise ValueError(
+            f"{key}={given}: {path.name} cannot be read ({type(err).__name__}: "
+            f"{str(err).splitlines()[0][:200]}); it is truncated, corrupted or not a checkpoint"
+        ) from err
+    if not isinstance(state, dict) or "actor" not in state:
+        raise ValueError(f"{key}={given}: {path.name} cannot be read as a training checkpoint")
+    return state

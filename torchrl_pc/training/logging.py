@@ -13,9 +13,9 @@ from pathlib import Path
 
 from torchrl.record.loggers import get_logger
 
-__all__ = ["make_logger", "log_figure", "BACKENDS"]
+from torchrl_pc.training.config import LoggerConfig, make_config
 
-BACKENDS = ("wandb", "csv", "tensorboard", "none")
+__all__ = ["make_logger", "log_figure"]
 
 
 def existing_wandb_id(run_dir: Path) -> str | None:
@@ -25,23 +25,25 @@ def existing_wandb_id(run_dir: Path) -> str | None:
 
 
 def make_logger(
-    cfg: Mapping, run_dir: Path, full_cfg: Mapping | None = None, *, wandb_id: str | None = None
+    cfg: LoggerConfig | Mapping,
+    run_dir: Path,
+    full_cfg: Mapping | None = None,
+    *,
+    wandb_id: str | None = None,
 ):
     """A TorchRL logger writing under ``run_dir`` (``None`` for ``backend: none``).
 
-    ``wandb_id`` continues an existing wandb run (the evaluation adds its figures and
-    tables to the training run's own wandb run).
+    ``cfg`` is the ``logger`` section (a mapping is validated as one). ``wandb_id``
+    continues an existing wandb run (the evaluation adds its figures and tables to the
+    training run's own wandb run).
     """
-    backend = (cfg.get("backend") or "none").lower()
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown logger.backend {backend!r}; choose one of {BACKENDS}")
+    if not isinstance(cfg, LoggerConfig):
+        cfg = make_config({"logger": dict(cfg)}).logger
+    backend, exp_name = cfg.backend, cfg.exp_name
     if backend == "none":
         return None
-    exp_name = cfg.get("exp_name", "ddpg")
     if backend == "wandb":
-        mode = cfg.get("mode", "offline")
-        if mode not in ("offline", "online", "disabled"):
-            raise ValueError(f"logger.mode must be offline, online or disabled, got {mode!r}")
+        mode = cfg.mode
         os.environ.setdefault("WANDB_SILENT", "true")
         # Pass the mode to wandb itself: torchrl's `offline=True` sets the legacy
         # WANDB_MODE=dryrun, which current wandb no longer treats as offline.
@@ -52,7 +54,7 @@ def make_logger(
             experiment_name=exp_name,
             wandb_kwargs={
                 "offline": False,
-                "project": cfg.get("project", "torchrl-pc"),
+                "project": cfg.project,
                 "config": dict(full_cfg or {}),
                 "mode": mode,
                 "log_env_packages": False,

@@ -1,33 +1,66 @@
-"""What a training recipe does with its hydra config: pick the run directory, train, report."""
+"""What a training recipe does with its hydra config: validate, pick the run directory,
+train, say where the run is (and how to resume it after a signal)."""
 
 from __future__ import annotations
 
 import json
+import signal
+import sys
 from pathlib import Path
 
+from omegaconf import OmegaConf
+
+from torchrl_pc.training.checkpoint import load_checkpoint
+from torchrl_pc.training.config import TrainConfig, make_config
 from torchrl_pc.training.loop import train
 
-__all__ = ["run_recipe"]
+__all__ = ["run_recipe", "resumed_config"]
+
+
+def resumed_config(cfg, overrides: list[str]) -> TrainConfig:
+    """The config of a resumed run: the checkpoint's own, with ``overrides`` on top.
+
+    ``resume=<run_dir>`` alone therefore continues the run as it was configured;
+    ``resume=<run_dir> collector.total_frames=400000`` extends it. Only ``key=value``
+    overrides apply (a ``preset=`` choice is already in the saved values).
+    """
+    saved = load_checkpoint(cfg.resume, key="resume")["config"]
+    dotlist = [o.lstrip("+") for o in overrides if "=" in o and not o.startswith(("~", "preset="))]
+    merged = OmegaConf.merge(OmegaConf.create(saved), OmegaConf.from_dotlist(dotlist))
+    return make_config(OmegaConf.to_container(merged))
 
 
 def run_recipe(cfg) -> dict:
     """Train from a composed recipe config and print where the run's files are.
 
-    The run directory is ``cfg.run_dir`` if set, else the resumed run's directory
-    (with ``resume``), else hydra's output directory.
+    The config is validated before anything is built; with ``resume`` it is the
+    checkpoint's own, with this command line's overrides on top. The run directory
+    is ``run_dir`` if set, else the resumed run's directory, else hydra's output
+    directory. A run stopped by SIGINT or SIGTERM exits with 128 + the signal's
+    number after saving, and prints the command that resumes it.
     """
-    if cfg.get("run_dir"):
+    from hydra.core.hydra_config import HydraConfig
+
+    hydra_cfg = HydraConfig.get()
+    cfg = resumed_config(cfg, list(hydra_cfg.overrides.task)) if cfg.resume else make_config(cfg)
+    if cfg.run_dir:
         run_dir = Path(cfg.run_dir)
-    elif cfg.get("resume"):
+    elif cfg.resume:
         r = Path(cfg.resume)
         run_dir = r.parent if r.is_file() else r
     else:
-        from hydra.core.hydra_config import HydraConfig
-
-        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        run_dir = Path(hydra_cfg.runtime.output_dir)
     summary = train(cfg, run_dir)
     print(json.dumps({k: summary[k] for k in ("solved", "wall_time_s", "frames", "updates")}))
     print(f"run directory: {run_dir}")
     print(f"summary:       {run_dir / 'summary.json'}")
     print(f"policy:        {run_dir / 'policy.pt'}")
+    if summary["stop_reason"] == "interrupted":
+        name = summary["signal"]
+        print(
+            f"interrupted by {name} at {summary['total_frames']} frames; checkpoint saved. "
+            f"Resume with: python {sys.argv[0]} resume={run_dir}",
+            file=sys.stderr,
+        )
+        raise SystemExit(128 + int(getattr(signal, name)))
     return summary

@@ -1,15 +1,18 @@
 # @package _global_
 # The journal's hyperparameters (Spielberg et al. 2019; FACTS.md), side by side with the
-# fast defaults. Why each default differs is in the comments of preset/fast.yaml and README.
+# fast defaults (the schema, torchrl_pc/training/config.py). Why each default differs: README.
+# Keys not named here keep the schema's defaults.
 env:
   num_envs: 1            # one plant, as in the paper (fast: 64 in parallel)
   reward: paper
   reward_c: 5.0          # not given in the paper
-  epsilon: 0.01          # journal (fast: 0.05)
+  epsilon: 0.01          # journal
   reward_on: measured
   max_steps: 200
   settle_steps: 5
-  setpoints: [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0, 7.5, 8.0, 8.5, 9.0, 9.5, 10.0]
+  setpoints:             # the journal's half-integer setpoints
+    kind: finite
+    values: [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0, 7.5, 8.0, 8.5, 9.0, 9.5, 10.0]
   include_error: false
   history_y: 0
   history_u: 0

@@ -1,0 +1,95 @@
+"""Soak: a long MIMO training run with evaluations and periodic checkpoints; memory and
+checkpoints watched from outside.
+
+Run:  python benchmarks/soak.py [--minutes 30] [--every 60] [--out runs/soak]
+
+Starts ``recipes/ddpg_mimo.py`` (no stop at the solve, a wall budget of ``--minutes``,
+a checkpoint every ``--every`` seconds) as a subprocess, and every ``--every`` seconds
+records the trainee's resident memory (``VmRSS`` from ``/proc``), the frames of its
+latest checkpoint, and whether that checkpoint loads (``weights_only=True``). Prints one
+row per sample and a verdict: memory growth from the first sample taken with the replay
+buffer full to the last (target: under 5 %, no leak), every checkpoint loadable. Linux
+only (reads ``/proc``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from torchrl_pc.training import load_checkpoint
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError(f"no VmRSS for pid {pid}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=30.0)
+    parser.add_argument("--every", type=float, default=60.0, help="seconds between samples")
+    parser.add_argument("--out", default="runs/soak")
+    parser.add_argument("--replay-size", type=int, default=100_000)
+    args = parser.parse_args()
+    out = Path(args.out)
+    budget = args.minutes * 60
+    cmd = [
+        sys.executable,
+        str(ROOT / "recipes" / "ddpg_mimo.py"),
+        f"run_dir={out}",
+        "logger.backend=none",
+        "eval.stop_when_solved=false",
+        f"eval.max_wall_time_s={budget}",
+        "collector.total_frames=1000000000",
+        f"replay.size={args.replay_size}",
+        f"checkpoint.every_s={args.every}",
+    ]
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=os.environ
+    )
+    print(f"soak: {' '.join(cmd[1:])}")
+    print(f"{'min':>6} {'rss MB':>8} {'ck frames':>10} {'buffer full':>11} {'ck loads':>8}")
+    rows, t0 = [], time.time()
+    while proc.poll() is None:
+        time.sleep(args.every)
+        if proc.poll() is not None:
+            break
+        mem = rss_mb(proc.pid)
+        frames, loads = None, None
+        if (out / "checkpoint.pt").exists():
+            try:
+                frames = load_checkpoint(out)["counters"]["frames"]
+                loads = True
+            except ValueError:
+                loads = False
+        full = frames is not None and frames >= args.replay_size
+        rows.append((time.time() - t0, mem, frames, full, loads))
+        print(f"{rows[-1][0] / 60:6.1f} {mem:8.1f} {frames or 0:10d} {full!s:>11} {loads!s:>8}")
+    err = proc.stderr.read()
+    if proc.returncode != 0:
+        raise SystemExit(f"trainee failed ({proc.returncode}):\n{err[-3000:]}")
+    full_rows = [r for r in rows if r[3]]
+    if len(full_rows) >= 2:
+        first, last = full_rows[0][1], full_rows[-1][1]
+        growth = (last - first) / first
+        print(
+            f"resident memory with the buffer full: {first:.1f} MB -> {last:.1f} MB "
+            f"({100 * growth:+.1f} % over {(full_rows[-1][0] - full_rows[0][0]) / 60:.1f} min); "
+            f"target < +5 %: {'met' if growth < 0.05 else 'NOT met'}"
+        )
+    print(f"every checkpoint loadable: {all(r[4] for r in rows if r[4] is not None)}")
+    final = load_checkpoint(out)["counters"]
+    print(f"final checkpoint: {final['frames']} frames, {final['updates']} updates")
+
+
+if __name__ == "__main__":
+    main()

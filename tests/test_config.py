@@ -1,0 +1,155 @@
+"""The typed config: every preset composes the whole schema; bad values fail by name."""
+
+import dataclasses
+import subprocess
+import sys
+
+import pytest
+from omegaconf import OmegaConf
+
+from torchrl_pc.training import train
+from torchrl_pc.training.config import TrainConfig, make_config
+
+from conftest import CONFIG_DIR, ROOT
+
+PRESETS = sorted(p.stem for p in (CONFIG_DIR / "preset").glob("*.yaml"))
+RECIPES = ("ddpg_siso", "ddpg_mimo")
+
+
+def _schema_keys(node=TrainConfig, prefix=""):
+    keys = set()
+    for f in dataclasses.fields(node):
+        sub = f.default_factory if callable(f.default_factory) else None
+        if sub is not None and dataclasses.is_dataclass(sub):
+            keys |= _schema_keys(sub, f"{prefix}{f.name}.")
+        else:
+            keys.add(f"{prefix}{f.name}")
+    return keys
+
+
+def _composed_keys(cfg, prefix=""):
+    keys = set()
+    for k, v in cfg.items():
+        if isinstance(v, dict) and f"{prefix}{k}" not in ("plant.kwargs",):
+            if v and f"{prefix}{k}" not in ("env.setpoints", "plant.tf"):
+                keys |= _composed_keys(v, f"{prefix}{k}.")
+                continue
+        keys.add(f"{prefix}{k}")
+    return keys
+
+
+def test_presets_found():
+    assert {"fast", "paper", "noise_robust", "sample_efficient"} <= set(PRESETS)
+
+
+@pytest.mark.parametrize("recipe", RECIPES)
+@pytest.mark.parametrize("preset", PRESETS)
+def test_every_preset_composes_the_whole_schema(make_cfg, recipe, preset):
+    cfg = make_cfg(f"preset={preset}", name=recipe)
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    assert _composed_keys(plain) == _schema_keys(), "composed keys differ from the schema"
+    typed = make_config(cfg)
+    assert isinstance(typed, TrainConfig)
+    assert typed.to_dict() == make_config(typed.to_dict()).to_dict()
+
+
+def test_paper_preset_takes_every_override(make_cfg):
+    """The issue's example: under preset=paper every schema key can be overridden."""
+    cfg = make_config(make_cfg("preset=paper", "eval.keep=best_solved"))
+    assert cfg.eval.keep == "best_solved"
+    assert cfg.agent.actor_hidden == [400, 300] and cfg.env.num_envs == 1
+    assert cfg.collector.trim is False  # a key preset/paper.yaml does not name: the schema's
+
+
+def test_defaults_live_in_the_schema(make_cfg):
+    """The recipe with no override is the schema's defaults (plus the recipe's own name)."""
+    composed = make_config(make_cfg()).to_dict()
+    schema = TrainConfig().to_dict()
+    schema["logger"]["exp_name"] = "ddpg_siso"
+    assert composed == schema
+    assert (schema["loss"]["tau"], schema["optim"]["lr_after_solve"]) == (0.002, 0.1)
+    assert (schema["eval"]["every_frames"], schema["env"]["epsilon"]) == (1024, 0.01)
+
+
+# One bad value per section (and the run-level keys), and what the message must name.
+BAD = [
+    ("seed=-1", "seed=-1"),
+    ("plant.name=paper_machin", "plant.name='paper_machin'"),
+    ("plant.gain_scale=0", "plant.gain_scale"),
+    ("plant.tf={num: [1], den: [1, -0.5]}", "plant.tf"),
+    ("env.num_envs=0", "env.num_envs=0"),
+    ("env.reward=l3", "env.reward='l3'"),
+    ("env.output_noise_var=-0.1", "env.output_noise_var=-0.1"),
+    ("agent.actor_hidden=[]", "agent.actor_hidden"),
+    ("agent.exploration=pink", "agent.exploration='pink'"),
+    ("agent.sigma_end=0.5", "agent.sigma_end=0.5"),
+    ("loss.gamma=1.0", "loss.gamma=1.0"),
+    ("loss.target_update=sometimes", "loss.target_update='sometimes'"),
+    ("optim.actor_lr=0", "optim.actor_lr=0"),
+    ("optim.lr_after_solve=2", "optim.lr_after_solve=2"),
+    ("replay.batch_size=0", "replay.batch_size=0"),
+    ("replay.alpha=1.5", "replay.alpha=1.5"),
+    ("collector.frames_per_batch=0", "collector.frames_per_batch=0"),
+    ("collector.frames_per_batch=100", "env.num_envs=64"),
+    ("collector.trim=true", "collector.trim needs eval.trim_gain"),
+    ("eval.keep=best", "eval.keep='best'"),
+    ("eval.every_frames=0", "eval.every_frames=0"),
+    ("checkpoint.every_s=-1", "checkpoint.every_s=-1"),
+    ("logger.backend=mlflow", "logger.backend='mlflow'"),
+]
+
+
+@pytest.mark.parametrize("override,named", BAD, ids=[b[0] for b in BAD])
+def test_bad_value_fails_naming_the_key(make_cfg, tmp_path, override, named):
+    cfg = make_cfg("logger.backend=none", override)
+    with pytest.raises(ValueError) as err:
+        train(cfg, tmp_path, progress=False)
+    assert named in str(err.value)
+    assert not any(tmp_path.iterdir()), "nothing may be written before the config is valid"
+
+
+@pytest.mark.parametrize("override,named", BAD[::4], ids=[b[0] for b in BAD[::4]])
+def test_bad_value_in_a_mapping_fails_naming_the_key(tmp_path, override, named):
+    key, value = override.split("=", 1)
+    mapping = OmegaConf.to_container(OmegaConf.from_dotlist([f"{key}={value}"]))
+    with pytest.raises(ValueError, match=named.replace("[", r"\[").replace("(", r"\(")):
+        train(mapping, tmp_path, progress=False)
+
+
+@pytest.mark.parametrize(
+    "mapping,named",
+    [
+        ({"env": {"num_env": 8}}, "unknown key env.num_env"),
+        ({"replay": {"sise": 10}}, "unknown key replay.sise"),
+        ({"plant": {"tf": {"num": [1], "den": [1, 0], "dtt": 1}}}, "unknown key plant.tf.dtt"),
+        ({"evaluation": {}}, "unknown key evaluation"),
+        ({"env": {"num_envs": "many"}}, "env.num_envs"),
+    ],
+)
+def test_unknown_keys_and_wrong_types_in_a_mapping(tmp_path, mapping, named):
+    with pytest.raises(ValueError, match=named):
+        train(mapping, tmp_path, progress=False)
+
+
+def test_typed_config_is_accepted_and_revalidated(tmp_path):
+    cfg = TrainConfig()
+    cfg.env.num_envs = 0  # edited after construction: train validates again
+    with pytest.raises(ValueError, match="env.num_envs=0"):
+        train(cfg, tmp_path, progress=False)
+
+
+@pytest.mark.parametrize(
+    "override,named",
+    [("replay.batch_size=0", "replay.batch_size=0"), ("env.num_envs=abc", "env.num_envs")],
+)
+def test_recipe_command_line_names_the_bad_key(tmp_path, override, named):
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), "logger.backend=none", override],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+    )
+    assert out.returncode != 0
+    assert named in out.stderr, out.stderr[-2000:]
+    assert "Traceback" not in out.stderr or "ValueError" in out.stderr

@@ -1,0 +1,460 @@
+"""The typed training config: one dataclass per section, defaults and docs once.
+
+Every key a recipe reads is a field here, with its default (the ``fast`` recipe,
+tuned for wall time on a 2-core CPU) and one docstring line. The sections are
+registered with hydra's ``ConfigStore`` as the schema ``train_schema``; the
+recipe YAMLs and ``preset/*.yaml`` compose on top of it and only override
+values, so every preset has every key and a misspelt key fails at composition.
+
+:func:`make_config` turns a hydra ``DictConfig``, a plain mapping or a
+:class:`TrainConfig` into a validated :class:`TrainConfig`: unknown keys, wrong
+types, values out of range, unknown choices and inconsistent sections each
+raise a ``ValueError`` naming the key as the user wrote it.
+
+Examples
+--------
+>>> cfg = make_config({"env": {"num_envs": 8}, "collector": {"frames_per_batch": 64}})
+>>> cfg.env.num_envs, cfg.loss.tau
+(8, 0.002)
+>>> make_config({"env": {"num_env": 8}})
+Traceback (most recent call last):
+...
+ValueError: unknown key env.num_env; allowed in env: ...
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+
+from torchrl_pc.agents.ddpg import AgentConfig
+from torchrl_pc.envs.rewards import REWARDS
+from torchrl_pc.plants.catalogue import PLANTS
+from torchrl_pc.validation import check_choice, check_int, check_range
+
+__all__ = [
+    "PlantConfig",
+    "TransferFunctionConfig",
+    "EnvConfig",
+    "AgentConfig",
+    "LossConfig",
+    "OptimConfig",
+    "ReplayConfig",
+    "CollectorConfig",
+    "EvalConfig",
+    "CheckpointConfig",
+    "LoggerConfig",
+    "TrainConfig",
+    "make_config",
+    "SCHEMA_NAME",
+]
+
+#: The name of the schema in hydra's ConfigStore (first in each recipe's defaults list).
+SCHEMA_NAME = "train_schema"
+
+
+@dataclass
+class TransferFunctionConfig:
+    """``plant.tf``: your own plant as a transfer function (SISO or ``[n_y][n_u]`` lists)."""
+
+    num: Any = None
+    """Numerator coefficients, highest power first (MIMO: nested ``[n_y][n_u][coeffs]``)."""
+    den: Any = None
+    """Denominator coefficients, as ``num``."""
+    dt: float | None = None
+    """Sample time of a discrete transfer function ..."""
+    sample_time: float | None = None
+    """... or the zero-order-hold sample time of a continuous one (give one of the two)."""
+
+    def __post_init__(self):
+        if self.num is None or self.den is None:
+            raise ValueError("plant.tf needs both num and den")
+        if (self.dt is None) == (self.sample_time is None):
+            raise ValueError(
+                "plant.tf: give dt (a discrete system) or sample_time (a continuous system "
+                f"to discretise), exactly one; got dt={self.dt}, sample_time={self.sample_time}"
+            )
+        for k in ("dt", "sample_time"):
+            v = getattr(self, k)
+            if v is not None:
+                check_range(f"plant.tf.{k}", v, low=0.0, low_open=True)
+
+
+@dataclass
+class PlantConfig:
+    """The ``plant`` section: a catalogue plant or your own transfer function."""
+
+    name: str = "paper_machine"
+    """Catalogue entry (``torchrl_pc.plants.PLANTS``), used when ``tf`` is not given."""
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    """Arguments of the catalogue factory, e.g. ``{tau: 75.0, dt: 10.0}`` for the column."""
+    tf: Any = None
+    """Your own plant: ``{num, den, dt}`` (discrete) or ``{num, den, sample_time}``
+    (a :class:`TransferFunctionConfig`; typed ``Any`` so hydra can set it from the command line)."""
+    u_bounds: Any = None
+    """Input box ``[low, high]`` (per input for MIMO); needed with ``tf``, else the catalogue's."""
+    y_bounds: Any = None
+    """Output box, as ``u_bounds``."""
+    gain_scale: float = 1.0
+    """Multiplies the plant's gain (B and D); 2 is the journal's plant change."""
+
+    def __post_init__(self):
+        if self.tf is not None and not isinstance(self.tf, TransferFunctionConfig):
+            if not isinstance(self.tf, Mapping):
+                raise ValueError(f"plant.tf={self.tf!r}: must be a mapping {{num, den, dt}}")
+            allowed = [f.name for f in fields(TransferFunctionConfig)]
+            unknown = sorted(set(self.tf) - set(allowed))
+            if unknown:
+                raise ValueError(
+                    f"unknown key plant.tf.{unknown[0]}; allowed in plant.tf: {allowed}"
+                )
+            self.tf = TransferFunctionConfig(**self.tf)
+        if self.tf is None:
+            check_choice("plant.name", self.name, tuple(PLANTS))
+        elif self.u_bounds is None or self.y_bounds is None:
+            raise ValueError(
+                "a plant given by plant.tf needs plant.u_bounds and plant.y_bounds "
+                "(the boxes the controller and the setpoints live in)"
+            )
+        check_range("plant.gain_scale", self.gain_scale)
+        if self.gain_scale == 0:
+            raise ValueError("plant.gain_scale=0: must be finite and non-zero")
+
+
+@dataclass
+class EnvConfig:
+    """The ``env`` section: the batched training env (reward, episodes, observation, noise)."""
+
+    num_envs: int = 64
+    """Plants stepped in parallel (one tensor op)."""
+    reward: str = "paper"
+    """``paper`` (eq 1), ``l1`` or ``polar``."""
+    reward_c: float = 5.0
+    """In-band reward c of eq (1) (the paper leaves it open)."""
+    reward_precision: float = 0.0
+    """In-band slope of eq (1) (0: eq 1 exactly, flat in the band)."""
+    epsilon: float = 0.01
+    """Band half-width of eq (1) (the journal's); flat inside, so it sets the offset left."""
+    reward_on: str = "measured"
+    """Reward on the ``measured`` output or the ``noise_free`` one."""
+    max_steps: int = 200
+    """Episode truncation (paper)."""
+    settle_steps: int = 5
+    """Terminate after this many consecutive in-band steps (paper; 0: never)."""
+    setpoints: Any = None
+    """Setpoint sampler spec (default: integers in the y box; MIMO: reachable pairs)."""
+    include_setpoint: bool = True
+    """Observe ``y_set`` (paper: ``<y, y_set>``)."""
+    include_error: bool = False
+    """Also observe ``y - y_set``."""
+    history_y: int = 0
+    """Past outputs in the observation."""
+    history_u: int = 0
+    """Past commanded inputs in the observation."""
+    output_noise_var: float = 0.0
+    """Variance of the measurement noise on the observed output."""
+    input_noise_var: float = 0.0
+    """Variance of the process noise added to the applied input."""
+
+    def __post_init__(self):
+        check_int("env.num_envs", self.num_envs, low=1)
+        check_choice("env.reward", self.reward, REWARDS)
+        check_range("env.reward_c", self.reward_c)
+        check_range("env.reward_precision", self.reward_precision, low=0.0, high=1.0)
+        if self.reward_precision and self.reward != "paper":
+            raise ValueError(
+                f"env.reward_precision={self.reward_precision}: applies to env.reward=paper "
+                f"only, got env.reward={self.reward!r}"
+            )
+        check_range("env.epsilon", self.epsilon, low=0.0)
+        check_choice("env.reward_on", self.reward_on, ("measured", "noise_free"))
+        check_int("env.max_steps", self.max_steps, low=1)
+        check_int("env.settle_steps", self.settle_steps)
+        check_int("env.history_y", self.history_y)
+        check_int("env.history_u", self.history_u)
+        check_range("env.output_noise_var", self.output_noise_var, low=0.0)
+        check_range("env.input_noise_var", self.input_noise_var, low=0.0)
+
+    def env_kwargs(self) -> dict:
+        """Keyword arguments of :class:`~torchrl_pc.envs.ProcessControlEnv` (no ``num_envs``)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "num_envs"}
+
+
+@dataclass
+class LossConfig:
+    """The ``loss`` section: TorchRL's ``DDPGLoss`` and its target networks."""
+
+    gamma: float = 0.9
+    """Discount; shorter than the paper's 0.99: the plant settles in about 10 steps."""
+    loss_function: str = "l2"
+    """Critic regression loss: ``l2``, ``l1`` or ``smooth_l1``."""
+    target_update: str = "soft"
+    """``soft`` (Polyak, ``tau``) or ``hard`` (copy every ``hard_every`` updates, the paper)."""
+    tau: float = 0.002
+    """Soft-update rate: slow targets keep a solved policy solved (0.88 -> 0.98, 5 seeds)."""
+    hard_every: int = 500
+    """Updates between hard target copies."""
+
+    def __post_init__(self):
+        check_range("loss.gamma", self.gamma, low=0.0, high=1.0, high_open=True)
+        check_choice("loss.loss_function", self.loss_function, ("l2", "l1", "smooth_l1"))
+        check_choice("loss.target_update", self.target_update, ("soft", "hard"))
+        check_range("loss.tau", self.tau, low=0.0, high=1.0, low_open=True)
+        check_int("loss.hard_every", self.hard_every, low=1)
+
+
+@dataclass
+class OptimConfig:
+    """The ``optim`` section: Adam for the actor and the critic."""
+
+    actor_lr: float = 1e-3
+    """Actor learning rate."""
+    critic_lr: float = 1e-3
+    """Critic learning rate."""
+    critic_weight_decay: float = 0.0
+    """L2 on the critic (the journal: 1e-4)."""
+    grad_clip: float | None = None
+    """Clip each network's gradient norm to this (null: no clipping)."""
+    lr_after_solve: float = 0.1
+    """Scale both learning rates by this once the criterion first holds (keeps it solved)."""
+
+    def __post_init__(self):
+        check_range("optim.actor_lr", self.actor_lr, low=0.0, low_open=True)
+        check_range("optim.critic_lr", self.critic_lr, low=0.0, low_open=True)
+        check_range("optim.critic_weight_decay", self.critic_weight_decay, low=0.0)
+        if self.grad_clip is not None:
+            check_range("optim.grad_clip", self.grad_clip, low=0.0, low_open=True)
+        check_range("optim.lr_after_solve", self.lr_after_solve, low=0.0, high=1.0, low_open=True)
+
+
+@dataclass
+class ReplayConfig:
+    """The ``replay`` section: TorchRL's (prioritized) replay buffer."""
+
+    size: int = 100_000
+    """Capacity in transitions."""
+    prioritized: bool = True
+    """Prioritized experience replay (paper); false: uniform."""
+    alpha: float = 0.6
+    """Priority exponent."""
+    beta: float = 0.4
+    """Importance-sampling exponent at the start, annealed linearly to ``beta_end`` ..."""
+    beta_end: float = 1.0
+    """... this ..."""
+    beta_anneal_frames: int = 50_000
+    """... over this many frames."""
+    batch_size: int = 128
+    """Transitions per update."""
+
+    def __post_init__(self):
+        check_int("replay.size", self.size, low=1)
+        check_range("replay.alpha", self.alpha, low=0.0, high=1.0)
+        check_range("replay.beta", self.beta, low=0.0, high=1.0)
+        check_range("replay.beta_end", self.beta_end, low=0.0, high=1.0)
+        check_int("replay.beta_anneal_frames", self.beta_anneal_frames, low=1)
+        check_int("replay.batch_size", self.batch_size, low=1)
+        if self.size < self.batch_size:
+            raise ValueError(
+                f"replay.size={self.size}: must be at least replay.batch_size={self.batch_size}"
+            )
+
+
+@dataclass
+class CollectorConfig:
+    """The ``collector`` section: how much is collected and how often the agent updates."""
+
+    frames_per_batch: int = 256
+    """Transitions per collection (a multiple of ``env.num_envs``): 4 steps of 64 plants."""
+    updates_per_batch: int = 32
+    """Gradient updates after each collection (update-to-data ratio 1/8)."""
+    init_random_frames: int = 1024
+    """Random-policy transitions before learning (Algorithm 1, line 2)."""
+    total_frames: int = 200_000
+    """Training budget in transitions."""
+    trim: bool = False
+    """Collect with the actor inside the evaluation trim (needs ``eval.trim_gain``)."""
+
+    def __post_init__(self):
+        check_int("collector.frames_per_batch", self.frames_per_batch, low=1)
+        check_int("collector.updates_per_batch", self.updates_per_batch)
+        check_int("collector.init_random_frames", self.init_random_frames)
+        check_int("collector.total_frames", self.total_frames, low=1)
+
+
+@dataclass
+class EvalConfig:
+    """The ``eval`` section: the solved criterion during training and what is kept."""
+
+    every_frames: int = 1024
+    """Evaluate the solved criterion this often (about 50 ms each)."""
+    stop_when_solved: bool = True
+    """Stop at the first solved evaluation ..."""
+    evals_after_solve: int = 0
+    """... after this many more evaluations (stability measurement)."""
+    max_wall_time_s: float | None = None
+    """Stop after this many seconds (null: no limit)."""
+    figure_every: int = 10
+    """Log a step-response figure every this many evaluations (and at solves)."""
+    keep: str = "last_solved"
+    """``policy.pt``: the last solved evaluation's actor, or ``best_solved`` (lowest IAE)."""
+    policy: str = "live"
+    """Evaluate and export the ``live`` actor or the Polyak-averaged ``target`` one."""
+    sigma_after_solve: float | None = None
+    """Cap the exploration sigma once solved (null: no cap)."""
+    trim_gain: float | None = None
+    """Judge the actor inside an integrating setpoint trim with this gain per sample ..."""
+    trim_window: float = 0.1
+    """... integrating only while ``|e| <= trim_window``."""
+
+    def __post_init__(self):
+        check_int("eval.every_frames", self.every_frames, low=1)
+        check_int("eval.evals_after_solve", self.evals_after_solve)
+        if self.max_wall_time_s is not None:
+            check_range("eval.max_wall_time_s", self.max_wall_time_s, low=0.0, low_open=True)
+        check_int("eval.figure_every", self.figure_every, low=1)
+        check_choice("eval.keep", self.keep, ("last_solved", "best_solved"))
+        check_choice("eval.policy", self.policy, ("live", "target"))
+        if self.sigma_after_solve is not None:
+            check_range("eval.sigma_after_solve", self.sigma_after_solve, low=0.0)
+        if self.trim_gain is not None:
+            check_range("eval.trim_gain", self.trim_gain, low=0.0, high=1.0, low_open=True)
+        check_range("eval.trim_window", self.trim_window, low=0.0, low_open=True)
+
+    @property
+    def trim(self) -> dict | None:
+        """``{"gain", "window"}`` as ``summary.json`` records it, or None without a trim."""
+        if self.trim_gain is None:
+            return None
+        return {"gain": float(self.trim_gain), "window": float(self.trim_window)}
+
+
+@dataclass
+class CheckpointConfig:
+    """The ``checkpoint`` section: when ``checkpoint.pt`` is written during training."""
+
+    every_evals: int = 10
+    """Write a checkpoint every this many evaluations (0: only at the end) ..."""
+    every_s: float = 60.0
+    """... or when this many seconds have passed since the last one (0: no time trigger)."""
+
+    def __post_init__(self):
+        check_int("checkpoint.every_evals", self.every_evals)
+        check_range("checkpoint.every_s", self.every_s, low=0.0)
+
+
+@dataclass
+class LoggerConfig:
+    """The ``logger`` section: a ``torchrl.record.loggers`` backend."""
+
+    backend: str = "wandb"
+    """``wandb``, ``csv``, ``tensorboard`` or ``none``."""
+    mode: str = "offline"
+    """wandb mode: ``offline`` (upload later with ``wandb sync``), ``online`` or ``disabled``."""
+    project: str = "torchrl-pc"
+    """wandb project."""
+    exp_name: str = "ddpg"
+    """Experiment name."""
+
+    def __post_init__(self):
+        check_choice("logger.backend", self.backend, ("wandb", "csv", "tensorboard", "none"))
+        check_choice("logger.mode", self.mode, ("offline", "online", "disabled"))
+
+
+@dataclass
+class TrainConfig:
+    """A whole training run: the sections above and the run-level keys."""
+
+    seed: int = 0
+    """Seeds torch, the env's generator and the replay buffer's."""
+    resume: str | None = None
+    """A run directory (or its ``checkpoint.pt``) to continue from, bit-exactly."""
+    init_from: str | None = None
+    """Or a trained run to start from (its networks; fresh replay and optimisers)."""
+    run_dir: str | None = None
+    """Where a recipe writes the run (default: hydra's ``outputs/<date>/<time>``)."""
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+    def __post_init__(self):
+        check_int("seed", self.seed)
+        if self.resume and self.init_from:
+            raise ValueError(
+                "give resume (continue a run) or init_from (start from its policy), not both"
+            )
+        c, e = self.collector, self.env
+        if c.frames_per_batch % e.num_envs:
+            raise ValueError(
+                f"collector.frames_per_batch={c.frames_per_batch}: must be a multiple of "
+                f"env.num_envs={e.num_envs} (every plant steps the same number of times)"
+            )
+        if c.trim and self.eval.trim_gain is None:
+            raise ValueError("collector.trim needs eval.trim_gain (the trim to collect with)")
+        if self.agent.max_move is not None and e.history_u < 1:
+            raise ValueError(
+                f"agent.max_move={self.agent.max_move} (velocity-form actor) adds its move to "
+                "u_(t-1): the env must observe it, set env.history_u >= 1"
+            )
+        s = self.eval.sigma_after_solve
+        if s is not None and s > self.agent.sigma_init:
+            raise ValueError(
+                f"eval.sigma_after_solve={s}: a cap must be at most agent.sigma_init="
+                f"{self.agent.sigma_init}"
+            )
+
+    def to_dict(self) -> dict:
+        """Plain containers (for ``summary.json``, checkpoints and loggers)."""
+        return OmegaConf.to_container(OmegaConf.structured(self))
+
+
+def make_config(cfg: TrainConfig | DictConfig | Mapping | None = None) -> TrainConfig:
+    """A validated :class:`TrainConfig` from a typed config, a hydra config or a mapping.
+
+    A mapping may give any subset of the keys; the rest take the schema's
+    defaults. Unknown keys, values of the wrong type and invalid values raise a
+    ``ValueError`` naming the key (``env.num_envs``) and what is allowed.
+    """
+    if isinstance(cfg, TrainConfig):
+        return make_config(cfg.to_dict())  # re-validates a config edited after construction
+    if isinstance(cfg, DictConfig):  # plain containers: keys forced in with hydra's `+` too
+        cfg = OmegaConf.to_container(cfg, resolve=True)
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(TrainConfig), cfg or {})
+        return OmegaConf.to_object(merged)
+    except ConfigKeyError as err:
+        key = err.full_key or err.key
+        section = key.rsplit(".", 1)[0] if "." in key else None
+        node = TrainConfig if section is None else _section_type(section)
+        allowed = sorted(f.name for f in fields(node)) if node else []
+        where = section or "the top level"
+        raise ValueError(f"unknown key {key}; allowed in {where}: {allowed}") from None
+    except OmegaConfBaseException as err:
+        msg = str(err).split("\n")[0]
+        raise ValueError(f"{err.full_key}: {msg}") from None
+
+
+def _section_type(dotted: str):
+    """The dataclass of a dotted section name (``plant.tf`` -> TransferFunctionConfig)."""
+    sections = {"plant.tf": TransferFunctionConfig}
+    sections.update({f.name: f.default_factory for f in fields(TrainConfig) if f.name in _SECTIONS})
+    return sections.get(dotted)
+
+
+_SECTIONS = (
+    "plant", "env", "agent", "loss", "optim", "replay", "collector", "eval", "checkpoint", "logger"
+)  # fmt: skip
+
+
+ConfigStore.instance().store(name=SCHEMA_NAME, node=TrainConfig)
