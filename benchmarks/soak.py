@@ -53,9 +53,9 @@ def main() -> None:
         f"replay.size={args.replay_size}",
         f"checkpoint.every_s={args.every}",
     ]
-    proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=os.environ
-    )
+    out.mkdir(parents=True, exist_ok=True)
+    log = open(out / "soak_trainee.log", "w")  # a file, not a pipe: tqdm would fill a pipe
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=os.environ)
     print(f"soak: {' '.join(cmd[1:])}")
     print(f"{'min':>6} {'rss MB':>8} {'ck frames':>10} {'buffer full':>11} {'ck loads':>8}")
     rows, t0 = [], time.time()
@@ -74,9 +74,10 @@ def main() -> None:
         full = frames is not None and frames >= args.replay_size
         rows.append((time.time() - t0, mem, frames, full, loads))
         print(f"{rows[-1][0] / 60:6.1f} {mem:8.1f} {frames or 0:10d} {full!s:>11} {loads!s:>8}")
-    err = proc.stderr.read()
+    log.close()
     if proc.returncode != 0:
-        raise SystemExit(f"trainee failed ({proc.returncode}):\n{err[-3000:]}")
+        tail = (out / "soak_trainee.log").read_text()[-3000:]
+        raise SystemExit(f"trainee failed ({proc.returncode}):\n{tail}")
     full_rows = [r for r in rows if r[3]]
     if len(full_rows) >= 2:
         first, last = full_rows[0][1], full_rows[-1][1]

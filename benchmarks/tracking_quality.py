@@ -7,7 +7,7 @@ The column:  python benchmarks/tracking_quality.py --recipe ddpg_mimo --preset f
       --seeds 0 1 2 --scenarios nominal mimo_output_noise
 
 For each seed it trains the recipe (hydra compose of recipes/config/<recipe>.yaml,
-logger off) and runs the exported ``policy.pt`` through the evaluation scenarios
+logger off) and runs the exported ``policy.pt2`` through the evaluation scenarios
 of :mod:`torchrl_pc.evaluation.scenarios`; the classical controllers run once on
 the same episodes. Prints one row per seed (IAE per scenario, and the share of
 settled episodes where it is not 1) and the median over seeds. Targets of the
@@ -39,7 +39,7 @@ def evaluate(run_dir: Path, scenarios: list[str], baselines: bool) -> dict[str, 
     summary = json.loads((run_dir / "summary.json").read_text())
     plant = plant_from_summary(summary)
     kw = summary.get("eval_env", {})
-    policy = load_policy(run_dir / "policy.pt")
+    policy = load_policy(run_dir)
     ctrls = controllers_for(
         plant,
         lambda obs: policy(obs.float()),

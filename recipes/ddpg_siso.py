@@ -2,7 +2,7 @@
 
 Reads recipes/config/ddpg_siso.yaml (every hyperparameter is named and explained
 there), trains until the solved criterion holds (or the frame budget ends), and
-prints where the run directory, summary.json and policy.pt are. Examples:
+prints where the run directory, summary.json and policy.pt2 / policy.onnx are. Examples:
 
     python recipes/ddpg_siso.py seed=3
     python recipes/ddpg_siso.py preset=paper

@@ -13,6 +13,7 @@ from torchrl_pc.agents import (
 from torchrl_pc.agents.ddpg import ddpg_update
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import distillation_column, paper_machine
+from torchrl_pc.training import export_policy, load_policy
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
 from torchrl_pc.training.run import REPLAY_KEYS
 
@@ -127,7 +128,7 @@ def test_batch_norm_nets_act_on_batch_of_one_in_eval():
     assert agent.actor_net(env.reset()["observation"]).shape == (1, 1)
 
 
-def test_velocity_form_actor_moves_from_the_previous_input():
+def test_velocity_form_actor_moves_from_the_previous_input(tmp_path):
     env = ProcessControlEnv(distillation_column(), batch_size=[8], history_u=2, seed=0)
     cfg = AgentConfig(actor_hidden=[16], critic_hidden=[16], max_move=0.1, init_scale=1.0)
     agent = make_agent(env, cfg)
@@ -140,9 +141,10 @@ def test_velocity_form_actor_moves_from_the_previous_input():
     assert move.abs().max() <= 0.1 * 50.0 + 1e-4 and move.abs().max() > 0.1  # moves, bounded
     z = net.head(net.body(net.normalize(obs)))
     assert torch.allclose(move, 5.0 * torch.tanh(z), atol=1e-5)
-    exported = ExportedPolicy(net)
-    scripted = torch.jit.script(exported)
-    assert torch.allclose(scripted(obs), u.clamp(0.0, 50.0), atol=1e-6)
+    assert torch.allclose(ExportedPolicy(net)(obs), u.clamp(0.0, 50.0), atol=1e-6)
+    paths = export_policy(net, tmp_path)  # torch.export and ONNX keep the velocity form
+    for path in paths.values():
+        assert torch.allclose(load_policy(path)(obs), u.clamp(0.0, 50.0), atol=1e-5)
     with pytest.raises(ValueError, match="history_u >= 1"):
         make_agent(ProcessControlEnv(paper_machine(), batch_size=[2]), AgentConfig(max_move=0.1))
     with pytest.raises(ValueError, match="agent.max_move"):

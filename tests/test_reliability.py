@@ -115,7 +115,7 @@ def test_an_exception_leaves_a_summary_naming_it(tmp_path, monkeypatch):
     assert s["stop_reason"] == "error" and "went away" in s["error"]
     assert s["last_checkpoint"]["frames"] == 1024  # the periodic one after evaluation 1
     assert load_checkpoint(tmp_path)["counters"]["frames"] == 1024
-    assert (tmp_path / "policy.pt").is_file()
+    assert (tmp_path / "policy.pt2").is_file() and s["policy"]["frames"] == 1024
 
 
 @pytest.mark.parametrize("key", ["resume", "init_from"])
@@ -168,12 +168,12 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
         "logger.backend=none",
         "eval.stop_when_solved=false",
         "collector.total_frames=12288",
-        "checkpoint.every_evals=1000",  # no periodic checkpoint: only the signal's
+        "checkpoint.every_evals=1",  # a checkpoint at each evaluation: training has begun
     )
     killed = tmp_path / "killed"
     p = _recipe(tmp_path, *args, f"run_dir={killed}")
     deadline = time.time() + 120
-    while not (killed / "policy.pt").exists():  # the first evaluation happened: training
+    while not (killed / "checkpoint.pt").exists():  # the first evaluation happened
         assert p.poll() is None and time.time() < deadline, p.communicate()[1][-3000:]
         time.sleep(0.05)
     p.send_signal(signal.SIGTERM)
@@ -199,5 +199,5 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     for k in ("total_frames", "total_updates", "evaluations", "last_eval", "policy"):
         assert a[k] == b[k], k
     obs = torch.rand(256, 2) * 10
-    pa, pb = load_policy(killed / "policy.pt"), load_policy(tmp_path / "full" / "policy.pt")
+    pa, pb = load_policy(killed), load_policy(tmp_path / "full")
     assert torch.equal(pa(obs), pb(obs))

@@ -47,7 +47,7 @@ def test_resume_gives_the_same_numbers(make_cfg, tmp_path, extra):
 
 def test_run_directory_files_and_policy_export(make_cfg, tmp_path):
     summary = train(make_cfg(*SMALL, "collector.total_frames=2048"), tmp_path, progress=False)
-    for f in ("summary.json", "checkpoint.pt", "policy.pt", "response.png"):
+    for f in ("summary.json", "checkpoint.pt", "policy.pt2", "policy.onnx", "response.png"):
         assert (tmp_path / f).is_file(), f
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     for k in ("solved", "wall_time_s", "frames", "updates"):
@@ -66,8 +66,8 @@ def test_run_directory_files_and_policy_export(make_cfg, tmp_path):
         "rng",
         "counters",
     } <= set(ck)
-    # policy.pt is the policy whose evaluation the summary reports
-    pol = load_policy(tmp_path / "policy.pt")
+    # the exported policy is the one whose evaluation the summary reports
+    pol = load_policy(tmp_path / "policy.pt2")
     res = siso_criterion().evaluate(lambda o: pol(o), paper_machine())
     assert res["summary"]["mean_iae"] == pytest.approx(
         on_disk["policy"]["metrics"]["mean_iae"], rel=1e-6
@@ -88,13 +88,42 @@ def test_exported_policy_matches_live_actor(tmp_path):
     actor.train()
     actor(torch.randn(64, 2) * 5 + 5)  # move the BN running statistics
     actor.eval()
-    pol = load_policy(export_policy(actor, tmp_path / "policy.pt") and tmp_path / "policy.pt")
+    paths = export_policy(actor, tmp_path)
+    assert paths == {"pt2": tmp_path / "policy.pt2", "onnx": tmp_path / "policy.onnx"}
     obs = torch.rand(500, 2) * 14 - 2
     expected = actor.action(obs).clamp(0, 100)
-    got = pol(obs)
-    assert got.shape == (500, 1) and got.dtype == torch.float32
-    assert torch.allclose(got, expected, atol=1e-6)
-    assert (got >= 0).all() and (got <= 100).all()
+    for pol in (load_policy(tmp_path), load_policy(paths["onnx"])):  # exported program, ONNX
+        got = pol(obs)
+        assert got.shape == (500, 1) and got.dtype == torch.float32
+        assert torch.allclose(got, expected, atol=1e-5)
+        assert (got >= 0).all() and (got <= 100).all()
+    one = load_policy(paths["pt2"])(obs[:1])  # any batch size, one included
+    assert torch.allclose(one, expected[:1], atol=1e-5)
+
+
+def test_onnx_policy_runs_with_onnxruntime_and_numpy_alone(tmp_path):
+    """The README's deployment loop: no torch in the controller, only numpy and onnxruntime."""
+    import subprocess
+    import sys
+
+    torch.manual_seed(1)
+    actor = ActorNet(
+        torch.tensor([5.0, 5.0]), torch.tensor([5.0, 5.0]), torch.zeros(1), torch.full((1,), 100.0)
+    )
+    export_policy(actor, tmp_path)
+    code = f"""
+import sys, numpy as np, onnxruntime as ort
+sess = ort.InferenceSession({str(tmp_path / "policy.onnx")!r}, providers=["CPUExecutionProvider"])
+y, y_set = 0.0, 7.0
+for t in range(5):
+    u = sess.run(None, {{"observation": np.array([[y, y_set]], dtype=np.float32)}})[0]
+    y = 0.6 * y + 0.05 * float(u[0, 0])
+print(repr(u[0, 0]))
+assert "torch" not in sys.modules
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert 0.0 <= float(out.stdout.split("(")[-1].rstrip(")\n")) <= 100.0
 
 
 def test_atomic_save_never_leaves_half_files(tmp_path):
@@ -157,8 +186,8 @@ def test_recipe_end_to_end(backend, tmp_path):
         "collector.init_random_frames=512",
     )
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "policy:" in out.stdout and str(tmp_path) in out.stdout
-    for f in ("summary.json", "checkpoint.pt", "policy.pt", "response.png"):
+    assert "policy:" in out.stdout and str(tmp_path / "policy.pt2") in out.stdout
+    for f in ("summary.json", "checkpoint.pt", "policy.pt2", "policy.onnx", "response.png"):
         assert (tmp_path / f).is_file(), f
     if backend == "csv":
         assert list((tmp_path / "logs").rglob("*.csv")), "csv scalars"
@@ -198,7 +227,7 @@ def test_keep_best_solved_exports_the_lowest_iae_solved_policy(make_cfg, tmp_pat
     best = min(solved, key=lambda r: float(r["eval_mean_iae"]))
     assert s["policy"]["frames"] == int(best["frames"]) and s["policy"]["solved"]
     assert s["policy"]["iae"] == pytest.approx(float(best["eval_mean_iae"]))
-    # policy.pt is that actor: its own evaluation gives the same IAE
+    # the exported policy is that actor: its own evaluation gives the same IAE
     assert s["policy"]["metrics"]["mean_iae"] == pytest.approx(s["policy"]["iae"], rel=1e-5)
     with pytest.raises(ValueError, match="eval.keep"):
         train(make_cfg(*SMALL, "eval.keep=best"), tmp_path / "bad", progress=False)
@@ -282,7 +311,7 @@ def test_noise_robust_policy_beats_mpc_under_output_noise(make_cfg, tmp_path):
         progress=False,
     )
     assert s["solved"] and s["policy"]["solved"], s["last_eval"]
-    policy = load_policy(tmp_path / "policy.pt")
+    policy = load_policy(tmp_path)
     plant = paper_machine()
     sc = scenarios_for(plant)["output_noise_0.1"]
     kw = s["eval_env"]
@@ -313,7 +342,7 @@ def test_init_from_relearns_after_the_plant_gain_doubles(make_cfg, tmp_path):
     from torchrl_pc.training.builders import make_plant_from_config
 
     plant = make_plant_from_config({"name": "paper_machine", "gain_scale": 2.0})
-    old = load_policy(tmp_path / "base" / "policy.pt")
+    old = load_policy(tmp_path / "base")
     before = siso_criterion((0.0, 10.0)).evaluate(lambda o: old(o.float()), plant)
     assert not before["solved"]  # the plant change breaks the trained policy
     s = train(

@@ -58,11 +58,14 @@ _F64 = torch.float64
 
 
 def _default_sampler(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> SetpointSampler:
-    """Integers inside the y box for SISO (the paper's 0..10), reachable targets for MIMO."""
+    """Integers inside the y box that a bounded input holds for SISO (the paper's 0..10),
+    reachable targets for MIMO."""
     if plant.n_y == 1:
         lo, hi = math.ceil(float(y_bounds.low[0])), math.floor(float(y_bounds.high[0]))
-        if hi >= lo:
-            return FiniteSetpoints(torch.arange(lo, hi + 1, dtype=_F64))
+        values = torch.arange(lo, hi + 1, dtype=_F64).unsqueeze(-1)
+        values = values[~_unreachable(plant, u_bounds, values)] if len(values) else values
+        if len(values):  # the integers in the box that a bounded input holds
+            return FiniteSetpoints(values)
         return make_sampler("range", plant, u_bounds, y_bounds)
     return make_sampler("reachable", plant, u_bounds, y_bounds)
 
@@ -218,7 +221,7 @@ class ProcessControlEnv(EnvBase):
         if schedule is not None and schedule.n_y != plant.n_y:
             raise ValueError(f"schedule has {schedule.n_y} outputs, the plant has {plant.n_y}")
         self.schedule = schedule
-        _check_sampler_in_box(self.setpoint_sampler, self.y_box)
+        _check_sampler_in_box(self.setpoint_sampler, self.y_box, plant, self.u_box)
 
         dev = self.device
         self._A_T = plant.A.T.contiguous().to(dev)
@@ -520,6 +523,8 @@ class ProcessControlEnv(EnvBase):
         st, n, n_u = self._s, self.n_envs, self.plant.n_u
         if u.shape != (n, n_u):
             raise ValueError(f"action must have shape [N, n_u] = [{n}, {n_u}], got {list(u.shape)}")
+        if not u.is_floating_point():
+            raise ValueError(f"action must be a floating-point tensor, got dtype {u.dtype}")
         u = u.to(_F64)
         if not math.isfinite(u.sum().item()):  # one reduction: NaN and inf both propagate
             bad = u[~torch.isfinite(u)]
@@ -598,14 +603,31 @@ def _resolve_box(given, default: Box | None, n: int, name: str) -> Box:
     return default
 
 
-def _check_sampler_in_box(sampler: SetpointSampler, box: Box) -> None:
-    """Setpoints a sampler can draw must lie in the output box."""
+def _unreachable(plant: LTIPlant, u_box: Box, values: torch.Tensor) -> torch.Tensor:
+    """``[K]`` mask of setpoints no constant input in the box holds at steady state."""
+    u = plant.input_for_output(values)  # [K, n_u], least squares for a non-square plant
+    held = (u @ plant.dc_gain.T - values).abs().max(-1).values <= 1e-6 * (1 + values.abs().max())
+    return ~(held & u_box.contains(u, atol=1e-6 * float(u_box.range.max())))
+
+
+def _check_sampler_in_box(sampler: SetpointSampler, box: Box, plant=None, u_box=None) -> None:
+    """Setpoints a sampler can draw must lie in the output box (and, finite ones, be
+    reachable by a constant input inside the input box)."""
     if isinstance(sampler, FiniteSetpoints):
         bad = ~box.contains(sampler.values)
         if bad.any():
             raise ValueError(
                 f"setpoints {sampler.values[bad].tolist()} lie outside the output bounds {box}"
             )
+        if plant is not None:
+            bad = _unreachable(plant, u_box, sampler.values)
+            if bad.any():
+                need = plant.input_for_output(sampler.values[bad])
+                raise ValueError(
+                    f"setpoints {sampler.values[bad].tolist()} are not reachable: holding them "
+                    f"needs the constant inputs {need.tolist()}, outside the input bounds {u_box} "
+                    "(or no input holds them); give setpoints the bounded inputs reach"
+                )
     elif isinstance(sampler, UniformSetpoints):
         if not (box.contains(sampler.box.low) and box.contains(sampler.box.high)):
             raise ValueError(f"setpoint range {sampler.box} is not inside the output bounds {box}")

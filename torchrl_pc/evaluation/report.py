@@ -1,6 +1,6 @@
 """The evaluation report of a run: learned policy vs PI vs MPC (vs deadbeat) per scenario.
 
-:func:`evaluate_run` loads ``<run_dir>/policy.pt`` and ``summary.json`` (plant
+:func:`evaluate_run` loads ``<run_dir>/policy.pt2`` and ``summary.json`` (plant
 matrices, bounds, observation layout), runs every scenario that fits the plant
 for every controller through the same env and metrics, and writes
 ``<run_dir>/report/``: one PNG per scenario (outputs with dashed setpoints, and
@@ -14,13 +14,14 @@ import csv
 import json
 from pathlib import Path
 
+import torch
 
 from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
 from torchrl_pc.baselines import DeadbeatController, MPCController, PIController
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
-from torchrl_pc.training.export import load_policy
+from torchrl_pc.training.export import POLICY_FILE, load_policy
 
 __all__ = [
     "plant_from_summary",
@@ -129,6 +130,24 @@ def _learning_curve(run_dir: Path, out: Path) -> bool:
     return True
 
 
+def _check_policy_fits(policy, summary: dict, plant, run_dir: Path) -> None:
+    """The exported policy must map this run's observation layout to this plant's inputs."""
+    obs_dim = max(stop for _, stop in summary["observation_layout"].values())
+    try:
+        out = policy(torch.zeros(1, obs_dim))
+    except Exception as err:
+        raise ValueError(
+            f"{run_dir / POLICY_FILE} does not take this run's observations ({obs_dim} "
+            f"entries, summary.json's observation_layout): it was exported for another plant "
+            f"or observation ({type(err).__name__})"
+        ) from err
+    if tuple(out.shape) != (1, plant.n_u):
+        raise ValueError(
+            f"{run_dir / POLICY_FILE} gives {tuple(out.shape)[1:]} inputs, this run's plant "
+            f"{plant.name!r} has n_u={plant.n_u}: it was exported for another plant"
+        )
+
+
 def evaluate_run(
     run_dir: str | Path, *, scenarios: list[str] | None = None, mpc_horizon: int = 10, logger=None
 ) -> dict:
@@ -137,7 +156,8 @@ def evaluate_run(
     summary = json.loads((run_dir / "summary.json").read_text())
     plant = plant_from_summary(summary)
     env_kwargs = summary.get("eval_env", {})
-    policy = load_policy(run_dir / "policy.pt")
+    policy = load_policy(run_dir / POLICY_FILE)
+    _check_policy_fits(policy, summary, plant, run_dir)
     pol = lambda obs: policy(obs.float())  # noqa: E731
     ctrls = controllers_for(
         plant,
@@ -163,7 +183,7 @@ def evaluate_run(
             f"# Evaluation report: {run_dir.name}",
             "",
             f"Plant `{plant.name}` (n_u={plant.n_u}, n_y={plant.n_y}, dt={plant.dt}). "
-            f"Learned policy: `policy.pt` (from frame {summary['policy'].get('frames')},"
+            f"Learned policy: `{POLICY_FILE}` (from frame {summary['policy'].get('frames')},"
             f" solved={summary['policy'].get('solved')}). Controllers share the env, the "
             "episodes and the metrics; noise scenarios average every episode over "
             "several noise seeds (IAE range = min-max of the per-seed means).",

@@ -301,7 +301,7 @@ class EvalConfig:
     figure_every: int = 10
     """Log a step-response figure every this many evaluations (and at solves)."""
     keep: str = "last_solved"
-    """``policy.pt``: the last solved evaluation's actor, or ``best_solved`` (lowest IAE)."""
+    """The exported policy: the last solved evaluation's actor, or ``best_solved`` (lowest IAE)."""
     policy: str = "live"
     """Evaluate and export the ``live`` actor or the Polyak-averaged ``target`` one."""
     sigma_after_solve: float | None = None

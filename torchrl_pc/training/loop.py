@@ -5,7 +5,7 @@
 repeats: collect a batch from the N plants, make ``updates_per_batch`` DDPG updates,
 evaluate the solved criterion every ``eval.every_frames``, checkpoint every
 ``checkpoint.every_evals`` evaluations or ``checkpoint.every_s`` seconds. It writes
-``checkpoint.pt``, ``history.csv``, ``policy.pt``, ``response.png`` and
+``checkpoint.pt``, ``history.csv``, ``policy.pt2`` and ``policy.onnx``, ``response.png`` and
 ``summary.json`` into the run directory; ``resume`` continues with the same numbers an
 uninterrupted run gives.
 
@@ -71,7 +71,7 @@ def train(cfg: TrainConfig | Mapping, run_dir: str | Path, *, progress: bool = T
                 run.update(cfg.collector.updates_per_batch)  # critic, actor, priorities, targets
                 bar.update(batch.numel())
                 if run.eval_due:
-                    _show(bar, run.evaluate(), run)  # the solved criterion; keeps policy.pt
+                    _show(bar, run.evaluate(), run)  # the solved criterion; keeps the policy
                     if run.done_solving:
                         stop_reason = "solved"
                         break

@@ -12,6 +12,7 @@ from omegaconf import OmegaConf
 
 from torchrl_pc.training.checkpoint import load_checkpoint
 from torchrl_pc.training.config import TrainConfig, make_config
+from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE
 from torchrl_pc.training.loop import train
 
 __all__ = ["run_recipe", "resumed_config"]
@@ -54,7 +55,7 @@ def run_recipe(cfg) -> dict:
     print(json.dumps({k: summary[k] for k in ("solved", "wall_time_s", "frames", "updates")}))
     print(f"run directory: {run_dir}")
     print(f"summary:       {run_dir / 'summary.json'}")
-    print(f"policy:        {run_dir / 'policy.pt'}")
+    print(f"policy:        {run_dir / POLICY_FILE} (and {ONNX_FILE})")
     if summary["stop_reason"] == "interrupted":
         name = summary["signal"]
         print(

@@ -35,6 +35,7 @@ from torchrl_pc.agents.ddpg import (
     make_loss,
     make_target_updater,
 )
+from torchrl_pc.agents.networks import ActorNet
 from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor, trim_settings
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.evaluation.plots import plot_responses
@@ -47,7 +48,7 @@ from torchrl_pc.training.builders import (
 )
 from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint, save_checkpoint
 from torchrl_pc.training.config import TrainConfig
-from torchrl_pc.training.export import export_policy
+from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE, export_policy
 from torchrl_pc.training.logging import log_figure, make_logger
 from torchrl_pc.training.solve import SolveTracker
 from torchrl_pc.training.torchrl_state import (
@@ -100,7 +101,8 @@ class TrainingRun:
         run continues from that checkpoint; with ``cfg.init_from`` it starts from a
         trained run's networks.
     run_dir : path
-        Where ``checkpoint.pt``, ``policy.pt``, ``history.csv`` and ``summary.json`` go.
+        Where ``checkpoint.pt``, ``history.csv``, ``policy.pt2`` / ``policy.onnx`` (the kept
+        actor, exported by :meth:`finish`) and ``summary.json`` go.
 
     Examples
     --------
@@ -156,7 +158,7 @@ class TrainingRun:
         self.frames = self.updates = self.evals = 0
         self.next_eval = cfg.eval.every_frames
         self.history: list[dict] = []
-        self.kept_actor: dict | None = None  # the weights exported as policy.pt
+        self.kept_actor: dict | None = None  # the weights finish() exports as policy.pt2
         self.last_metrics: dict | None = None
         self._elapsed = 0.0
         self.last_checkpoint: dict | None = None  # {"path", "frames", "updates"} once written
@@ -307,7 +309,7 @@ class TrainingRun:
         return self.frames >= self.next_eval
 
     def evaluate(self) -> dict:
-        """The solved criterion on the deployed actor; may keep it as ``policy.pt``.
+        """The solved criterion on the deployed actor; may keep it as the exported policy.
 
         At the first solve both learning rates are scaled by ``optim.lr_after_solve``
         and exploration is capped at ``eval.sigma_after_solve`` (if set).
@@ -389,13 +391,16 @@ class TrainingRun:
             "evaluations": self.evals,
             "last_eval": self.last_metrics,
             "last_checkpoint": self.last_checkpoint,
-            "policy": None if self.solve.kept is None else {"path": "policy.pt", **self.solve.kept},
+            "policy": None,
         }
+        if self.kept_actor is not None:  # finite: checked when kept
+            export_policy(self._kept_actor(), self.run_dir)
+            summary["policy"] = {"path": POLICY_FILE, "onnx": ONNX_FILE, **self.solve.kept}
         _write_json(self.run_dir / "summary.json", summary)
         return summary
 
     def finish(self, stop_reason: str, *, signal: str | None = None) -> dict:
-        """Evaluate the kept policy and write ``response.png`` and ``summary.json``.
+        """Export the kept policy, evaluate it, write ``response.png`` and ``summary.json``.
 
         ``signal`` names the signal that interrupted the run (``stop_reason="interrupted"``).
         """
@@ -410,9 +415,8 @@ class TrainingRun:
                 "iae": self.last_metrics["mean_iae"],
             }
             self._keep_policy()
-        actor = copy.deepcopy(self.agent.actor_net)
-        actor.load_state_dict(self.kept_actor)
-        actor.eval()
+        actor = self._kept_actor()
+        export_policy(actor, self.run_dir)  # policy.pt2 and policy.onnx
         policy_eval = self.criterion.evaluate(
             self.deployed(actor.action), self.plant, env=self.eval_env
         )
@@ -420,7 +424,7 @@ class TrainingRun:
             {"ddpg": policy_eval["traj"]},
             dt=self.plant.dt,
             time_unit=self.plant.time_unit,
-            title=f"policy.pt on the {self.criterion.name} criterion",
+            title=f"{POLICY_FILE} on the {self.criterion.name} criterion",
         )
         fig.savefig(self.run_dir / "response.png", dpi=110)
         summary = self._summary(stop_reason, policy_eval["summary"])
@@ -530,10 +534,15 @@ class TrainingRun:
         )
 
     def _keep_policy(self) -> None:
-        """Export the current actor as ``policy.pt`` and remember its weights."""
+        """Remember the current actor's weights as the policy to export at the end."""
         self._check_networks()
-        export_policy(self.agent.actor_net, self.run_dir / "policy.pt")
         self.kept_actor = copy.deepcopy(self.agent.actor_net.state_dict())
+
+    def _kept_actor(self) -> ActorNet:
+        """The kept weights in a copy of the actor (eval mode)."""
+        actor = copy.deepcopy(self.agent.actor_net)
+        actor.load_state_dict(self.kept_actor)
+        return actor.eval()
 
     def _log_batch(self) -> None:
         if self.logger is None or not self.history:
@@ -573,7 +582,12 @@ class TrainingRun:
             "evals_after_solve": s.evals_after_solve,
             "stability": s.stability,
             "last_eval": self.last_metrics,
-            "policy": {"path": "policy.pt", **(s.kept or {}), "metrics": policy_metrics},
+            "policy": {
+                "path": POLICY_FILE,
+                "onnx": ONNX_FILE,
+                **(s.kept or {}),
+                "metrics": policy_metrics,
+            },
             "plant": {
                 "name": self.plant.name,
                 "dt": self.plant.dt,

@@ -3,7 +3,7 @@
 :class:`SolveTracker` sees every evaluation's verdict and metrics and decides, in
 one place, whether this is the first solve (the run then lowers its learning
 rates and may cap exploration) and whether the evaluated actor becomes the kept
-``policy.pt``:
+(exported) policy:
 
 - ``keep="last_solved"``: every solved evaluation replaces the kept policy;
 - ``keep="best_solved"``: a solved evaluation replaces it when its IAE is lower;
@@ -39,7 +39,7 @@ class Verdict(NamedTuple):
     first_solve: bool
     """The criterion held for the first time."""
     keep: bool
-    """The evaluated actor becomes ``policy.pt``."""
+    """The evaluated actor becomes the exported policy."""
 
 
 @dataclass
@@ -53,7 +53,7 @@ class SolveTracker:
     evals_after_solve: int = 0
     solved_after_solve: int = 0
     kept: dict | None = None
-    """``{"frames", "solved", "iae"}`` of the evaluation whose actor is ``policy.pt``."""
+    """``{"frames", "solved", "iae"}`` of the evaluation whose actor is exported."""
     best_unsolved: list | None = None
     """``[settled_fraction, -iae]`` of the best evaluation before any solve."""
 
