@@ -3,6 +3,7 @@ import pytest
 import torch
 
 from torchrl_pc.baselines import DeadbeatController, MPCController, PIController, imc_pi_tuning
+from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.evaluation import mimo_criterion, run_episodes, siso_criterion
 from torchrl_pc.plants import LTIPlant, distillation_column, paper_machine
 
@@ -77,3 +78,46 @@ def test_mpc_offset_free_under_model_error():
     traj = run_episodes(MPCController(model), env, y0=crit.y0, y_set=crit.y_set, steps=200)
     final = (traj["y"][:, -1] - traj["y_set"][:, -1]).abs()
     assert final.max() < 1e-3
+
+
+def test_simc_tuning_matches_hand_computed_values():
+    """Skogestad's SIMC rules on two plants, computed by hand from their exact models."""
+    import control
+
+    from torchrl_pc.baselines import fopdt_fit, simc_pi_tuning
+
+    # FOPDT k=2, tau=10, theta=3 samples (dt=1): theta_e = 3 + 0.5 (ZOH), tau_c = theta_e:
+    # Kc = 10 / (2 * 7) = 0.714, Ti = min(10, 4 * 7) = 10.
+    p = LTIPlant.from_control(control.tf([2.0], [10.0, 1.0]), dt=1.0).with_input_delay(3)
+    m = fopdt_fit(p)[0]
+    assert m["k"] == pytest.approx(2.0) and m["tau"] == pytest.approx(10.0, rel=0.01)
+    assert m["theta"] == pytest.approx(3.0, abs=0.02)
+    kc, ti = simc_pi_tuning(p)
+    assert kc[0] == pytest.approx(10 / (2 * 7), rel=0.01) and ti[0] == pytest.approx(10, rel=0.01)
+    # Paper machine: a ZOH lag with e^(-1/tau) = 0.6, tau = 1.958 s, no delay; the two-point
+    # fit on samples (linear between them) gives tau 1.889, theta 0.078, so theta_e = 0.578,
+    # Kc = 1.889 / (0.125 * 2 * 0.578) = 13.07, Ti = min(1.889, 4 * 1.156) = 1.889.
+    kc, ti = simc_pi_tuning(paper_machine(), decouple=False)
+    assert kc[0] == pytest.approx(13.07, rel=0.005) and ti[0] == pytest.approx(1.889, rel=0.005)
+    kc, _ = simc_pi_tuning(paper_machine(), tau_c=2.0, decouple=False)
+    assert kc[0] == pytest.approx(1.889 / (0.125 * (2.0 + 0.578)), rel=0.005)
+    with pytest.raises(ValueError, match="tau_c must be a positive time"):
+        simc_pi_tuning(paper_machine(), tau_c=0.0)
+    with pytest.raises(ValueError, match="tuning='pid'"):
+        PIController(paper_machine(), tuning="pid")
+
+
+def test_simc_pi_tracks_a_delayed_plant_without_offset():
+    import control
+
+    p = LTIPlant.from_control(
+        control.tf([2.0], [10.0, 1.0]), dt=1.0, u_bounds=(0, 10), y_bounds=(0, 10)
+    ).with_input_delay(3)
+    env = ProcessControlEnv(p, batch_size=[3], settle_steps=0, max_steps=150)
+    y0 = torch.tensor([[0.0], [5.0], [10.0]], dtype=torch.float64)
+    ys = torch.tensor([[6.0], [2.0], [8.0]], dtype=torch.float64)
+    traj = run_episodes(PIController(p, tuning="simc"), env, y0=y0, y_set=ys, steps=150)
+    e = (traj["y"][:, -20:] - ys.unsqueeze(1)).abs()
+    assert e.max() < 1e-3  # integral action: no offset, through the dead time
+    u = traj["u"]
+    assert (u >= 0).all() and (u <= 10).all()

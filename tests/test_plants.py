@@ -131,3 +131,43 @@ def test_unstable_plant_warns_but_builds():
 def test_non_system_type_error():
     with pytest.raises(TypeError, match="TransferFunction or control.StateSpace"):
         LTIPlant.from_control([1, 2, 3], dt=1.0)
+
+
+@pytest.mark.parametrize("delay", [1, 3, [2, 0]])
+def test_input_delay_is_exact_against_python_control(delay):
+    """The delayed plant's impulse response equals python-control's series connection of
+    the plant with z^-d per input (the delay as extra states)."""
+    base = distillation_column(dt=10.0) if isinstance(delay, list) else None
+    if base is None:
+        base = LTIPlant.from_control(control.tf([2.0], [10.0, 1.0]), dt=1.0)
+    p = base.with_input_delay(delay)
+    d = delay if isinstance(delay, list) else [delay] * base.n_u
+    assert p.input_delay == d and p.n_x == base.n_x + sum(d)
+    shifts = [control.ss(control.tf([1.0], [1.0] + [0.0] * k, dt=base.dt)) for k in d]
+    delay_sys = control.append(*shifts) if base.n_u > 1 else shifts[0]
+    ref = control.series(delay_sys, base.to_control())  # the delay first, then the plant
+    T = np.arange(40) * base.dt
+    for j in range(base.n_u):
+        u = np.zeros((base.n_u, T.size))
+        u[j, 0] = 1.0
+        want = np.atleast_2d(control.forced_response(ref, T=T, U=u).outputs)
+        got = p.simulate(torch.as_tensor(u.T).unsqueeze(0))[1][0].numpy().T
+        assert np.allclose(got, want, atol=1e-10), (j, got[:, :8], want[:, :8])
+    # same steady state: a delay changes when, not how much
+    assert torch.allclose(p.dc_gain, base.dc_gain, atol=1e-10)
+
+
+def test_delay_from_config_and_dead_time_rounding():
+    from torchrl_pc.training.builders import make_plant_from_config
+
+    p = make_plant_from_config({"name": "paper_machine", "delay": 2})
+    assert p.input_delay == [2] and p.n_x == 3
+    with pytest.warns(UserWarning, match="rounded to 3 samples"):
+        q = make_plant_from_config({"name": "paper_machine", "dead_time": 2.5})
+    assert q.input_delay == [3]
+    with pytest.raises(ValueError, match="plant.delay=-1"):
+        make_plant_from_config({"name": "paper_machine", "delay": -1})
+    with pytest.raises(ValueError, match="not both"):
+        make_plant_from_config({"name": "paper_machine", "delay": 1, "dead_time": 1.0})
+    with pytest.raises(ValueError, match="one per input"):
+        LTIPlant([[0.5]], [[1.0]], [[1.0]], dt=1.0).with_input_delay([1, 2])

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from torchrl_pc.training import TrainingRun, load_checkpoint, load_policy, make_config, train
+from torchrl_pc.training.history import read_history
 from torchrl_pc.training.run import TrainingDiverged
 
 from conftest import ROOT
@@ -40,7 +41,7 @@ def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path):
     b = train(_cfg(), tmp_path / "b", progress=False)
     c = train(_cfg(seed=1), tmp_path / "c", progress=False)
     assert _numbers(a) == _numbers(b) and _numbers(a)["last_eval"] != _numbers(c)["last_eval"]
-    ha, hb, hc = (load_checkpoint(tmp_path / r)["history"] for r in "abc")
+    ha, hb, hc = (read_history(tmp_path / r / "history.csv") for r in "abc")
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
     assert strip(ha) == strip(hb) and len(ha) == 12
     assert strip(ha) != strip(hc)
@@ -63,6 +64,9 @@ def test_periodic_checkpoints_resume_bit_exactly(tmp_path):
     assert full["total_updates"] == resumed["total_updates"]
     a, b = load_checkpoint(tmp_path / "full"), load_checkpoint(tmp_path / "part")
     assert all(torch.equal(a["actor"][k], b["actor"][k]) for k in a["actor"])
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    ha, hb = (read_history(tmp_path / r / "history.csv") for r in ("full", "part"))
+    assert len(ha) == 12 and strip(ha) == strip(hb)  # the history continues where it stopped
 
 
 def test_divergence_stops_at_once_and_nothing_non_finite_is_saved(tmp_path):

@@ -26,16 +26,16 @@ import torch
 
 from torchrl_pc.plants.lti import LTIPlant
 
-__all__ = ["PIController", "imc_pi_tuning"]
+__all__ = ["PIController", "imc_pi_tuning", "simc_pi_tuning", "fopdt_fit"]
 
 
-def _fopdt(plant: LTIPlant, decoupler: torch.Tensor | None):
-    """(K, tau, theta) per loop of the plant (after the decoupler, if any)."""
+def _step_times(plant: LTIPlant, decoupler: torch.Tensor | None, fractions=(0.283, 0.632)):
+    """Per loop: the DC gain and the times the unit step response reaches ``fractions``
+    of it (linear interpolation between samples), after the decoupler if any."""
     g0 = plant.dc_gain
-    n = plant.n_y
     steps = 20_000
-    taus, gains = [], []
-    for i in range(n):
+    gains, times = [], []
+    for i in range(plant.n_y):
         u = torch.zeros(plant.n_u, dtype=torch.float64)
         if decoupler is None:
             u[i] = 1.0
@@ -43,20 +43,75 @@ def _fopdt(plant: LTIPlant, decoupler: torch.Tensor | None):
             u = decoupler[:, i].clone()
         k = float((g0 @ u)[i])
         x = torch.zeros(1, plant.n_x, dtype=torch.float64)
-        y_prev, t63 = 0.0, None
+        y_prev, found = 0.0, []
         for t in range(1, steps):
             x, _ = plant.step(x, u.unsqueeze(0))
-            y = float((x @ plant.C.T + u @ plant.D.T)[0, i])
-            if abs(y) >= 0.632 * abs(k):
-                frac = (0.632 * abs(k) - abs(y_prev)) / max(abs(y) - abs(y_prev), 1e-12)
-                t63 = (t - 1 + frac) * plant.dt
+            y = float((x @ plant.C.T + u @ plant.D.T)[0, i]) * (1.0 if k >= 0 else -1.0)
+            while len(found) < len(fractions) and y >= fractions[len(found)] * abs(k):
+                level = fractions[len(found)] * abs(k)
+                frac = (level - y_prev) / max(y - y_prev, 1e-12)
+                found.append((t - 1 + min(max(frac, 0.0), 1.0)) * plant.dt)
+            if len(found) == len(fractions):
                 break
             y_prev = y
-        if t63 is None:
+        if len(found) < len(fractions):
             raise ValueError(f"loop {i}: the step response never reaches 63 % of its gain")
-        taus.append(max(t63, 1e-9))
         gains.append(k)
-    return gains, taus, plant.dt / 2
+        times.append(found)
+    return gains, times
+
+
+def _fopdt(plant: LTIPlant, decoupler: torch.Tensor | None):
+    """(K, tau, theta) per loop for the IMC rule: tau from the 63 % time, theta = dt / 2."""
+    gains, times = _step_times(plant, decoupler, fractions=(0.632,))
+    return gains, [max(t[0], 1e-9) for t in times], plant.dt / 2
+
+
+def fopdt_fit(plant: LTIPlant, *, decouple: bool | None = None) -> list[dict]:
+    """First-order-plus-dead-time model ``k e^(-theta s) / (tau s + 1)`` of each loop.
+
+    Smith's two-point method on the plant's own step response (after the static
+    decoupler for MIMO): with ``t1`` and ``t2`` the times of 28.3 % and 63.2 % of the
+    gain, ``tau = 1.5 (t2 - t1)`` and ``theta = t2 - tau`` (at least 0). Higher-order
+    lags, dead time and inverse response all show up as effective delay, as the half
+    rule intends. Returns ``{"k", "tau", "theta"}`` per loop (time in the plant's unit).
+
+    Examples
+    --------
+    >>> import control
+    >>> p = LTIPlant.from_control(control.tf([2.0], [10.0, 1.0]), dt=1.0).with_input_delay(3)
+    >>> m = fopdt_fit(p)[0]
+    >>> round(m["k"], 3), round(m["tau"], 1), round(m["theta"], 1)
+    (2.0, 10.0, 3.0)
+    """
+    decouple = plant.n_y > 1 if decouple is None else decouple
+    dec = torch.linalg.inv(plant.dc_gain) if decouple else None
+    gains, times = _step_times(plant, dec)
+    out = []
+    for k, (t1, t2) in zip(gains, times, strict=True):
+        tau = max(1.5 * (t2 - t1), 1e-9)
+        out.append({"k": k, "tau": tau, "theta": max(t2 - tau, 0.0)})
+    return out
+
+
+def simc_pi_tuning(plant: LTIPlant, *, tau_c: float | None = None, decouple: bool | None = None):
+    """SIMC-PI gains ``(Kc, Ti)`` per loop (lists), Skogestad (2003).
+
+    Each loop's FOPDT model comes from :func:`fopdt_fit`; the digital controller's
+    zero-order hold adds half a sample to the effective delay (the half rule's
+    ``h / 2``): ``theta_e = theta + dt / 2``. Then ``Kc = tau / (k (tau_c + theta_e))``,
+    ``Ti = min(tau, 4 (tau_c + theta_e))``, with ``tau_c = theta_e`` (the rule's
+    choice for tight, robust control) unless ``tau_c`` is given.
+    """
+    if tau_c is not None and (not math.isfinite(tau_c) or tau_c <= 0):
+        raise ValueError(f"tau_c must be a positive time, got {tau_c}")
+    kc, ti = [], []
+    for m in fopdt_fit(plant, decouple=decouple):
+        theta = m["theta"] + plant.dt / 2
+        tc = theta if tau_c is None else tau_c
+        kc.append(m["tau"] / (m["k"] * (tc + theta)))
+        ti.append(min(m["tau"], 4 * (tc + theta)))
+    return kc, ti
 
 
 def imc_pi_tuning(plant: LTIPlant, lam: float, *, decouple: bool | None = None):
@@ -82,17 +137,45 @@ class PIController:
     plant : LTIPlant
         Square plant (``n_u == n_y``) with bounds.
     lam : float
-        IMC closed-loop time constant, in the plant's time unit.
+        IMC closed-loop time constant, in the plant's time unit (``tuning="imc"``).
+
+    Keyword Arguments
+    -----------------
+    tuning : {"imc", "simc"}
+        ``imc``: the IMC rule with ``lam`` (the default, as reported so far);
+        ``simc``: Skogestad's SIMC rule on a two-point FOPDT fit, ``tau_c = theta``
+        (:func:`simc_pi_tuning`).
+    tau_c : float, optional
+        SIMC closed-loop time constant (default: the effective delay).
+
+    Examples
+    --------
+    >>> from torchrl_pc.plants import paper_machine
+    >>> pi = PIController(paper_machine(), tuning="simc")
+    >>> [round(float(v), 2) for v in (pi.kc[0], pi.ti[0])]  # loop of unit gain: v -> y
+    [1.63, 1.89]
     """
 
-    def __init__(self, plant: LTIPlant, lam: float = 1.0):
+    def __init__(
+        self,
+        plant: LTIPlant,
+        lam: float = 1.0,
+        *,
+        tuning: str = "imc",
+        tau_c: float | None = None,
+    ):
         if plant.n_u != plant.n_y:
             raise ValueError(
                 f"PI control here needs a square plant, got n_u={plant.n_u}, n_y={plant.n_y}"
             )
-        self.plant, self.lam, self.dt = plant, lam, plant.dt
+        if tuning not in ("imc", "simc"):
+            raise ValueError(f"tuning={tuning!r}: choose 'imc' or 'simc'")
+        self.plant, self.lam, self.dt, self.tuning = plant, lam, plant.dt, tuning
         self.n = plant.n_y
-        kc, ti = imc_pi_tuning(plant, lam, decouple=True)  # loops v -> y of unit gain
+        if tuning == "imc":
+            kc, ti = imc_pi_tuning(plant, lam, decouple=True)  # loops v -> y of unit gain
+        else:
+            kc, ti = simc_pi_tuning(plant, tau_c=tau_c, decouple=True)
         self.kc = torch.tensor(kc, dtype=torch.float64)
         self.ti = torch.tensor(ti, dtype=torch.float64)
         self.g0 = plant.dc_gain

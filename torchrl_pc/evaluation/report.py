@@ -52,7 +52,7 @@ def layout_from_summary(summary: dict) -> dict[str, slice]:
 def plant_from_summary(summary: dict) -> LTIPlant:
     """Rebuild the run's plant from the matrices ``summary.json`` records."""
     p = summary["plant"]
-    return LTIPlant(
+    plant = LTIPlant(
         p["A"],
         p["B"],
         p["C"],
@@ -63,6 +63,8 @@ def plant_from_summary(summary: dict) -> LTIPlant:
         name=p.get("name", "plant"),
         time_unit=p.get("time_unit", "s"),
     )
+    plant.input_delay = list(p.get("input_delay", plant.input_delay))  # in A, B: a record
+    return plant
 
 
 def controllers_for(

@@ -130,8 +130,8 @@ class LTIPlant:
     >>> p = LTIPlant([[0.6]], [[0.05]], [[1.0]], [[0.0]], dt=1.0)
     >>> x = torch.zeros(3, 1, dtype=torch.float64)
     >>> x, y = p.step(x, torch.full((3, 1), 10.0, dtype=torch.float64))
-    >>> y.flatten().tolist()
-    [0.5, 0.5, 0.5]
+    >>> y.flatten().tolist(), x.flatten().tolist()  # y[0] = C x[0], then x[1] = 0.5
+    ([0.0, 0.0, 0.0], [0.5, 0.5, 0.5])
     """
 
     def __init__(
@@ -181,6 +181,8 @@ class LTIPlant:
                 stacklevel=2,
             )
         self._spectral_radius = float(rho)
+        #: Input dead time in samples, per input (set by :meth:`with_input_delay`).
+        self.input_delay = [0] * n_u
 
     # ------------------------------------------------------------------ construction
     def replace(self, **changes) -> "LTIPlant":
@@ -188,6 +190,8 @@ class LTIPlant:
 
         ``changes`` takes the constructor's names: ``A``, ``B``, ``C``, ``D``, ``dt``,
         ``u_bounds``, ``y_bounds`` (as ``(low, high)``), ``name``, ``time_unit``.
+        :attr:`input_delay` is kept (scaling ``B`` and ``D`` of a delayed plant scales
+        its gain and keeps its dead time).
 
         Examples
         --------
@@ -214,7 +218,78 @@ class LTIPlant:
                 f"LTIPlant.replace: unknown {sorted(unknown)}; allowed: {sorted(args)}"
             )
         args.update(changes)
-        return LTIPlant(args.pop("A"), args.pop("B"), args.pop("C"), args.pop("D"), **args)
+        out = LTIPlant(args.pop("A"), args.pop("B"), args.pop("C"), args.pop("D"), **args)
+        if out.n_u == self.n_u:
+            out.input_delay = list(self.input_delay)
+        return out
+
+    def with_input_delay(self, delay) -> "LTIPlant":
+        """The plant with its inputs delayed by ``delay`` samples (dead time), exactly.
+
+        Input ``j`` reaches the plant ``d_j`` samples after it is applied: the delayed
+        plant carries the last ``d_j`` inputs as extra states (a shift register), so
+        simulation, steady states and an MPC built on it are exact. ``delay`` is one
+        integer for every input or one per input; :attr:`input_delay` records it.
+
+        Examples
+        --------
+        >>> import torch
+        >>> p = LTIPlant([[0.5]], [[1.0]], [[1.0]], dt=1.0).with_input_delay(2)
+        >>> p.n_x, p.input_delay
+        (3, [2])
+        >>> x = torch.zeros(1, 3, dtype=torch.float64)
+        >>> ys = []
+        >>> for u in (1.0, 0.0, 0.0, 0.0):
+        ...     x, y = p.step(x, torch.tensor([[u]], dtype=torch.float64))
+        ...     ys.append(float(y))
+        >>> ys  # y[t] = C x[t]: the impulse at t = 0 shows at t = 3 (t = 1 without the delay)
+        [0.0, 0.0, 0.0, 1.0]
+        """
+        d = [delay] * self.n_u if isinstance(delay, int) else list(delay)
+        if len(d) != self.n_u or any(
+            isinstance(k, bool) or not isinstance(k, int) or k < 0 for k in d
+        ):
+            raise ValueError(
+                f"delay={delay!r}: give one integer >= 0 (samples) or one per input ({self.n_u})"
+            )
+        if self.input_delay != [0] * self.n_u:
+            raise ValueError(f"the plant already has an input delay {self.input_delay}")
+        n_x, n_u, n_r = self.n_x, self.n_u, sum(d)
+        A = np.zeros((n_x + n_r, n_x + n_r))
+        B = np.zeros((n_x + n_r, n_u))
+        A[:n_x, :n_x] = self.A.numpy()
+        C = np.zeros((self.n_y, n_x + n_r))
+        C[:, :n_x] = self.C.numpy()
+        D = np.zeros((self.n_y, n_u))
+        Bp, Dp = self.B.numpy(), self.D.numpy()
+        i = n_x
+        for j, dj in enumerate(d):
+            if dj == 0:
+                B[:n_x, j] = Bp[:, j]
+                D[:, j] = Dp[:, j]
+                continue
+            # register i .. i+dj-1 holds u_j(t-1) .. u_j(t-dj)
+            B[i, j] = 1.0
+            for k in range(1, dj):
+                A[i + k, i + k - 1] = 1.0
+            last = i + dj - 1
+            A[:n_x, last] = Bp[:, j]
+            C[:, last] = Dp[:, j]
+            i += dj
+        box = lambda b: None if b is None else (b.low.tolist(), b.high.tolist())  # noqa: E731
+        out = LTIPlant(
+            A,
+            B,
+            C,
+            D,
+            dt=self.dt,
+            u_bounds=box(self.u_bounds),
+            y_bounds=box(self.y_bounds),
+            name=self.name,
+            time_unit=self.time_unit,
+        )
+        out.input_delay = d
+        return out
 
     @classmethod
     def from_control(

@@ -9,6 +9,8 @@ validated; the builders add only the checks that need the plant.
 
 from __future__ import annotations
 
+import math
+import warnings
 from collections.abc import Mapping
 
 import control
@@ -53,12 +55,33 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     if not isinstance(cfg, PlantConfig):
         cfg = make_config({"plant": dict(cfg)}).plant
     plant = _plant_from_config(cfg)
-    if cfg.gain_scale == 1.0:
-        return plant
-    scale = cfg.gain_scale
-    return plant.replace(
-        B=plant.B * scale, D=plant.D * scale, name=f"{plant.name} (gain x{scale:g})"
-    )
+    if cfg.gain_scale != 1.0:
+        s = cfg.gain_scale
+        plant = plant.replace(B=plant.B * s, D=plant.D * s, name=f"{plant.name} (gain x{s:g})")
+    delay = _delay_samples(cfg, plant)
+    if any(delay):
+        plant = plant.with_input_delay(delay)
+    return plant
+
+
+def _delay_samples(cfg: PlantConfig, plant: LTIPlant) -> list[int]:
+    """``plant.delay`` per input, or ``plant.dead_time`` rounded to samples."""
+    if cfg.dead_time is None:
+        d = cfg.delay if isinstance(cfg.delay, (list, tuple)) else [cfg.delay] * plant.n_u
+        if len(d) != plant.n_u:
+            raise ValueError(
+                f"plant.delay={cfg.delay!r}: one delay per input, the plant has {plant.n_u}"
+            )
+        return list(d)
+    samples = cfg.dead_time / plant.dt
+    d = int(math.floor(samples + 0.5))
+    if abs(samples - d) > 1e-9:
+        warnings.warn(
+            f"plant.dead_time={cfg.dead_time} is not a multiple of the sample time {plant.dt}: "
+            f"rounded to {d} samples ({d * plant.dt} {plant.time_unit})",
+            stacklevel=2,
+        )
+    return [d] * plant.n_u
 
 
 def _plant_from_config(cfg: PlantConfig) -> LTIPlant:

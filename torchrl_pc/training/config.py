@@ -102,6 +102,10 @@ class PlantConfig:
     """Output box, as ``u_bounds``."""
     gain_scale: float = 1.0
     """Multiplies the plant's gain (B and D); 2 is the journal's plant change."""
+    delay: Any = 0
+    """Input dead time in samples (one integer, or one per input), simulated exactly ..."""
+    dead_time: float | None = None
+    """... or in the plant's time unit, rounded to samples (with a warning if not a multiple)."""
 
     def __post_init__(self):
         if self.tf is not None and not isinstance(self.tf, TransferFunctionConfig):
@@ -124,6 +128,18 @@ class PlantConfig:
         check_range("plant.gain_scale", self.gain_scale)
         if self.gain_scale == 0:
             raise ValueError("plant.gain_scale=0: must be finite and non-zero")
+        delays = self.delay if isinstance(self.delay, (list, tuple)) else [self.delay]
+        if not delays or any(
+            isinstance(d, bool) or not isinstance(d, int) or d < 0 for d in delays
+        ):
+            raise ValueError(
+                f"plant.delay={self.delay!r}: must be an integer >= 0 (samples) or a list of "
+                "them, one per input"
+            )
+        if self.dead_time is not None:
+            check_range("plant.dead_time", self.dead_time, low=0.0)
+            if any(delays):
+                raise ValueError("give plant.delay (samples) or plant.dead_time (time), not both")
 
 
 @dataclass

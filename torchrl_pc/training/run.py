@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import csv
 import json
 import math
 import time
@@ -48,6 +47,7 @@ from torchrl_pc.training.builders import (
 )
 from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint, save_checkpoint
 from torchrl_pc.training.config import TrainConfig
+from torchrl_pc.training.history import History
 from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE, export_policy
 from torchrl_pc.training.logging import log_figure, make_logger
 from torchrl_pc.training.solve import SolveTracker
@@ -58,7 +58,7 @@ from torchrl_pc.training.torchrl_state import (
     set_collector_carrier,
 )
 
-__all__ = ["TrainingRun", "TrainingDiverged", "REPLAY_KEYS", "HISTORY_COLUMNS"]
+__all__ = ["TrainingRun", "TrainingDiverged", "REPLAY_KEYS"]
 
 #: What a transition keeps in the replay memory.
 REPLAY_KEYS = (
@@ -68,22 +68,6 @@ REPLAY_KEYS = (
     ("next", "reward"),
     ("next", "done"),
     ("next", "terminated"),
-)
-
-#: The columns of ``history.csv``: one row per collected batch, evaluations filled in.
-HISTORY_COLUMNS = (
-    "frames",
-    "updates",
-    "wall_s",
-    "train_reward",
-    "sigma",
-    "loss_value",
-    "loss_actor",
-    "eval_solved",
-    "eval_settled_fraction",
-    "eval_mean_iae",
-    "eval_mean_settling_step",
-    "eval_mean_final_error",
 )
 
 
@@ -157,13 +141,17 @@ class TrainingRun:
         self.solve = SolveTracker(keep=cfg.eval.keep)
         self.frames = self.updates = self.evals = 0
         self.next_eval = cfg.eval.every_frames
-        self.history: list[dict] = []
+        state = load_checkpoint(cfg.resume, key="resume") if cfg.resume else None
+        self.history = History(
+            self.run_dir / "history.csv",
+            resume_rows=None if state is None else int(state["history_rows"]),
+            source=None if state is None else _run_dir_of(cfg.resume) / "history.csv",
+        )
         self.kept_actor: dict | None = None  # the weights finish() exports as policy.pt2
         self.last_metrics: dict | None = None
         self._elapsed = 0.0
         self.last_checkpoint: dict | None = None  # {"path", "frames", "updates"} once written
 
-        state = load_checkpoint(cfg.resume, key="resume") if cfg.resume else None
         if state is None:
             if cfg.init_from:  # online re-learning: a trained run's networks and targets
                 self._init_networks(cfg.init_from)
@@ -259,14 +247,12 @@ class TrainingRun:
             data = next(self._batches)
         self.frames += data.numel()
         self.replay.extend(data.reshape(-1).select(*REPLAY_KEYS))
-        self.history.append(
-            {
-                "frames": self.frames,
-                "updates": self.updates,
-                "wall_s": round(self.wall_s, 4),
-                "train_reward": float(data["next", "reward"].mean()),
-                "sigma": sigma,
-            }
+        self.history.open_row(
+            frames=self.frames,
+            updates=self.updates,
+            wall_s=round(self.wall_s, 4),
+            train_reward=float(data["next", "reward"].mean()),
+            sigma=sigma,
         )
         return data
 
@@ -295,12 +281,11 @@ class TrainingRun:
         actor.eval(), critic.eval()
         self._check_networks()  # before the actor acts on a plant again
         if out is not None:
-            if self.history:
-                self.history[-1].update(
-                    updates=self.updates,
-                    loss_value=out["loss_value"].item(),
-                    loss_actor=out["loss_actor"].item(),
-                )
+            self.history.update(
+                updates=self.updates,
+                loss_value=out["loss_value"].item(),
+                loss_actor=out["loss_actor"].item(),
+            )
         self._log_batch()
         return out
 
@@ -336,8 +321,7 @@ class TrainingRun:
                 for group in opt.param_groups:
                     group["lr"] *= self.cfg.optim.lr_after_solve
             self.noise_schedule.limit(self.cfg.eval.sigma_after_solve)
-        if self.history:
-            self.history[-1].update({f"eval_{k}": float(v) for k, v in m.items()})
+        self.history.update(**{f"eval_{k}": float(v) for k, v in m.items()})
         self._log_evaluation(result)
         return result
 
@@ -367,14 +351,14 @@ class TrainingRun:
         )
 
     def checkpoint(self) -> Path:
-        """Write ``checkpoint.pt`` and ``history.csv`` atomically; returns the checkpoint.
+        """Write ``checkpoint.pt`` atomically (``history.csv`` up to date); returns its path.
 
         Raises :class:`TrainingDiverged` instead of saving a non-finite network.
         """
         self._check_networks()
         path = self.run_dir / "checkpoint.pt"
         save_checkpoint(path, self.state_dict())
-        _write_history(self.run_dir / "history.csv", self.history)
+        self.history.flush()
         self.last_checkpoint = {"path": str(path), "frames": self.frames, "updates": self.updates}
         self._checkpointed_at = (self.evals, time.perf_counter())
         return path
@@ -470,7 +454,7 @@ class TrainingRun:
             "solve": self.solve.state_dict(),
             "best_actor": self.kept_actor,
             "config": self.cfg.to_dict(),
-            "history": self.history,
+            "history_rows": self.history.rows_written,
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -496,7 +480,6 @@ class TrainingRun:
         self.solve.load_state_dict(state["solve"])
         self.noise_schedule.limit(c["sigma_cap"])
         self.kept_actor = state["best_actor"]
-        self.history = list(state["history"])
         self._t0 = time.perf_counter() - self._elapsed
 
     # ------------------------------------------------------------------ helpers
@@ -545,9 +528,9 @@ class TrainingRun:
         return actor.eval()
 
     def _log_batch(self) -> None:
-        if self.logger is None or not self.history:
+        if self.logger is None or self.history.last is None:
             return
-        row = self.history[-1]
+        row = self.history.last
         for k in ("train_reward", "loss_value", "loss_actor", "sigma", "updates"):
             if k in row:
                 self.logger.log_scalar(f"train/{k}", row[k], self.frames)
@@ -596,6 +579,7 @@ class TrainingRun:
                 "B": self.plant.B.tolist(),
                 "C": self.plant.C.tolist(),
                 "D": self.plant.D.tolist(),
+                "input_delay": self.plant.input_delay,
                 "u_bounds": [env.u_box.low.tolist(), env.u_box.high.tolist()],
                 "y_bounds": [env.y_box.low.tolist(), env.y_box.high.tolist()],
             },
@@ -632,11 +616,7 @@ def _json(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def _write_history(path: Path, rows: list[dict]) -> None:
-    def write(_, p):
-        with open(p, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=HISTORY_COLUMNS, extrasaction="ignore")
-            w.writeheader()
-            w.writerows(rows)
-
-    atomic_save(None, path, saver=write)
+def _run_dir_of(path) -> Path:
+    """The run directory of a ``resume`` path (the directory, or a checkpoint's parent)."""
+    path = Path(path)
+    return path if path.is_dir() else path.parent
