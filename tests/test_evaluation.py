@@ -77,7 +77,12 @@ def test_unseen_setpoints_and_mimo_scenarios():
     frac = sc.y_set.flatten() % 1.0
     assert (frac != 0).all()
     mimo = scenarios_for(distillation_column())
-    assert set(mimo) == {"nominal", "mimo_output_noise"}
+    assert set(mimo) == {
+        "nominal",
+        "mimo_output_noise",
+        "disturbance_step_input",
+        "disturbance_step_output",
+    }
     assert mimo["mimo_output_noise"].output_noise_var == 0.01
     res = run_scenario(
         scenarios_for(paper_machine())["output_noise_0.1"],

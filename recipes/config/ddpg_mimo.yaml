@@ -3,15 +3,9 @@
 # overrides what the column needs.
 defaults:
   - train_schema
+  - plant: distillation_column   # plant/distillation_column.yaml: tau 75 min, dt 10 min
   - preset: fast
   - _self_
-
-plant:
-  name: distillation_column
-  kwargs:
-    tau: 75.0            # minutes (Skogestad's column; the paper leaves tau open)
-    dt: 10.0             # minutes: a 200-step episode spans 2000 min, about 27 tau
-                         # catalogue bounds: u in [0, 50], y in [0, 5]
 
 env:
   setpoints:             # reachable pairs only: y_set = G(0) u_ss, u_ss in the input box

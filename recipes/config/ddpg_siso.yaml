@@ -6,6 +6,7 @@
 # Any key can be overridden on the command line, e.g. `python recipes/ddpg_siso.py seed=3`.
 defaults:
   - train_schema
+  - plant: paper_machine   # plant=<name>: any file in plant/ (the catalogue); or plant.tf=...
   - preset: fast
   - _self_
 

@@ -7,12 +7,19 @@ observation layout ``[y, y_set, ...]``; stateful ones have ``reset()``, which
 
 from torchrl_pc.baselines.deadbeat import DeadbeatController
 from torchrl_pc.baselines.mpc import MPCController
-from torchrl_pc.baselines.pi import PIController, fopdt_fit, imc_pi_tuning, simc_pi_tuning
+from torchrl_pc.baselines.pi import (
+    PIController,
+    diagonal_pairing_ok,
+    fopdt_fit,
+    imc_pi_tuning,
+    simc_pi_tuning,
+)
 
 __all__ = [
     "DeadbeatController",
     "MPCController",
     "PIController",
+    "diagonal_pairing_ok",
     "fopdt_fit",
     "imc_pi_tuning",
     "simc_pi_tuning",

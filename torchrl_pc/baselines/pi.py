@@ -26,7 +26,13 @@ import torch
 
 from torchrl_pc.plants.lti import LTIPlant
 
-__all__ = ["PIController", "imc_pi_tuning", "simc_pi_tuning", "fopdt_fit"]
+__all__ = [
+    "PIController",
+    "imc_pi_tuning",
+    "simc_pi_tuning",
+    "fopdt_fit",
+    "diagonal_pairing_ok",
+]
 
 
 def _step_times(plant: LTIPlant, decoupler: torch.Tensor | None, fractions=(0.283, 0.632)):
@@ -114,6 +120,22 @@ def simc_pi_tuning(plant: LTIPlant, *, tau_c: float | None = None, decouple: boo
     return kc, ti
 
 
+def diagonal_pairing_ok(plant: LTIPlant) -> bool:
+    """Whether decentralised PI on the diagonal pairing suits a square plant: every
+    diagonal element of the steady-state relative gain array in [0.5, 4] (the textbook
+    range; the paper's ill-conditioned column, lambda_11 = 35, needs a decoupler).
+
+    Examples
+    --------
+    >>> from torchrl_pc.plants import distillation_column, wood_berry
+    >>> diagonal_pairing_ok(wood_berry()), diagonal_pairing_ok(distillation_column())
+    (True, False)
+    """
+    g = plant.dc_gain
+    rga = torch.diagonal(g * torch.linalg.inv(g).T)
+    return bool(((rga >= 0.5) & (rga <= 4.0)).all())
+
+
 def imc_pi_tuning(plant: LTIPlant, lam: float, *, decouple: bool | None = None):
     """IMC-PI gains ``(Kc, Ti)`` per loop (lists) for closed-loop time constant ``lam``."""
     if not math.isfinite(lam) or lam <= 0:
@@ -147,6 +169,9 @@ class PIController:
         (:func:`simc_pi_tuning`).
     tau_c : float, optional
         SIMC closed-loop time constant (default: the effective delay).
+    decouple : bool
+        MIMO: loops on a static decoupler ``G(1)^-1`` (default), or the diagonal pairing
+        ``u_i -> y_i`` (decentralised PI as on the Wood-Berry column, no decoupler).
 
     Examples
     --------
@@ -163,6 +188,7 @@ class PIController:
         *,
         tuning: str = "imc",
         tau_c: float | None = None,
+        decouple: bool = True,
     ):
         if plant.n_u != plant.n_y:
             raise ValueError(
@@ -173,13 +199,18 @@ class PIController:
         self.plant, self.lam, self.dt, self.tuning = plant, lam, plant.dt, tuning
         self.n = plant.n_y
         if tuning == "imc":
-            kc, ti = imc_pi_tuning(plant, lam, decouple=True)  # loops v -> y of unit gain
+            kc, ti = imc_pi_tuning(plant, lam, decouple=decouple)
         else:
-            kc, ti = simc_pi_tuning(plant, tau_c=tau_c, decouple=True)
-        self.kc = torch.tensor(kc, dtype=torch.float64)
+            kc, ti = simc_pi_tuning(plant, tau_c=tau_c, decouple=decouple)
+        g0 = plant.dc_gain
+        if decouple:  # static decoupler: loops v -> y of unit gain
+            self.g0, self.dec = g0, torch.linalg.inv(g0)
+            self.kc = torch.tensor(kc, dtype=torch.float64)
+        else:  # diagonal pairing u_i -> y_i, scaled to unit gain: v_i = g_ii u_i
+            gii = torch.diagonal(g0)
+            self.g0, self.dec = torch.diag(gii), torch.diag(1.0 / gii)
+            self.kc = torch.tensor(kc, dtype=torch.float64) * gii
         self.ti = torch.tensor(ti, dtype=torch.float64)
-        self.g0 = plant.dc_gain
-        self.dec = torch.linalg.inv(self.g0)
         self.low, self.high = plant.u_bounds.low, plant.u_bounds.high
         self.reset()
 
@@ -191,7 +222,7 @@ class PIController:
         y, y_set = obs[:, :n].double(), obs[:, n : 2 * n].double()
         e = y_set - y
         if self._v is None:  # bumpless start from rest: the input that holds y
-            self._v = y.clone()
+            self._v = (y @ torch.linalg.inv(self.plant.dc_gain).T) @ self.g0.T
             self._e = torch.zeros_like(e)  # the setpoint steps at t = 0 from the rest output
         dv = self.kc * ((e - self._e) + self.dt / self.ti * e)
         v = self._v + dv

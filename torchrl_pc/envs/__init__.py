@@ -1,7 +1,8 @@
 """Environments: the batched TorchRL env, rewards, setpoints, and the gymnasium adapter."""
 
+from torchrl_pc.envs.disturbances import LoadDisturbance
 from torchrl_pc.envs.gym_adapter import GYM_IDS, ProcessControlGymEnv, register_gym_envs
-from torchrl_pc.envs.process_control import ProcessControlEnv
+from torchrl_pc.envs.process_control import ProcessControlEnv, state_history
 from torchrl_pc.envs.rewards import REWARDS, compute_reward
 from torchrl_pc.envs.setpoints import (
     FiniteSetpoints,
@@ -13,6 +14,8 @@ from torchrl_pc.envs.setpoints import (
 
 __all__ = [
     "ProcessControlEnv",
+    "state_history",
+    "LoadDisturbance",
     "ProcessControlGymEnv",
     "register_gym_envs",
     "GYM_IDS",

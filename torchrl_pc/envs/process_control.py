@@ -42,6 +42,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from torchrl_pc.envs.disturbances import LoadDisturbance
 from torchrl_pc.envs.rewards import REWARDS, compute_reward
 from torchrl_pc.envs.setpoints import (
     FiniteSetpoints,
@@ -52,9 +53,29 @@ from torchrl_pc.envs.setpoints import (
 )
 from torchrl_pc.plants.lti import Box, LTIPlant
 
-__all__ = ["ProcessControlEnv"]
+__all__ = ["ProcessControlEnv", "state_history"]
 
 _F64 = torch.float64
+
+
+def state_history(plant: LTIPlant) -> tuple[int, int]:
+    """``(history_y, history_u)`` that make ``[y, y_set, y_history, u_history]`` hold the
+    plant's state: ``k - 1`` past outputs and ``k - 1 + d`` past inputs, with ``k`` the
+    :attr:`~torchrl_pc.plants.LTIPlant.observability_index` and ``d`` the largest input
+    dead time (the inputs still in flight).
+
+    Examples
+    --------
+    >>> import control
+    >>> from torchrl_pc.plants import LTIPlant, paper_machine
+    >>> state_history(paper_machine())  # first order: [y, y_set] is a state (the paper)
+    (0, 0)
+    >>> sopdt = LTIPlant.from_control(control.tf([1.0], [40.0, 14.0, 1.0]), dt=1.0)
+    >>> state_history(sopdt.with_input_delay(2))
+    (1, 3)
+    """
+    k = plant.observability_index
+    return k - 1, k - 1 + max(plant.input_delay)
 
 
 def _default_sampler(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> SetpointSampler:
@@ -115,6 +136,9 @@ class ProcessControlEnv(EnvBase):
     output_noise_var, input_noise_var : float
         Variances of the Gaussian measurement noise on the observed outputs and
         of the process noise added to the applied (clipped) input.
+    disturbance : LoadDisturbance or sequence of them, optional
+        Unmeasured loads at the plant input or output
+        (:class:`~torchrl_pc.envs.disturbances.LoadDisturbance`), timed from each reset.
     seed : int, optional
         Seeds the env's own generator (initial outputs, setpoints, noise).
     device : str or torch.device
@@ -154,6 +178,7 @@ class ProcessControlEnv(EnvBase):
         history_u: int = 0,
         output_noise_var: float = 0.0,
         input_noise_var: float = 0.0,
+        disturbance=None,
         seed: int | None = None,
         device="cpu",
     ):
@@ -221,6 +246,22 @@ class ProcessControlEnv(EnvBase):
         if schedule is not None and schedule.n_y != plant.n_y:
             raise ValueError(f"schedule has {schedule.n_y} outputs, the plant has {plant.n_y}")
         self.schedule = schedule
+        if disturbance is None:
+            disturbance = ()
+        elif isinstance(disturbance, LoadDisturbance):
+            disturbance = (disturbance,)
+        for d in disturbance:
+            if not isinstance(d, LoadDisturbance):
+                raise TypeError(f"disturbance must be LoadDisturbance, got {type(d).__name__}")
+            want = plant.n_u if d.where == "input" else plant.n_y
+            rows = d.size.shape[0] if d.size.ndim == 2 else batch_size[0]
+            if d.width != want or rows != batch_size[0]:
+                raise ValueError(
+                    f"an {d.where} disturbance needs size [{want}] or [{batch_size[0]}, {want}], "
+                    f"got {list(d.size.shape)}"
+                )
+        self._dist_in = [d for d in disturbance if d.where == "input"]
+        self._dist_out = [d for d in disturbance if d.where == "output"]
         _check_sampler_in_box(self.setpoint_sampler, self.y_box, plant, self.u_box)
 
         dev = self.device
@@ -540,10 +581,15 @@ class ProcessControlEnv(EnvBase):
         if self.input_noise_std > 0:
             u_c = u_c + self.input_noise_std * self._randn(n, n_u)
         prev_err = st.y_meas - st.y_set if self.reward_name == "polar" else None
-        st.x = torch.addmm(u_c @ self._B_T, st.x, self._A_T)
+        u_p = u_c  # what the plant receives: the input plus any unmeasured input load
+        for d in self._dist_in:
+            u_p = u_p + d.value(st.t, n_envs=n)
+        st.x = torch.addmm(u_p @ self._B_T, st.x, self._A_T)
         y = st.x @ self._C_T
         if self._has_d:
-            y = y + u_c @ self._D_T
+            y = y + u_p @ self._D_T
+        for d in self._dist_out:
+            y = y + d.value(st.t + 1, n_envs=n)
         st.y, st.u = y, u_c
         st.y_meas = self._measure(y)
         err = (st.y_meas if self.reward_on == "measured" else y) - st.y_set

@@ -13,6 +13,7 @@ output stays within 0.1 of its setpoint over the last 50 steps; solved: all 36.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -30,6 +31,8 @@ __all__ = [
     "siso_criterion",
     "mimo_criterion",
     "criterion_for",
+    "mpc_horizon_for",
+    "PAPER_PLANTS",
 ]
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -178,9 +181,77 @@ def mimo_criterion(
     )
 
 
+#: The paper's plants keep the paper's criteria exactly (their MPC settles well inside).
+PAPER_PLANTS = ("paper_machine", "distillation_column")
+
+_SCALED: dict[bytes, SolvedCriterion] = {}
+
+
 def criterion_for(plant: LTIPlant, y_bounds=None) -> SolvedCriterion:
-    """SISO criterion for one-output plants, MIMO criterion otherwise."""
+    """The solved criterion of a plant, scaled to its own time scale.
+
+    One-output plants get the SISO episodes, others the MIMO ones. The paper's two
+    plants keep the paper's criteria. Any other plant gets them *scaled*: its setpoints
+    are the ones a bounded input holds, and the band starts where a bounded-input MPC
+    with the plant's own model (:func:`mpc_horizon_for` steps) has settled every
+    episode, with 20 % to spare (never before the paper's step), the episodes lengthened
+    so the final window still follows. "Solved" then means as settled as a good
+    model-based controller gets, on any plant. Cached per plant.
+    """
     if plant.n_y == 1:
         yb = y_bounds or (float(plant.y_bounds.low[0]), float(plant.y_bounds.high[0]))
-        return siso_criterion(yb)
-    return mimo_criterion(plant)
+        base = siso_criterion(yb)
+    else:
+        base = mimo_criterion(plant)
+    if plant.name in PAPER_PLANTS:
+        return base
+    key = (
+        b"".join(
+            t.numpy().tobytes()
+            for t in (plant.A, plant.B, plant.C, plant.D, plant.u_bounds.low, plant.u_bounds.high)
+        )
+        + repr(
+            (plant.dt, y_bounds, plant.y_bounds.low.tolist(), plant.y_bounds.high.tolist())
+        ).encode()
+    )
+    if key not in _SCALED:
+        _SCALED[key] = _scaled(plant, base)
+    return _SCALED[key]
+
+
+def mpc_horizon_for(plant: LTIPlant) -> int:
+    """An MPC horizon covering the plant's dead time and most of its lag (10 to 40 steps):
+    ``ceil((theta + 3 tau) / dt)`` from each loop's FOPDT fit."""
+    from torchrl_pc.baselines.pi import fopdt_fit
+
+    fits = fopdt_fit(plant)
+    need = max(math.ceil((m["theta"] + 3 * m["tau"]) / plant.dt) for m in fits)
+    return int(min(max(need, 10), 40))
+
+
+def _scaled(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
+    from torchrl_pc.baselines.mpc import MPCController
+    from torchrl_pc.envs.process_control import _unreachable
+
+    keep = ~_unreachable(plant, plant.u_bounds, base.y_set)
+    y0, y_set = base.y0[keep], base.y_set[keep]
+    steps = base.steps * 3  # room to settle a slow plant; trimmed below
+    env = ProcessControlEnv(plant, batch_size=[y0.shape[0]], settle_steps=0, max_steps=steps)
+    mpc = MPCController(plant, horizon=mpc_horizon_for(plant))
+    traj = run_episodes(mpc, env, y0=y0, y_set=y_set, steps=steps)
+    e = tracking_error(traj["y"], traj["y_set"]).abs().amax(-1)  # [E, T]
+    outside = (e > base.band).float()
+    idx = torch.arange(outside.shape[1], dtype=torch.float64)
+    last = (outside * idx).amax(-1)  # last output time outside the band
+    settle = int(last.max()) + 1
+    band_from = max(base.band_from, math.ceil(1.2 * settle))
+    return SolvedCriterion(
+        y0,
+        y_set,
+        steps=max(base.steps, band_from + base.final_window),
+        band=base.band,
+        band_from=band_from,
+        final_window=base.final_window,
+        final_tol=base.final_tol,
+        name=f"{base.name}_scaled",
+    )

@@ -17,7 +17,12 @@ from pathlib import Path
 import torch
 
 from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
-from torchrl_pc.baselines import DeadbeatController, MPCController, PIController
+from torchrl_pc.baselines import (
+    DeadbeatController,
+    MPCController,
+    PIController,
+    diagonal_pairing_ok,
+)
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
@@ -76,7 +81,11 @@ def controllers_for(
     trim: dict | None = None,
     layout: dict[str, slice] | None = None,
 ):
-    """Learned policy, IMC PI, constrained MPC, and the deadbeat law where it applies.
+    """Learned policy, IMC PI, SIMC PI, constrained MPC, and the deadbeat law where it applies.
+
+    SIMC PI (Skogestad 2003, ``tau_c = theta``) is decentralised on the diagonal pairing
+    where the RGA allows it (:func:`~torchrl_pc.baselines.pi.diagonal_pairing_ok`), else
+    on the static decoupler, as the IMC PI always is.
 
     With ``trim`` (``{"gain", "window"}``, as a run's summary records it) and the
     observation ``layout``, the learned policy also appears inside its
@@ -92,6 +101,9 @@ def controllers_for(
     ctrls.update(
         {
             f"PI (IMC, lambda={lam:g})": PIController(plant, lam),
+            "PI (SIMC)": PIController(
+                plant, tuning="simc", decouple=plant.n_y == 1 or not diagonal_pairing_ok(plant)
+            ),
             f"MPC (N={mpc_horizon})": MPCController(plant, horizon=mpc_horizon),
         }
     )

@@ -11,6 +11,8 @@ scenario                   episodes
 ``setpoint_change_inout``  the schedules with input and output noise 0.1 (Fig 6h/k)
 ``unseen_setpoints``       half-integers and a seeded random continuous set (Fig 6i/l)
 ``mimo_output_noise``      MIMO criterion episodes, output noise variance 0.01 (Fig 7)
+``disturbance_step_input``   at rest at each setpoint, an unmeasured input load step
+``disturbance_step_output``  the same at the output (both: every plant)
 =========================  ==========================================================
 
 Noise scenarios run each episode under several noise seeds (``noise_seeds``) and
@@ -27,7 +29,8 @@ import torch
 from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.envs.setpoints import SetpointSchedule
 from torchrl_pc.evaluation.criterion import criterion_for, run_episodes, trajectory_metrics
-from torchrl_pc.evaluation.metrics import aggregate
+from torchrl_pc.envs.disturbances import LoadDisturbance
+from torchrl_pc.evaluation.metrics import aggregate, tracking_error
 from torchrl_pc.plants.lti import LTIPlant
 
 __all__ = ["Scenario", "scenarios_for", "run_scenario", "SISO_SCENARIOS", "MIMO_SCENARIOS"]
@@ -39,9 +42,16 @@ SISO_SCENARIOS = (
     "input_noise_0.1",
     "setpoint_change_out",
     "setpoint_change_inout",
+    "disturbance_step_input",
+    "disturbance_step_output",
     "unseen_setpoints",
 )
-MIMO_SCENARIOS = ("nominal", "mimo_output_noise")
+MIMO_SCENARIOS = (
+    "nominal",
+    "mimo_output_noise",
+    "disturbance_step_input",
+    "disturbance_step_output",
+)
 
 
 @dataclass
@@ -58,6 +68,7 @@ class Scenario:
     schedule_values: torch.Tensor | None = None  # [K, E, n_y]
     noise_seeds: list[int] = field(default_factory=lambda: [0])
     description: str = ""
+    disturbance: LoadDisturbance | None = None  # an unmeasured load, per episode
 
     @property
     def noisy(self) -> bool:
@@ -75,6 +86,7 @@ class Scenario:
             output_noise_var=self.output_noise_var,
             input_noise_var=self.input_noise_var,
             schedule=sched,
+            disturbance=self.disturbance,
             **kw,
         )
 
@@ -88,6 +100,7 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
             "nominal",
             base.y0,
             base.y_set,
+            steps=base.steps,
             description="step responses, the solved-criterion episodes",
         )
     }
@@ -96,6 +109,7 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
             f"output_noise_{var}",
             base.y0,
             base.y_set,
+            steps=base.steps,
             output_noise_var=var,
             noise_seeds=seeds,
             description=f"measurement noise of variance {var}",
@@ -104,6 +118,7 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
         "input_noise_0.1",
         base.y0,
         base.y_set,
+        steps=base.steps,
         input_noise_var=0.1,
         noise_seeds=seeds,
         description="input noise variance 0.1",
@@ -131,6 +146,7 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
     halves = torch.arange(lo + 0.5, hi, 1.0, dtype=torch.float64)
     rand = lo + span * torch.rand(10, generator=g, dtype=torch.float64)
     sets = torch.cat([halves, rand])
+    out.update(_disturbance_scenarios(plant, base))
     out["unseen_setpoints"] = Scenario(
         "unseen_setpoints",
         starts.repeat_interleave(sets.numel()).unsqueeze(-1),
@@ -144,16 +160,67 @@ def _mimo(plant: LTIPlant) -> dict[str, Scenario]:
     base = criterion_for(plant)
     return {
         "nominal": Scenario(
-            "nominal", base.y0, base.y_set, description="the MIMO criterion episodes, no noise"
+            "nominal",
+            base.y0,
+            base.y_set,
+            steps=base.steps,
+            description="the MIMO criterion episodes, no noise",
         ),
         "mimo_output_noise": Scenario(
             "mimo_output_noise",
             base.y0,
             base.y_set,
+            steps=base.steps,
             output_noise_var=0.01,
             noise_seeds=[0, 1, 2],
             description="output noise variance 0.01 (Fig 7)",
         ),
+        **_disturbance_scenarios(plant, base),
+    }
+
+
+#: When the load steps in, in samples after the start at rest at the setpoint.
+DISTURBANCE_AT = 10
+
+
+def _disturbance_scenarios(plant: LTIPlant, base) -> dict[str, Scenario]:
+    """Load rejection: start at rest at each setpoint; at step 10 an unmeasured step of 10 %
+    of the range hits the (first) input or output, in the direction the bounded input can
+    still counter (towards the side of the range the operating point has room on)."""
+    y_set = torch.unique(base.y_set, dim=0)
+    n = y_set.shape[0]
+    u_rest = plant.input_for_output(y_set)
+    ub, yb = plant.u_bounds, plant.y_bounds
+    size_u = torch.zeros(n, plant.n_u, dtype=torch.float64)
+    size_u[:, 0] = 0.1 * ub.range[0] * torch.where(u_rest[:, 0] > ub.center[0], 1.0, -1.0)
+    size_y = torch.zeros(n, plant.n_y, dtype=torch.float64)
+    size_y[:, 0] = 0.1 * yb.range[0] * torch.where(y_set[:, 0] > yb.center[0], 1.0, -1.0)
+    out = {}
+    for where, size in (("input", size_u), ("output", size_y)):
+        name = f"disturbance_step_{where}"
+        out[name] = Scenario(
+            name,
+            y_set.clone(),
+            y_set.clone(),
+            steps=base.steps,
+            disturbance=LoadDisturbance(where, size=size, at=DISTURBANCE_AT),
+            description=f"at rest at the setpoint, an unmeasured {where} load step of 10 % "
+            f"of the {'input' if where == 'input' else 'output'} range at step "
+            f"{DISTURBANCE_AT}: IAE after it, peak deviation, recovery steps",
+        )
+    return out
+
+
+def _rejection_metrics(traj: dict, at: int, band: float) -> dict[str, torch.Tensor]:
+    """Per episode, from the load's step on: ``dist_iae`` (sum of ``|e|``), ``dist_peak``
+    (largest ``|e|``) and ``dist_recovery`` (steps until ``|e| <= band`` for good)."""
+    e = tracking_error(traj["y"], traj["y_set"]).abs().amax(-1)[:, at:]  # [E, T - at]
+    outside = (e > band).to(torch.float64)
+    idx = torch.arange(1, e.shape[1] + 1, dtype=torch.float64)
+    return {
+        "dist_iae": tracking_error(traj["y"], traj["y_set"]).abs()[:, at:].sum((1, 2)),
+        "dist_peak": e.amax(-1),
+        "dist_recovery": (outside * idx).amax(-1),
     }
 
 
@@ -185,6 +252,8 @@ def run_scenario(
         traj = run_episodes(policy, env, y0=scenario.y0, y_set=scenario.y_set, steps=scenario.steps)
         m = trajectory_metrics(traj, env, band=criterion_band)
         m["settled"] = rule.settled(traj)
+        if scenario.disturbance is not None:
+            m.update(_rejection_metrics(traj, scenario.disturbance.at, criterion_band))
         per_seed.append(aggregate(m))
         all_eps.append(m)
         first_traj = first_traj or traj

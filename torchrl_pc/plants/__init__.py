@@ -1,11 +1,18 @@
-"""Plants: discretised LTI systems and the paper's catalogue."""
+"""Plants: discretised LTI systems, the paper's two, and a catalogue of textbook loops."""
 
 from torchrl_pc.plants.catalogue import (
     DISTILLATION_GAINS,
     PLANTS,
+    WOOD_BERRY,
+    delay_dominant,
     distillation_column,
+    fopdt,
+    inverse_response,
+    lag_dominant,
     make_plant,
     paper_machine,
+    sopdt,
+    wood_berry,
 )
 from torchrl_pc.plants.lti import Box, LTIPlant
 
@@ -14,7 +21,14 @@ __all__ = [
     "LTIPlant",
     "paper_machine",
     "distillation_column",
+    "fopdt",
+    "sopdt",
+    "lag_dominant",
+    "delay_dominant",
+    "inverse_response",
+    "wood_berry",
     "make_plant",
     "PLANTS",
     "DISTILLATION_GAINS",
+    "WOOD_BERRY",
 ]

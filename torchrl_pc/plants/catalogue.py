@@ -1,4 +1,9 @@
-"""Named plants of the paper, each with its default input and output bounds."""
+"""Named plants, each with its default input and output bounds and its source.
+
+The paper's two (the paper machine, the high-purity distillation column) and a
+catalogue of textbook process loops: first and second order plus dead time,
+lag- and delay-dominant loops, an inverse-response loop, and the Wood-Berry column.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,20 @@ import numpy as np
 
 from torchrl_pc.plants.lti import LTIPlant
 
-__all__ = ["paper_machine", "distillation_column", "make_plant", "PLANTS", "DISTILLATION_GAINS"]
+__all__ = [
+    "paper_machine",
+    "distillation_column",
+    "fopdt",
+    "sopdt",
+    "lag_dominant",
+    "delay_dominant",
+    "inverse_response",
+    "wood_berry",
+    "make_plant",
+    "PLANTS",
+    "DISTILLATION_GAINS",
+    "WOOD_BERRY",
+]
 
 #: Steady-state gains of the high-purity distillation column, eq (7) of the paper.
 DISTILLATION_GAINS = np.array([[0.878, -0.864], [1.0819, -1.0958]])
@@ -73,8 +91,111 @@ def distillation_column(tau: float = 75.0, dt: float = 10.0) -> LTIPlant:
     )
 
 
+def _siso(num, den, *, delay: int, name: str, u_high: float, y_high: float = 10.0) -> LTIPlant:
+    """A continuous transfer function (minutes), ZOH at 1 min, with ``delay`` samples."""
+    p = LTIPlant.from_control(
+        control.tf(num, den),
+        dt=1.0,
+        u_bounds=(0.0, u_high),
+        y_bounds=(0.0, y_high),
+        name=name,
+        time_unit="min",
+    )
+    return p.with_input_delay(delay) if delay else p
+
+
+def fopdt() -> LTIPlant:
+    """First order plus dead time: ``2 e^(-3s) / (10 s + 1)``, minutes, dt 1 min.
+
+    The textbook loop of SIMC (Skogestad 2003); ``u`` in [0, 10] (twice the input
+    that holds ``y = 10``), ``y`` in [0, 10].
+    """
+    return _siso([2.0], [10.0, 1.0], delay=3, name="fopdt", u_high=10.0)
+
+
+def sopdt() -> LTIPlant:
+    """Second order plus dead time: ``e^(-2s) / ((10 s + 1)(4 s + 1))``, dt 1 min.
+
+    Skogestad (2003)'s half-rule example family; ``u`` in [0, 20], ``y`` in [0, 10].
+    """
+    return _siso([1.0], [40.0, 14.0, 1.0], delay=2, name="sopdt", u_high=20.0)
+
+
+def lag_dominant() -> LTIPlant:
+    """Lag-dominant loop: ``e^(-s) / (50 s + 1)``, dt 1 min (dead time 1/50 of the lag).
+
+    Astrom & Hagglund (2000)'s ``e^(-s)/(1 + sT)`` batch at T = 50; ``u`` in [0, 20],
+    ``y`` in [0, 10].
+    """
+    return _siso([1.0], [50.0, 1.0], delay=1, name="lag_dominant", u_high=20.0)
+
+
+def delay_dominant() -> LTIPlant:
+    """Delay-dominant loop: ``e^(-8s) / (2 s + 1)``, dt 1 min (dead time 4x the lag).
+
+    Astrom & Hagglund (2000)'s ``e^(-s)/(1 + sT)`` batch at T = 0.25, time scaled by 8;
+    ``u`` in [0, 20], ``y`` in [0, 10].
+    """
+    return _siso([1.0], [2.0, 1.0], delay=8, name="delay_dominant", u_high=20.0)
+
+
+def inverse_response() -> LTIPlant:
+    """Inverse response (non-minimum phase): ``(1 - 5 s) / (5 s + 1)^3``, dt 1 min.
+
+    Astrom & Hagglund (2000)'s ``(1 - a s)/(s + 1)^3`` batch at a = 1, time scaled by 5:
+    the output first moves the wrong way. ``u`` in [0, 20], ``y`` in [0, 10].
+    """
+    den = np.polymul(np.polymul([5.0, 1.0], [5.0, 1.0]), [5.0, 1.0])
+    return _siso([-5.0, 1.0], den, delay=0, name="inverse_response", u_high=20.0)
+
+
+#: Wood & Berry (1973) column: gains, time constants (min) and dead times (min).
+WOOD_BERRY = {
+    "gain": [[12.8, -18.9], [6.6, -19.4]],
+    "tau": [[16.7, 21.0], [10.9, 14.4]],
+    "dead_time": [[1, 3], [7, 3]],
+}
+
+
+def wood_berry() -> LTIPlant:
+    """The Wood-Berry binary distillation column (Wood & Berry, 1973), dt 1 min.
+
+    ``G_ij = k_ij e^(-theta_ij s) / (tau_ij s + 1)`` (:data:`WOOD_BERRY`), each element
+    discretised by zero-order hold with its own dead time (1 to 7 samples), realised
+    minimally. Deviation variables around the operating point: reflux and steam
+    ``u`` in [-0.5, 0.5] lb/min, top and bottom compositions ``y`` in [-2, 2] mol %.
+    """
+    dt = 1.0
+    num, den = [], []
+    for i in range(2):
+        num.append([]), den.append([])
+        for j in range(2):
+            k, tau = WOOD_BERRY["gain"][i][j], WOOD_BERRY["tau"][i][j]
+            a = float(np.exp(-dt / tau))
+            d = WOOD_BERRY["dead_time"][i][j]
+            num[i].append([k * (1 - a)])
+            den[i].append([1.0, -a] + [0.0] * d)  # k(1-a) z^-(d+1) / (1 - a z^-1)
+    sys = control.minreal(control.ss(control.tf(num, den, dt=dt)), verbose=False)
+    return LTIPlant.from_control(
+        sys,
+        u_bounds=(-0.5, 0.5),
+        y_bounds=(-2.0, 2.0),
+        name="wood_berry",
+        time_unit="min",
+    )
+
+
 #: Catalogue of named plants: name -> factory.
-PLANTS = {"paper_machine": paper_machine, "distillation_column": distillation_column}
+PLANTS = {
+    "paper_machine": paper_machine,
+    "distillation_column": distillation_column,
+    "fopdt": fopdt,
+    "sopdt": sopdt,
+    "lag_dominant": lag_dominant,
+    "delay_dominant": delay_dominant,
+    "inverse_response": inverse_response,
+    "wood_berry": wood_berry,
+}
 
 
 def make_plant(name: str, **kwargs) -> LTIPlant:

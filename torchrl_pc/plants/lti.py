@@ -229,7 +229,8 @@ class LTIPlant:
         Input ``j`` reaches the plant ``d_j`` samples after it is applied: the delayed
         plant carries the last ``d_j`` inputs as extra states (a shift register), so
         simulation, steady states and an MPC built on it are exact. ``delay`` is one
-        integer for every input or one per input; :attr:`input_delay` records it.
+        integer for every input or one per input; :attr:`input_delay` records it (a
+        delay added to a delayed plant adds up).
 
         Examples
         --------
@@ -252,8 +253,6 @@ class LTIPlant:
             raise ValueError(
                 f"delay={delay!r}: give one integer >= 0 (samples) or one per input ({self.n_u})"
             )
-        if self.input_delay != [0] * self.n_u:
-            raise ValueError(f"the plant already has an input delay {self.input_delay}")
         n_x, n_u, n_r = self.n_x, self.n_u, sum(d)
         A = np.zeros((n_x + n_r, n_x + n_r))
         B = np.zeros((n_x + n_r, n_u))
@@ -288,8 +287,25 @@ class LTIPlant:
             name=self.name,
             time_unit=self.time_unit,
         )
-        out.input_delay = d
+        out.input_delay = [a + b for a, b in zip(self.input_delay, d, strict=True)]
         return out
+
+    @property
+    def observability_index(self) -> int:
+        """Smallest ``k`` with ``[C; CA; ...; CA^(k-1)]`` of full rank, for the plant's own
+        dynamics (the delay register of :meth:`with_input_delay` excluded): ``k`` outputs
+        and ``k - 1`` inputs (plus the dead time's) determine its state."""
+        nb = self.n_x - sum(self.input_delay)
+        if nb == 0:
+            return 1
+        A, C = self.A[:nb, :nb], self.C[:, :nb]
+        rows, block = [], C
+        for k in range(1, nb + 1):
+            rows.append(block)
+            if torch.linalg.matrix_rank(torch.cat(rows)) == nb:
+                return k
+            block = block @ A
+        return nb  # not observable: the index of its observable part is at most n_x
 
     @classmethod
     def from_control(

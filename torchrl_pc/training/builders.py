@@ -22,7 +22,7 @@ from torchrl.data import (
     TensorDictReplayBuffer,
 )
 
-from torchrl_pc.envs.process_control import ProcessControlEnv
+from torchrl_pc.envs.process_control import ProcessControlEnv, state_history
 from torchrl_pc.plants.catalogue import make_plant
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.training.config import EnvConfig, PlantConfig, make_config
@@ -107,9 +107,16 @@ def make_environment(
     """The ``env`` section: a batched :class:`ProcessControlEnv` for training.
 
     ``num_envs`` overrides the section's number of plants (the random prefill uses its own).
+    With ``observation: auto`` the output and input histories are at least what the
+    plant's order and dead time need (:func:`~torchrl_pc.envs.state_history`).
     """
     n = cfg.num_envs if num_envs is None else int(num_envs)
-    return ProcessControlEnv(plant, batch_size=[n], seed=seed, **cfg.env_kwargs())
+    kwargs = cfg.env_kwargs()
+    if cfg.observation == "auto":
+        h_y, h_u = state_history(plant)
+        kwargs["history_y"] = max(kwargs["history_y"], h_y)
+        kwargs["history_u"] = max(kwargs["history_u"], h_u)
+    return ProcessControlEnv(plant, batch_size=[n], seed=seed, **kwargs)
 
 
 def make_collector(env: ProcessControlEnv, policy, *, frames_per_batch: int) -> Collector:

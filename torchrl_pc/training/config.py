@@ -168,10 +168,14 @@ class EnvConfig:
     """Observe ``y_set`` (paper: ``<y, y_set>``)."""
     include_error: bool = False
     """Also observe ``y - y_set``."""
+    observation: str = "auto"
+    """``auto``: at least the past outputs and inputs the plant's order and dead time need
+    for a state (``torchrl_pc.envs.state_history``; the paper machine keeps ``[y, y_set]``);
+    ``manual``: exactly ``history_y`` / ``history_u``."""
     history_y: int = 0
-    """Past outputs in the observation."""
+    """Past outputs in the observation (``auto`` may raise it)."""
     history_u: int = 0
-    """Past commanded inputs in the observation."""
+    """Past commanded inputs in the observation (``auto`` may raise it)."""
     output_noise_var: float = 0.0
     """Variance of the measurement noise on the observed output."""
     input_noise_var: float = 0.0
@@ -191,6 +195,7 @@ class EnvConfig:
         check_choice("env.reward_on", self.reward_on, ("measured", "noise_free"))
         check_int("env.max_steps", self.max_steps, low=1)
         check_int("env.settle_steps", self.settle_steps)
+        check_choice("env.observation", self.observation, ("auto", "manual"))
         check_int("env.history_y", self.history_y)
         check_int("env.history_u", self.history_u)
         check_range("env.output_noise_var", self.output_noise_var, low=0.0)
@@ -198,7 +203,8 @@ class EnvConfig:
 
     def env_kwargs(self) -> dict:
         """Keyword arguments of :class:`~torchrl_pc.envs.ProcessControlEnv` (no ``num_envs``)."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "num_envs"}
+        skip = ("num_envs", "observation")
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in skip}
 
 
 @dataclass
