@@ -369,3 +369,18 @@ def test_init_from_relearns_after_the_plant_gain_doubles(make_cfg, tmp_path):
             tmp_path / "y",
             progress=False,
         )
+
+
+@pytest.mark.slow
+def test_a_catalogue_plant_learns_with_the_recipe_defaults(make_cfg, tmp_path):
+    """plant=fopdt (2 e^(-3s)/(10s+1)) with every default: the observation gets the three
+    inputs in flight, and the policy meets the plant-scaled criterion (measured: solved at
+    67,584 frames, IAE 29.3 against the MPC's 26.7)."""
+    s = train(
+        make_cfg("plant=fopdt", "logger.backend=none", "seed=0", "collector.total_frames=90000"),
+        tmp_path,
+        progress=False,
+    )
+    assert s["criterion"] == "siso_scaled" and s["plant"]["input_delay"] == [3]
+    assert s["eval_env"]["history_u"] == 3
+    assert s["solved"] and s["policy"]["metrics"]["settled_fraction"] == 1.0, s["last_eval"]

@@ -73,7 +73,7 @@ def _head_to_action(
 ) -> torch.Tensor:
     """The actor head's output ``z`` as an action: ``u_{t-1} + u_move tanh(z)`` (velocity
     form), else ``u_center + u_half z`` (``z`` squashed first with ``squash``). One
-    function for the training actor and the scripted export."""
+    function for the training actor and the exported policy."""
     if incremental:
         u_prev = obs[:, u_prev_index : u_prev_index + n_u]
         return u_prev + u_move * torch.tanh(z)
@@ -175,7 +175,7 @@ class ActorNet(nn.Module):
         )
 
     def action(self, obs: torch.Tensor) -> torch.Tensor:
-        """The action before the training-only gradient hook (scriptable)."""
+        """The action before the training-only gradient hook."""
         z = self.head(self.body(self.normalize(obs)))
         p = _head_to_action(
             z,
@@ -252,8 +252,8 @@ class ExportedPolicy(nn.Module):
     """The deterministic policy for deployment: observation in, clipped action out.
 
     ``forward(obs [B, obs_dim] float32) -> action [B, n_u]`` in engineering units,
-    clipped to the bounds; eval-mode batch normalisation. Scriptable with
-    ``torch.jit.script``.
+    clipped to the bounds; eval-mode batch normalisation. Exported with ``torch.export``
+    and ONNX by :func:`torchrl_pc.training.export_policy`.
     """
 
     def __init__(self, actor: ActorNet):

@@ -142,6 +142,8 @@ class TrainingRun:
         self.frames = self.updates = self.evals = 0
         self.next_eval = cfg.eval.every_frames
         state = load_checkpoint(cfg.resume, key="resume") if cfg.resume else None
+        if state is not None and "history_rows" not in state:
+            raise _misfit("resume", cfg.resume, KeyError("history_rows (an older layout)"))
         self.history = History(
             self.run_dir / "history.csv",
             resume_rows=None if state is None else int(state["history_rows"]),

@@ -1,0 +1,148 @@
+"""Every catalogue plant learned with the recipe defaults, side by side with SIMC PI and MPC.
+
+Run:  python benchmarks/catalogue.py [--plants fopdt sopdt ...] [--seeds 0 1 2]
+      [--max-wall 600] [--frames 200000] [--out runs/catalogue]
+
+For each plant and seed it trains ``recipes/ddpg_siso.py plant=<name>`` with the
+recipe defaults (bounds are the only per-plant settings, and they live in the
+catalogue), stopping at the plant-scaled criterion's first solve or the wall budget,
+then runs the exported policy, SIMC PI and the MPC (with the plant's model and
+horizon) through the nominal, output-noise and load-disturbance scenarios. Prints
+one row per plant (median over seeds) with IAE ratios against the MPC (nominal, noise)
+and SIMC PI (disturbances). Targets (issue "Any plant"): solved within 10 minutes,
+nominal IAE <= 1.1x MPC, disturbance IAE <= SIMC PI, output-noise IAE <= MPC (SISO).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+
+from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
+from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
+from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
+from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
+from torchrl_pc.plants import PLANTS
+from torchrl_pc.training import load_policy, train
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
+DEFAULT_PLANTS = [p for p in PLANTS if p not in PAPER_PLANTS]
+
+
+def scenario_names(n_y: int) -> list[str]:
+    noise = "output_noise_0.1" if n_y == 1 else "mimo_output_noise"
+    return ["nominal", noise, "disturbance_step_input", "disturbance_step_output"]
+
+
+def evaluate(run_dir: Path) -> dict:
+    """IAE of the exported policy, SIMC PI and MPC on each scenario."""
+    summary = json.loads((run_dir / "summary.json").read_text())
+    plant = plant_from_summary(summary)
+    layout_from_summary(summary)  # the run's observation layout must be readable
+    policy = load_policy(run_dir)
+    horizon = 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
+    decouple = plant.n_y == 1 or not diagonal_pairing_ok(plant)
+    ctrls = {
+        "ddpg": lambda o: policy(o.float()),
+        "pi": PIController(plant, tuning="simc", decouple=decouple),
+        "mpc": MPCController(plant, horizon=horizon),
+    }
+    sc = scenarios_for(plant)
+    out = {}
+    for name in scenario_names(plant.n_y):
+        for c, ctrl in ctrls.items():
+            m = run_scenario(sc[name], ctrl, plant, **summary["eval_env"])["summary"]
+            out[(name, c)] = m.get("mean_dist_iae", m["mean_iae"])
+    return {"summary": summary, "iae": out}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--plants", nargs="+", default=DEFAULT_PLANTS)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--max-wall", type=float, default=600.0)
+    parser.add_argument("--frames", type=int, default=200_000)
+    parser.add_argument("--out", default="runs/catalogue")
+    parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
+    args = parser.parse_args()
+    rows = []
+    for name in args.plants:
+        per_seed = []
+        for seed in args.seeds:
+            run_dir = Path(args.out) / f"{name}_s{seed}"
+            with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
+                cfg = compose(
+                    config_name="ddpg_siso",
+                    overrides=[
+                        f"plant={name}",
+                        f"seed={seed}",
+                        "logger.backend=none",
+                        f"eval.max_wall_time_s={args.max_wall}",
+                        f"collector.total_frames={args.frames}",
+                        *args.set,
+                    ],
+                )
+            train(cfg, run_dir, progress=False)
+            per_seed.append(evaluate(run_dir))
+        rows.append((name, per_seed))
+        _print_row(name, per_seed)
+    print()
+    print(_table(rows))
+
+
+def _med(xs):
+    xs = [x for x in xs if x is not None]
+    return statistics.median(xs) if xs else float("nan")
+
+
+def _row(name, per_seed) -> dict:
+    s = [r["summary"] for r in per_seed]
+    iae = [r["iae"] for r in per_seed]
+    n_y = len(s[0]["plant"]["C"])
+    nom, noise, d_in, d_out = scenario_names(n_y)
+    return {
+        "plant": name,
+        "solved": f"{sum(x['solved'] for x in s)}/{len(s)}",
+        "wall": _med([x["wall_time_s"] for x in s if x["solved"]]),
+        "frames": _med([x["frames"] for x in s if x["solved"]]),
+        "nominal": _med([i[(nom, "ddpg")] for i in iae]),
+        "nominal_mpc": _med([i[(nom, "mpc")] for i in iae]),
+        "noise": _med([i[(noise, "ddpg")] for i in iae]),
+        "noise_mpc": _med([i[(noise, "mpc")] for i in iae]),
+        "d_in": _med([i[(d_in, "ddpg")] for i in iae]),
+        "d_in_pi": _med([i[(d_in, "pi")] for i in iae]),
+        "d_out": _med([i[(d_out, "ddpg")] for i in iae]),
+        "d_out_pi": _med([i[(d_out, "pi")] for i in iae]),
+    }
+
+
+def _print_row(name, per_seed) -> None:
+    r = _row(name, per_seed)
+    print(json.dumps(r), flush=True)
+
+
+def _table(rows) -> str:
+    head = (
+        "| plant | solved | median s | median frames | nominal IAE (x MPC) | noise IAE (x MPC) "
+        "| input-load IAE (x SIMC PI) | output-load IAE (x SIMC PI) |\n"
+        "|---|---|---|---|---|---|---|---|"
+    )
+    lines = [head]
+    for name, per_seed in rows:
+        r = _row(name, per_seed)
+        lines.append(
+            f"| {name} | {r['solved']} | {r['wall']:.0f} | {r['frames']:.0f} "
+            f"| {r['nominal']:.2f} ({r['nominal'] / r['nominal_mpc']:.2f}x) "
+            f"| {r['noise']:.2f} ({r['noise'] / r['noise_mpc']:.2f}x) "
+            f"| {r['d_in']:.2f} ({r['d_in'] / r['d_in_pi']:.2f}x) "
+            f"| {r['d_out']:.2f} ({r['d_out'] / r['d_out_pi']:.2f}x) |"
+        )
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
