@@ -154,6 +154,7 @@ class TrainingRun:
         self._elapsed = 0.0
         self.last_checkpoint: dict | None = None  # {"path", "frames", "updates"} once written
 
+        self._t0 = time.perf_counter()  # wall time counts the prefill on (not the building)
         if state is None:
             if cfg.init_from:  # online re-learning: a trained run's networks and targets
                 self._init_networks(cfg.init_from)
@@ -164,7 +165,6 @@ class TrainingRun:
         )
         if state is not None:  # after the collector: it resets the env and draws on creation
             self._load_resumed(state, cfg.resume)
-        self._t0 = time.perf_counter() - self._elapsed
         self._checkpointed_at = (self.evals, time.perf_counter())
         self._batches = None
         self.logger = make_logger(cfg.logger, self.run_dir, cfg.to_dict())
