@@ -138,10 +138,31 @@ def test_typed_config_is_accepted_and_revalidated(tmp_path):
         train(cfg, tmp_path, progress=False)
 
 
-@pytest.mark.parametrize(
-    "override,named",
-    [("replay.batch_size=0", "replay.batch_size=0"), ("env.num_envs=abc", "env.num_envs")],
-)
+def _one_per_section():
+    seen, out = set(), []
+    for override, named in BAD:
+        section = override.split("=")[0].split(".")[0]
+        if section not in seen:
+            seen.add(section)
+            out.append((override, named))
+    return out
+
+
+CLI_BAD = [*_one_per_section(), ("env.num_envs=abc", "env.num_envs")]
+
+
+@pytest.mark.slow
+def test_every_section_has_a_command_line_case():
+    sections = {o.split("=")[0].split(".")[0] for o, _ in CLI_BAD}
+    assert sections >= {f.name for f in dataclasses.fields(TrainConfig)} - {
+        "resume",
+        "init_from",
+        "run_dir",
+    }
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("override,named", CLI_BAD, ids=[c[0] for c in CLI_BAD])
 def test_recipe_command_line_names_the_bad_key(tmp_path, override, named):
     out = subprocess.run(
         [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), "logger.backend=none", override],
