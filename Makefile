@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 TORCH_SPEC := torch==2.14.1
 ARGS ?=
 
-.PHONY: venv train train-mimo report report-mimo test test-fast bench lint clean ablations
+.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations
 
 venv: $(STAMP)
 
@@ -46,6 +46,14 @@ bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py
 	$(PY) benchmarks/time_to_solve.py
 	$(PY) benchmarks/tracking_quality.py
+
+# Every catalogue plant with the recipe defaults beside SIMC PI and MPC (3 seeds, 10 min each).
+catalogue: $(STAMP)
+	$(PY) benchmarks/catalogue.py $(ARGS)
+
+# 30 minutes of MIMO training with periodic checkpoints; memory and checkpoints watched.
+soak: $(STAMP)
+	$(PY) benchmarks/soak.py $(ARGS)
 
 lint: $(STAMP)
 	$(PY) -m ruff check torchrl_pc recipes tests benchmarks notebooks/execute.py
