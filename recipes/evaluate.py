@@ -3,7 +3,7 @@
 Writes <run_dir>/report/: one PNG per scenario, metrics.json, learning_curve.png
 and report.md (a table per scenario and the figures). Options:
     scenarios='[nominal,output_noise_0.1]'   a subset (default: all that fit the plant)
-    mpc_horizon=10                           MPC prediction horizon
+    mpc_horizon=10                           MPC prediction horizon (default: from the plant)
     logger.backend=wandb                     also log figures and tables to wandb (offline)
 """
 
@@ -28,9 +28,7 @@ def main(cfg: DictConfig) -> None:
         OmegaConf.to_container(cfg.logger), run_dir, wandb_id=existing_wandb_id(run_dir)
     )
     scenarios = list(cfg.scenarios) if cfg.scenarios else None
-    metrics = evaluate_run(
-        run_dir, scenarios=scenarios, mpc_horizon=int(cfg.mpc_horizon), logger=logger
-    )
+    metrics = evaluate_run(run_dir, scenarios=scenarios, mpc_horizon=cfg.mpc_horizon, logger=logger)
     if (
         logger is not None
         and hasattr(logger, "experiment")

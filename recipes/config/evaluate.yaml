@@ -1,6 +1,7 @@
 run: null            # the run directory to evaluate (holds policy.pt and summary.json)
 scenarios: null      # list of scenario names; null: every scenario that fits the plant
-mpc_horizon: 10      # MPC prediction horizon (steps)
+mpc_horizon: null    # MPC prediction horizon (steps); null: 10 for the paper's plants, else
+                     # from the plant's dead time and lag (evaluation.criterion.mpc_horizon_for)
 logger:
   backend: none      # none | wandb (offline) | csv | tensorboard
   mode: offline

@@ -23,6 +23,7 @@ from torchrl_pc.baselines import (
     PIController,
     diagonal_pairing_ok,
 )
+from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
@@ -76,7 +77,7 @@ def controllers_for(
     plant: LTIPlant,
     policy,
     *,
-    mpc_horizon: int = 10,
+    mpc_horizon: int | None = None,
     pi_lambda: float | None = None,
     trim: dict | None = None,
     layout: dict[str, slice] | None = None,
@@ -93,6 +94,10 @@ def controllers_for(
     that run was judged as; ``"ddpg"`` stays the bare actor.
     """
     lam = pi_lambda if pi_lambda is not None else plant.dt * (1.0 if plant.n_y == 1 else 5.0)
+    if mpc_horizon is None:  # the paper's 10 steps, or what the plant's time scale needs
+        mpc_horizon = 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
+    elif isinstance(mpc_horizon, bool) or not isinstance(mpc_horizon, int) or mpc_horizon < 1:
+        raise ValueError(f"mpc_horizon={mpc_horizon!r}: must be an integer >= 1 (or null)")
     ctrls = {"ddpg": policy}
     if trim is not None:
         if layout is None:
@@ -163,7 +168,11 @@ def _check_policy_fits(policy, summary: dict, plant, run_dir: Path) -> None:
 
 
 def evaluate_run(
-    run_dir: str | Path, *, scenarios: list[str] | None = None, mpc_horizon: int = 10, logger=None
+    run_dir: str | Path,
+    *,
+    scenarios: list[str] | None = None,
+    mpc_horizon: int | None = None,
+    logger=None,
 ) -> dict:
     """Evaluate a run directory and write its ``report/``; returns the metrics."""
     run_dir = Path(run_dir)
