@@ -239,11 +239,7 @@ def _scaled(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
     env = ProcessControlEnv(plant, batch_size=[y0.shape[0]], settle_steps=0, max_steps=steps)
     mpc = MPCController(plant, horizon=mpc_horizon_for(plant))
     traj = run_episodes(mpc, env, y0=y0, y_set=y_set, steps=steps)
-    e = tracking_error(traj["y"], traj["y_set"]).abs().amax(-1)  # [E, T]
-    outside = (e > base.band).float()
-    idx = torch.arange(outside.shape[1], dtype=torch.float64)
-    last = (outside * idx).amax(-1)  # last output time outside the band
-    settle = int(last.max()) + 1
+    settle = int(trajectory_metrics(traj, env, band=base.band)["settling_step"].max())
     band_from = max(base.band_from, math.ceil(1.2 * settle))
     return SolvedCriterion(
         y0,

@@ -275,18 +275,7 @@ class LTIPlant:
             A[:n_x, last] = Bp[:, j]
             C[:, last] = Dp[:, j]
             i += dj
-        box = lambda b: None if b is None else (b.low.tolist(), b.high.tolist())  # noqa: E731
-        out = LTIPlant(
-            A,
-            B,
-            C,
-            D,
-            dt=self.dt,
-            u_bounds=box(self.u_bounds),
-            y_bounds=box(self.y_bounds),
-            name=self.name,
-            time_unit=self.time_unit,
-        )
+        out = self.replace(A=A, B=B, C=C, D=D)
         out.input_delay = [a + b for a, b in zip(self.input_delay, d, strict=True)]
         return out
 

@@ -95,10 +95,8 @@ def _plant_from_config(cfg: PlantConfig) -> LTIPlant:
             sys, dt=float(tf.sample_time), u_bounds=ub, y_bounds=yb, name="custom"
         )
     plant = make_plant(cfg.name, **cfg.kwargs)
-    if ub is None and yb is None:
-        return plant
-    box = lambda b: (b.low.tolist(), b.high.tolist())  # noqa: E731
-    return plant.replace(u_bounds=ub or box(plant.u_bounds), y_bounds=yb or box(plant.y_bounds))
+    given = {k: v for k, v in (("u_bounds", ub), ("y_bounds", yb)) if v is not None}
+    return plant.replace(**given) if given else plant
 
 
 def make_environment(
