@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 TORCH_SPEC := torch==2.14.1
 ARGS ?=
 
-.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations
+.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations mutation
 
 venv: $(STAMP)
 
@@ -55,12 +55,19 @@ catalogue: $(STAMP)
 soak: $(STAMP)
 	$(PY) benchmarks/soak.py $(ARGS)
 
+# Mutation testing (mutmut, configured in pyproject.toml) of the metrics, rewards, criterion,
+# agents and baselines against the fast tests; prints the kill rate per module (target 90 %).
+mutation: $(STAMP)
+	rm -rf mutants
+	OMP_NUM_THREADS=1 $(PY) -m mutmut run --max-children 2 > /dev/null || true
+	$(PY) tools/mutation.py $(ARGS)
+
 lint: $(STAMP)
-	$(PY) -m ruff check torchrl_pc recipes tests benchmarks notebooks/execute.py
-	$(PY) -m ruff format --check torchrl_pc recipes tests benchmarks notebooks/execute.py
+	$(PY) -m ruff check torchrl_pc recipes tests benchmarks notebooks/execute.py tools
+	$(PY) -m ruff format --check torchrl_pc recipes tests benchmarks notebooks/execute.py tools
 
 clean:
-	rm -rf $(VENV) outputs runs wandb .pytest_cache
+	rm -rf $(VENV) outputs runs wandb .pytest_cache mutants
 
 ablations: $(STAMP)
 	ABLATION_SEEDS=$${ABLATION_SEEDS:-0,1,2} ABLATION_BUDGET_S=$${ABLATION_BUDGET_S:-30} \

@@ -27,7 +27,13 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
-from torchrl_pc.evaluation.report import controllers_for, layout_from_summary, plant_from_summary
+from torchrl_pc.evaluation.estimators import estimator_baselines
+from torchrl_pc.evaluation.report import (
+    controllers_for,
+    layout_from_summary,
+    plant_from_summary,
+    resolve_mpc_horizon,
+)
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.training import load_policy, train
 
@@ -51,7 +57,11 @@ def evaluate(run_dir: Path, scenarios: list[str], baselines: bool) -> dict[str, 
     all_sc = scenarios_for(plant)
     out: dict[str, dict] = {}
     for name in scenarios:
-        for cname, ctrl in ctrls.items():
+        sc_ctrls = dict(ctrls)
+        if baselines:  # and the estimator baselines tuned to this scenario's stated noise
+            horizon = resolve_mpc_horizon(plant, None)
+            sc_ctrls.update(estimator_baselines(plant, all_sc[name], horizon=horizon))
+        for cname, ctrl in sc_ctrls.items():
             s = run_scenario(all_sc[name], ctrl, plant, **kw)["summary"]
             out.setdefault(cname, {})[name] = (s["mean_iae"], s["frac_settled"])
     return out
@@ -68,7 +78,7 @@ def main() -> None:
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # keep the table on stdout clean
     scenarios = args.scenarios or (SISO if args.recipe == "ddpg_siso" else ["nominal"])
 
-    head = f"{'controller':<20} {'seed':>4} {'solved':>6} {'wall s':>7}"
+    head = f"{'controller':<24} {'seed':>4} {'solved':>6} {'wall s':>7}"
     print(head + "".join(f" {s:>18}" for s in scenarios))
     rows: dict[str, list[dict]] = {}
     for i, seed in enumerate(args.seeds):
@@ -81,7 +91,7 @@ def main() -> None:
         for cname, per in res.items():
             if not cname.startswith("ddpg"):  # the baselines do not depend on the seed
                 print(
-                    f"{cname:<20} {'-':>4} {'-':>6} {'-':>7}"
+                    f"{cname:<24} {'-':>4} {'-':>6} {'-':>7}"
                     + "".join(_cell(*per[sc]) for sc in scenarios)
                 )
         for cname, per in res.items():
@@ -89,14 +99,14 @@ def main() -> None:
                 rows.setdefault(cname, []).append(per)
                 label = cname if args.preset == "fast" else f"{cname} {args.preset}"
                 print(
-                    f"{label:<20} {seed:>4} {str(s['solved']):>6} "
+                    f"{label:<24} {seed:>4} {str(s['solved']):>6} "
                     f"{s['total_wall_time_s']:>7.1f}"
                     + "".join(_cell(*per[sc]) for sc in scenarios),
                     flush=True,
                 )
     for cname, per_seed in rows.items():
         print(
-            f"{'median' if len(rows) == 1 else 'median ' + cname:<20} {'':>4} {'':>6} {'':>7}"
+            f"{'median' if len(rows) == 1 else 'median ' + cname:<24} {'':>4} {'':>6} {'':>7}"
             + "".join(
                 _cell(
                     statistics.median(r[sc][0] for r in per_seed),

@@ -1,3 +1,4 @@
+import dataclasses
 import pytest
 import torch
 
@@ -82,16 +83,20 @@ def test_unseen_setpoints_and_mimo_scenarios():
         "mimo_output_noise",
         "disturbance_step_input",
         "disturbance_step_output",
+        "disturbance_step_input_noisy",
+        "process_noise_walk",
     }
     assert mimo["mimo_output_noise"].output_noise_var == 0.01
-    res = run_scenario(
-        scenarios_for(paper_machine())["output_noise_0.1"],
-        DeadbeatController(paper_machine()),
-        paper_machine(),
-    )
+    plant = paper_machine()
+    sc = scenarios_for(plant)["output_noise_0.1"]
+    res = run_scenario(sc, DeadbeatController(plant), plant)
     assert res["summary"]["n_seeds"] == 5
-    assert (
-        res["summary"]["iae_seed_min"]
-        <= res["summary"]["mean_iae"]
-        <= res["summary"]["iae_seed_max"]
-    )
+    # the seed spread against each seed run on its own, and the mean against all episodes
+    per_seed = [
+        run_scenario(dataclasses.replace(sc, noise_seeds=[s]), DeadbeatController(plant), plant)
+        for s in sc.noise_seeds
+    ]
+    iaes = [r["summary"]["mean_iae"] for r in per_seed]
+    assert res["summary"]["iae_seed_min"] == min(iaes) < max(iaes) == res["summary"]["iae_seed_max"]
+    assert res["summary"]["mean_iae"] == pytest.approx(sum(iaes) / len(iaes), rel=1e-12)
+    assert res["episodes"]["iae"].numel() == 5 * sc.y0.shape[0]

@@ -291,8 +291,12 @@ def test_evaluate_recipe_writes_the_report(tmp_path):
     metrics = json.loads((rep / "metrics.json").read_text())
     assert set(metrics) == set(SISO_SCENARIOS)
     assert {"ddpg", "deadbeat"} <= set(metrics["nominal"])
+    for name in SISO_SCENARIOS:  # the estimator baselines, tuned to each scenario's noise
+        assert {"MPC + KF (input d)", "MPC + KF (output d)"} <= set(metrics[name]), name
+        assert "PI (SIMC) + filter" in metrics[name], name
     text = (rep / "report.md").read_text()
     assert "| controller |" in text and "![nominal](nominal.png)" in text
+    assert text.count("the best baseline on this scenario") == len(SISO_SCENARIOS)
 
 
 @pytest.mark.slow

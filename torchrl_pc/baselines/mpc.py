@@ -8,10 +8,17 @@ At each step, for every plant copy, the controller solves the condensed QP
         + \\sum_{k=0}^{N-1} \\|u_k - u_{k-1}\\|_R^2
     \\quad \\text{s.t.}\\quad u_{low} \\le u_k \\le u_{high}
 
-with predictions ``y_k = C x_k + d`` from the model and an output disturbance
-``d`` (constant over the horizon). ``x`` and ``d`` come from a steady-state
-Kalman filter on the augmented model ``[x; d]``, which makes tracking
-offset-free for reachable setpoints under constant disturbances and model error.
+with predictions from the model and a disturbance ``d`` held constant over the
+horizon: at the output (``disturbance_model="output"``: ``y_k = C x_k + d``) or at the
+input (``"input"``: ``x_{k+1} = A x_k + B (u_k + d)``, the model of an unmeasured load).
+``x`` and ``d`` come from a steady-state Kalman filter on the augmented model
+``[x; d]`` with ``d`` a random walk (Muske & Badgwell 2002; Pannocchia & Rawlings
+2003), which makes tracking offset-free for reachable setpoints under constant
+disturbances and model error. Its covariances are the measurement noise variance
+``V = meas_noise_var I``, the state noise ``W_x = state_noise_var I + input_noise_var
+B B'`` and the disturbance's random-walk variance ``W_d = disturbance_var I``: set
+from a scenario's stated noise, the filter trades tracking against noise as the
+textbook estimator does.
 The QP matrix is built and factorised once; each step updates the linear term and
 warm-starts. OSQP is the solver (``osqp`` package); nothing here is hand-solved.
 """
@@ -45,8 +52,10 @@ class MPCController:
         ``Q = output_weight * I``.
     move_penalty : float
         ``R = move_penalty * I`` on input moves (default 1e-3).
-    meas_noise_var, disturbance_var, state_noise_var : float
-        Covariances that set the Kalman gain of the ``[x; d]`` estimator.
+    disturbance_model : {"output", "input"}
+        Where the estimator's disturbance state enters (default ``"output"``).
+    meas_noise_var, disturbance_var, state_noise_var, input_noise_var : float
+        Covariances that set the Kalman gain of the ``[x; d]`` estimator (see above).
     eps : float
         OSQP tolerances.
 
@@ -64,6 +73,8 @@ class MPCController:
         meas_noise_var: float = 1e-2,
         disturbance_var: float = 1e-3,
         state_noise_var: float = 1e-6,
+        input_noise_var: float = 0.0,
+        disturbance_model: str = "output",
         eps: float = 1e-7,
     ):
         if horizon < 1:
@@ -72,6 +83,27 @@ class MPCController:
             raise ValueError("need output_weight > 0 and move_penalty >= 0")
         if plant.u_bounds is None:
             raise ValueError("MPC needs the plant's input bounds")
+        if disturbance_model not in ("output", "input"):
+            raise ValueError(f"disturbance_model={disturbance_model!r}: choose 'output' or 'input'")
+        if disturbance_model == "input" and plant.n_u != plant.n_y:
+            raise ValueError(
+                f"an input disturbance model needs n_u == n_y to stay detectable, got "
+                f"n_u={plant.n_u}, n_y={plant.n_y}: use disturbance_model='output'"
+            )
+        for key, val in (
+            ("meas_noise_var", meas_noise_var),
+            ("disturbance_var", disturbance_var),
+        ):
+            if not val > 0:
+                raise ValueError(f"{key}={val!r}: must be > 0 (a variance the filter divides by)")
+        for key, val in (
+            ("state_noise_var", state_noise_var),
+            ("input_noise_var", input_noise_var),
+        ):
+            if not val >= 0:
+                raise ValueError(f"{key}={val!r}: must be >= 0")
+        self.disturbance_model = disturbance_model
+        self.meas_noise_var, self.disturbance_var = meas_noise_var, disturbance_var
         self.plant = plant
         A, B, C = (plant.A.numpy(), plant.B.numpy(), plant.C.numpy())
         D = plant.D.numpy()
@@ -99,15 +131,24 @@ class MPCController:
         self.lb = np.tile(plant.u_bounds.low.numpy(), N)
         self.ub = np.tile(plant.u_bounds.high.numpy(), N)
         self.eps = eps
-        # Steady-state Kalman filter on [x; d]: x+ = A x + B u, d+ = d, y = C x + d.
-        Aa = np.block([[A, np.zeros((n_x, n_y))], [np.zeros((n_y, n_x)), np.eye(n_y)]])
-        Ca = np.hstack([C, np.eye(n_y)])
-        W = scipy.linalg.block_diag(state_noise_var * np.eye(n_x), disturbance_var * np.eye(n_y))
+        # Steady-state Kalman filter on [x; d], d+ = d (+ noise): at the output
+        # x+ = A x + B u, y = C x + d; at the input x+ = A x + B (u + d), y = C x.
+        n_d = n_y if disturbance_model == "output" else n_u
+        if disturbance_model == "output":
+            a_xd, c_d = np.zeros((n_x, n_d)), np.eye(n_y)
+            self.gd = np.tile(np.eye(n_y), (N, 1))  # the disturbance's effect on Y
+        else:
+            a_xd, c_d = B, np.zeros((n_y, n_d))
+            self.gd = gamma @ np.tile(np.eye(n_u), (N, 1))
+        Aa = np.block([[A, a_xd], [np.zeros((n_d, n_x)), np.eye(n_d)]])
+        Ca = np.hstack([C, c_d])
+        wx = state_noise_var * np.eye(n_x) + input_noise_var * (B @ B.T)
+        W = scipy.linalg.block_diag(wx, disturbance_var * np.eye(n_d))
         V = meas_noise_var * np.eye(n_y)
         P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, W, V)
         self.L = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)  # filter (measurement update) gain
-        self.Aa, self.Ca = Aa, Ca
-        self._ba = np.vstack([B, np.zeros((n_y, n_u))])
+        self.Aa, self.Ca, self.n_d = Aa, Ca, n_d
+        self._ba = np.vstack([B, np.zeros((n_d, n_u))])
         self.reset()
 
     # -------------------------------------------------------------------- QP
@@ -116,7 +157,7 @@ class MPCController:
     ) -> np.ndarray:
         """``q`` of the QP ``1/2 U'HU + q'U`` for one plant copy."""
         ysp = np.tile(y_set, self.N)
-        free = self.phi @ x0 + np.tile(d, self.N) - ysp
+        free = self.phi @ x0 + self.gd @ d - ysp
         return 2 * (self.gamma.T @ self.Qb @ free - self.S.T @ self.Rb @ (self.E @ u_prev))
 
     def unconstrained_solution(self, x0, d, y_set, u_prev) -> np.ndarray:
@@ -156,6 +197,12 @@ class MPCController:
         self._u_prev = None
         self._solvers = getattr(self, "_solvers", [])
 
+    @property
+    def disturbance_estimate(self) -> np.ndarray | None:
+        """The filter's current estimate of ``d`` per plant copy ``[E, n_d]`` (None
+        before the first step)."""
+        return None if self._xa is None else self._xa[:, self.n_x :].copy()
+
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         n_y = self.n_y
         y = obs[:, :n_y].double().numpy()
@@ -164,7 +211,7 @@ class MPCController:
         if self._xa is None:  # start at rest at the measured output, d = 0
             u_rest = self.plant.input_for_output(torch.as_tensor(y)).numpy()
             x_rest = self.plant.steady_state(torch.as_tensor(u_rest))[0].numpy()
-            self._xa = np.hstack([x_rest, np.zeros((n, n_y))])
+            self._xa = np.hstack([x_rest, np.zeros((n, self.n_d))])
             self._u_prev = np.clip(u_rest, self.lb[: self.n_u], self.ub[: self.n_u])
         else:  # predict with the applied input
             self._xa = self._xa @ self.Aa.T + self._u_prev @ self._ba.T

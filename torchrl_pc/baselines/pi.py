@@ -12,6 +12,12 @@ rules (Rivera, Morari & Skogestad, 1986) with closed-loop time constant
 The law is the velocity form ``u_k = sat(u_{k-1} + Kc[(e_k - e_{k-1}) + dt/Ti e_k])``
 (``e = y_set - y``), so the integral never winds up past the input bounds.
 
+Measurement filter (``filter_tau = T_f > 0``): the loop acts on
+``y_f[k] = a y_f[k-1] + (1 - a) y[k]``, ``a = exp(-dt / T_f)``, the first-order filter
+every industrial PI has on a noisy transmitter; SIMC then counts ``T_f`` in the
+effective delay (the half rule's treatment of a small lag), so the loop is retuned
+for the lag it adds.
+
 MIMO: decentralised PI on a static decoupler, ``u = sat(G(1)^-1 v)``; each loop
 ``v_i -> y_i`` then has unit gain. After saturation ``v`` is recomputed from the
 applied ``u`` (back-calculation), which keeps the loops consistent with the
@@ -100,20 +106,40 @@ def fopdt_fit(plant: LTIPlant, *, decouple: bool | None = None) -> list[dict]:
     return out
 
 
-def simc_pi_tuning(plant: LTIPlant, *, tau_c: float | None = None, decouple: bool | None = None):
+def simc_pi_tuning(
+    plant: LTIPlant,
+    *,
+    tau_c: float | None = None,
+    decouple: bool | None = None,
+    filter_tau: float = 0.0,
+):
     """SIMC-PI gains ``(Kc, Ti)`` per loop (lists), Skogestad (2003).
 
     Each loop's FOPDT model comes from :func:`fopdt_fit`; the digital controller's
     zero-order hold adds half a sample to the effective delay (the half rule's
     ``h / 2``): ``theta_e = theta + dt / 2``. Then ``Kc = tau / (k (tau_c + theta_e))``,
     ``Ti = min(tau, 4 (tau_c + theta_e))``, with ``tau_c = theta_e`` (the rule's
-    choice for tight, robust control) unless ``tau_c`` is given.
+    choice for tight, robust control) unless ``tau_c`` is given. A measurement filter's
+    time constant ``filter_tau`` adds to ``theta_e``.
+
+    Examples
+    --------
+    >>> import control
+    >>> p = LTIPlant.from_control(control.tf([2.0], [10.0, 1.0]), dt=1.0).with_input_delay(3)
+    >>> kc, ti = simc_pi_tuning(p)  # theta_e = 3 + 0.5: Kc = 10 / (2 * 7), Ti = min(10, 28)
+    >>> round(kc[0], 2), round(ti[0], 1)
+    (0.71, 10.0)
+    >>> kc, ti = simc_pi_tuning(p, filter_tau=1.5)  # theta_e = 5: Kc = 10 / (2 * 10)
+    >>> round(kc[0], 2)
+    0.5
     """
     if tau_c is not None and (not math.isfinite(tau_c) or tau_c <= 0):
         raise ValueError(f"tau_c must be a positive time, got {tau_c}")
+    if not (math.isfinite(filter_tau) and filter_tau >= 0):
+        raise ValueError(f"filter_tau must be a time >= 0, got {filter_tau}")
     kc, ti = [], []
     for m in fopdt_fit(plant, decouple=decouple):
-        theta = m["theta"] + plant.dt / 2
+        theta = m["theta"] + plant.dt / 2 + filter_tau
         tc = theta if tau_c is None else tau_c
         kc.append(m["tau"] / (m["k"] * (tc + theta)))
         ti.append(min(m["tau"], 4 * (tc + theta)))
@@ -172,6 +198,9 @@ class PIController:
     decouple : bool
         MIMO: loops on a static decoupler ``G(1)^-1`` (default), or the diagonal pairing
         ``u_i -> y_i`` (decentralised PI as on the Wood-Berry column, no decoupler).
+    filter_tau : float
+        First-order measurement filter time constant ``T_f`` (default 0: none); with
+        ``tuning="simc"`` the gains are retuned for it.
 
     Examples
     --------
@@ -189,6 +218,7 @@ class PIController:
         tuning: str = "imc",
         tau_c: float | None = None,
         decouple: bool = True,
+        filter_tau: float = 0.0,
     ):
         if plant.n_u != plant.n_y:
             raise ValueError(
@@ -201,7 +231,11 @@ class PIController:
         if tuning == "imc":
             kc, ti = imc_pi_tuning(plant, lam, decouple=decouple)
         else:
-            kc, ti = simc_pi_tuning(plant, tau_c=tau_c, decouple=decouple)
+            kc, ti = simc_pi_tuning(plant, tau_c=tau_c, decouple=decouple, filter_tau=filter_tau)
+        if not (math.isfinite(filter_tau) and filter_tau >= 0):
+            raise ValueError(f"filter_tau must be a time >= 0, got {filter_tau}")
+        self.filter_tau = filter_tau
+        self._a = math.exp(-plant.dt / filter_tau) if filter_tau > 0 else 0.0
         g0 = plant.dc_gain
         if decouple:  # static decoupler: loops v -> y of unit gain
             self.g0, self.dec = g0, torch.linalg.inv(g0)
@@ -215,11 +249,20 @@ class PIController:
         self.reset()
 
     def reset(self, n_envs: int | None = None) -> None:
-        self._v = self._e = None
+        self._v = self._e = self._yf = None
+
+    @property
+    def filtered_output(self) -> torch.Tensor | None:
+        """The measurement filter's output ``y_f`` ``[E, n_y]`` (None before the first
+        step, or without a filter)."""
+        return self._yf
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         n = self.n
         y, y_set = obs[:, :n].double(), obs[:, n : 2 * n].double()
+        if self._a > 0:  # first-order measurement filter, started at the first sample
+            self._yf = y if self._yf is None else self._a * self._yf + (1 - self._a) * y
+            y = self._yf
         e = y_set - y
         if self._v is None:  # bumpless start from rest: the input that holds y
             self._v = (y @ torch.linalg.inv(self.plant.dc_gain).T) @ self.g0.T

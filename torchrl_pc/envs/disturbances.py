@@ -1,4 +1,4 @@
-"""Unmeasured load disturbances: steps and ramps at the plant input or output.
+"""Unmeasured load disturbances: steps, ramps and random walks at the plant input or output.
 
 A :class:`LoadDisturbance` adds ``d(t)`` to what the plant receives (``where="input"``:
 ``x[t+1] = A x[t] + B (u[t] + d(t))``) or to what it puts out (``where="output"``:
@@ -6,7 +6,9 @@ A :class:`LoadDisturbance` adds ``d(t)`` to what the plant receives (``where="in
 ``ramp_steps > 0`` a ramp reaching ``size`` after that many steps and holding it.
 The controller never sees ``d``: the commanded input in the observation and in
 ``"u"`` excludes it; only its effect on the output shows. ``size`` is one vector for
-every plant copy or one row per copy.
+every plant copy or one row per copy. A :class:`RandomWalkLoad` is process noise that
+an estimator must track: ``d(t) = d(t - 1) + w(t)``, ``w ~ N(0, var)``, from ``at`` on,
+drawn from its own seeded generator (the same path for every controller run on it).
 
 Examples
 --------
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["LoadDisturbance"]
+__all__ = ["LoadDisturbance", "RandomWalkLoad"]
 
 
 class LoadDisturbance:
@@ -53,3 +55,63 @@ class LoadDisturbance:
     def __repr__(self) -> str:
         kind = f"ramp over {self.ramp_steps} steps" if self.ramp_steps else "step"
         return f"LoadDisturbance({self.where} {kind} at {self.at})"
+
+
+class RandomWalkLoad(LoadDisturbance):
+    """A random-walk load ``d(t) = d(t - 1) + w(t)``, ``w ~ N(0, var)``, from step ``at`` on.
+
+    Parameters
+    ----------
+    where : {"input", "output"}
+        Where the load enters (as for :class:`LoadDisturbance`).
+
+    Keyword Arguments
+    -----------------
+    var : sequence of float
+        Variance of the per-step increment, one per input (or output); its length
+        sets the width.
+    seed : int
+        Seeds the walk's own generator: episode ``i``'s path depends only on
+        ``(seed, i, t)``, whatever controller runs on it.
+    at : int
+        First step with an increment (default 1).
+
+    Examples
+    --------
+    >>> import torch
+    >>> w = RandomWalkLoad("input", var=[0.25], seed=0)
+    >>> d = w.value(torch.arange(5).unsqueeze(-1), n_envs=5)  # env i at its step i
+    >>> d[0].item(), bool(torch.equal(d, w.value(torch.arange(5).unsqueeze(-1), n_envs=5)))
+    (0.0, True)
+    """
+
+    def __init__(self, where: str, *, var, seed: int, at: int = 1):
+        var = torch.as_tensor(var, dtype=torch.float64)
+        if var.ndim != 1 or not torch.isfinite(var).all() or (var < 0).any():
+            raise ValueError(f"var must be a [n] vector of variances >= 0, got {var.tolist()}")
+        super().__init__(where, size=var.sqrt(), at=at)
+        self.var, self.seed = var, int(seed)
+        self._path = torch.zeros(0, 0, self.width, dtype=torch.float64)
+
+    def _grow(self, n_envs: int, steps: int) -> None:
+        """Draw the paths of ``n_envs`` episodes for ``steps`` steps (episode by episode,
+        so a path does not depend on how many episodes run beside it)."""
+        steps = max(steps, 2 * self._path.shape[1], 64)
+        rows = []
+        for i in range(n_envs):
+            g = torch.Generator().manual_seed(self.seed * 100_003 + i)
+            w = torch.randn(steps, self.width, generator=g, dtype=torch.float64) * self.size
+            w[: self.at] = 0.0  # no increment before ``at``: d(t) = 0 for t < at
+            rows.append(w.cumsum(0))
+        self._path = torch.stack(rows)
+
+    def value(self, t: torch.Tensor, *, n_envs: int) -> torch.Tensor:
+        """``d(t)`` ``[N, n]`` at the steps ``t`` ``[N, 1]`` (int, steps since reset)."""
+        t = t.long().flatten().cpu()
+        if self._path.shape[0] < n_envs or self._path.shape[1] <= int(t.max()):
+            self._grow(max(n_envs, self._path.shape[0]), int(t.max()) + 1)
+        d = self._path[torch.arange(n_envs), t]
+        return d.to(self.size.device)
+
+    def __repr__(self) -> str:
+        return f"RandomWalkLoad({self.where}, var={self.var.tolist()}, from {self.at})"

@@ -50,13 +50,13 @@ def episode_metrics(
 
     Examples
     --------
-    >>> y = torch.tensor([[[0.0], [0.5], [0.9], [1.0]]])
+    >>> y = torch.tensor([[[0.0], [0.5], [0.95], [1.0]]])
     >>> ys = torch.ones_like(y)
     >>> u = torch.tensor([[[10.0], [8.0], [8.0]]])
     >>> m = episode_metrics(y, ys, u, u_low=torch.zeros(1), u_high=torch.full((1,), 10.0),
     ...                     final_window=2)
     >>> round(m["iae"].item(), 6), int(m["settling_step"]), m["input_tv"].item()
-    (0.6, 2, 2.0)
+    (0.55, 2, 2.0)
     """
     e = tracking_error(y, y_set)
     t_len = y.shape[1] - 1

@@ -1,5 +1,10 @@
 """The evaluation report of a run: learned policy vs PI vs MPC (vs deadbeat) per scenario.
 
+Every scenario also runs the estimator baselines tuned to its stated noise
+(:mod:`torchrl_pc.evaluation.estimators`: offset-free MPC with a noise-tuned Kalman
+filter, filtered SIMC PI), and each table ends with the learned controller's IAE
+against the best baseline on that scenario, named.
+
 :func:`evaluate_run` loads ``<run_dir>/policy.pt2`` and ``summary.json`` (plant
 matrices, bounds, observation layout), runs every scenario that fits the plant
 for every controller through the same env and metrics, and writes
@@ -24,6 +29,7 @@ from torchrl_pc.baselines import (
     diagonal_pairing_ok,
 )
 from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
+from torchrl_pc.evaluation.estimators import describe_tuning, estimator_baselines
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
@@ -34,6 +40,8 @@ __all__ = [
     "layout_from_summary",
     "evaluate_run",
     "controllers_for",
+    "resolve_mpc_horizon",
+    "best_baseline",
     "REPORT_METRICS",
 ]
 
@@ -73,6 +81,26 @@ def plant_from_summary(summary: dict) -> LTIPlant:
     return plant
 
 
+def resolve_mpc_horizon(plant: LTIPlant, mpc_horizon: int | None) -> int:
+    """``mpc_horizon``, or where it is ``None`` the paper's 10 steps (paper plants) or what
+    the plant's time scale needs (:func:`~torchrl_pc.evaluation.criterion.mpc_horizon_for`)."""
+    if mpc_horizon is None:
+        return 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
+    if isinstance(mpc_horizon, bool) or not isinstance(mpc_horizon, int) or mpc_horizon < 1:
+        raise ValueError(f"mpc_horizon={mpc_horizon!r}: must be an integer >= 1 (or null)")
+    return mpc_horizon
+
+
+def best_baseline(per_controller: dict[str, dict], key: str = "mean_iae") -> tuple[str, float]:
+    """The classical controller (any name not starting with ``ddpg``) with the lowest
+    ``key`` on one scenario, and that value."""
+    base = {c: s[key] for c, s in per_controller.items() if not c.startswith("ddpg")}
+    if not base:
+        raise ValueError("no baseline among the controllers: " + ", ".join(per_controller))
+    name = min(base, key=base.get)
+    return name, base[name]
+
+
 def controllers_for(
     plant: LTIPlant,
     policy,
@@ -94,10 +122,7 @@ def controllers_for(
     that run was judged as; ``"ddpg"`` stays the bare actor.
     """
     lam = pi_lambda if pi_lambda is not None else plant.dt * (1.0 if plant.n_y == 1 else 5.0)
-    if mpc_horizon is None:  # the paper's 10 steps, or what the plant's time scale needs
-        mpc_horizon = 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
-    elif isinstance(mpc_horizon, bool) or not isinstance(mpc_horizon, int) or mpc_horizon < 1:
-        raise ValueError(f"mpc_horizon={mpc_horizon!r}: must be an integer >= 1 (or null)")
+    mpc_horizon = resolve_mpc_horizon(plant, mpc_horizon)
     ctrls = {"ddpg": policy}
     if trim is not None:
         if layout is None:
@@ -215,9 +240,12 @@ def evaluate_run(
     )
     if _learning_curve(run_dir, out / "learning_curve.png"):
         md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
+    horizon = resolve_mpc_horizon(plant, mpc_horizon)
     for name in names:
         sc = all_sc[name]
-        res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in ctrls.items()}
+        tuned = estimator_baselines(plant, sc, horizon=horizon)
+        sc_ctrls = {**ctrls, **tuned}
+        res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in sc_ctrls.items()}
         metrics[name] = {c: r["summary"] for c, r in res.items()}
         zoom = None if (sc.noisy or sc.schedule_steps is not None) else min(sc.steps, 40)
         fig = plot_responses(
@@ -242,6 +270,10 @@ def evaluate_run(
             sc.description + f" ({sc.y0.shape[0]} episodes x "
             f"{len(sc.noise_seeds)} seeds, {sc.steps} steps)",
             "",
+            "Estimator baselines tuned to this scenario's stated noise: "
+            + describe_tuning(tuned)
+            + ".",
+            "",
             "| controller | " + " | ".join(h for _, h in REPORT_METRICS) + " | IAE range |",
             "|---" * (len(REPORT_METRICS) + 2) + "|",
         ]
@@ -252,6 +284,13 @@ def evaluate_run(
                 + " | ".join(cells)
                 + f" | {s['iae_seed_min']:.3g}-{s['iae_seed_max']:.3g} |"
             )
+        best, best_iae = best_baseline(metrics[name])
+        md += [""] + [
+            f"`{c}` IAE {s['mean_iae']:.3g} = {s['mean_iae'] / best_iae:.2f}x the best "
+            f"baseline on this scenario, `{best}` ({best_iae:.3g})."
+            for c, s in metrics[name].items()
+            if c.startswith("ddpg")
+        ]
         md += ["", f"![{name}]({name}.png)", ""]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     (out / "report.md").write_text("\n".join(md) + "\n")

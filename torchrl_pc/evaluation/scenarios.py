@@ -13,7 +13,15 @@ scenario                   episodes
 ``mimo_output_noise``      MIMO criterion episodes, output noise variance 0.01 (Fig 7)
 ``disturbance_step_input``   at rest at each setpoint, an unmeasured input load step
 ``disturbance_step_output``  the same at the output (both: every plant)
+``disturbance_step_input_noisy``  the input load step under output noise (every plant)
+``process_noise_walk``       a random-walk load at the input (process noise) under output
+                             noise (every plant): estimation is not free
 =========================  ==========================================================
+
+The last two are where an estimator must trade tracking against noise; the
+noise-tuned estimator baselines of :mod:`torchrl_pc.evaluation.estimators` read each
+scenario's stated variances (``output_noise_var``, ``input_noise_var``,
+``load_walk_var``).
 
 Noise scenarios run each episode under several noise seeds (``noise_seeds``) and
 report means over all of them, with the spread of the per-seed means.
@@ -21,6 +29,7 @@ report means over all of them, with the spread of the per-seed means.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -29,7 +38,7 @@ import torch
 from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.envs.setpoints import SetpointSchedule
 from torchrl_pc.evaluation.criterion import criterion_for, run_episodes, trajectory_metrics
-from torchrl_pc.envs.disturbances import LoadDisturbance
+from torchrl_pc.envs.disturbances import LoadDisturbance, RandomWalkLoad
 from torchrl_pc.evaluation.metrics import aggregate, tracking_error
 from torchrl_pc.plants.lti import LTIPlant
 
@@ -44,6 +53,8 @@ SISO_SCENARIOS = (
     "setpoint_change_inout",
     "disturbance_step_input",
     "disturbance_step_output",
+    "disturbance_step_input_noisy",
+    "process_noise_walk",
     "unseen_setpoints",
 )
 MIMO_SCENARIOS = (
@@ -51,7 +62,16 @@ MIMO_SCENARIOS = (
     "mimo_output_noise",
     "disturbance_step_input",
     "disturbance_step_output",
+    "disturbance_step_input_noisy",
+    "process_noise_walk",
 )
+#: Output noise variance of the noisy load scenarios, SISO and MIMO (the MIMO noise
+#: scenario's 0.01, Fig 7).
+LOAD_NOISE_VAR = {"siso": 0.1, "mimo": 0.01}
+#: Per-sample standard deviation of the random-walk load, a fraction of each input's
+#: range (SISO 0.5 % of the paper machine's 100; the column's strong direction amplifies
+#: its inputs, so 0.1 %).
+WALK_STD = {"siso": 0.005, "mimo": 0.001}
 
 
 @dataclass
@@ -69,10 +89,22 @@ class Scenario:
     noise_seeds: list[int] = field(default_factory=lambda: [0])
     description: str = ""
     disturbance: LoadDisturbance | None = None  # an unmeasured load, per episode
+    load_walk_var: list[float] | None = None  # random-walk input load, variance per input
+
+    def __post_init__(self):
+        if self.load_walk_var is not None:
+            self.load_walk_var = [float(v) for v in self.load_walk_var]
 
     @property
     def noisy(self) -> bool:
-        return self.output_noise_var > 0 or self.input_noise_var > 0
+        return self.output_noise_var > 0 or self.input_noise_var > 0 or bool(self.load_walk_var)
+
+    def disturbances(self, seed: int) -> list[LoadDisturbance]:
+        """The loads of one run under noise seed ``seed`` (the walk's path follows it)."""
+        out = [] if self.disturbance is None else [self.disturbance]
+        if self.load_walk_var is not None:
+            out.append(RandomWalkLoad("input", var=self.load_walk_var, seed=seed))
+        return out
 
     def make_env(self, plant: LTIPlant, seed: int, **env_kwargs) -> ProcessControlEnv:
         sched = None
@@ -86,7 +118,7 @@ class Scenario:
             output_noise_var=self.output_noise_var,
             input_noise_var=self.input_noise_var,
             schedule=sched,
-            disturbance=self.disturbance,
+            disturbance=self.disturbances(seed),
             **kw,
         )
 
@@ -195,6 +227,8 @@ def _disturbance_scenarios(plant: LTIPlant, base) -> dict[str, Scenario]:
     size_u[:, 0] = 0.1 * ub.range[0] * torch.where(u_rest[:, 0] > ub.center[0], 1.0, -1.0)
     size_y = torch.zeros(n, plant.n_y, dtype=torch.float64)
     size_y[:, 0] = 0.1 * yb.range[0] * torch.where(y_set[:, 0] > yb.center[0], 1.0, -1.0)
+    family = "siso" if plant.n_y == 1 else "mimo"
+    noise, seeds = LOAD_NOISE_VAR[family], [0, 1, 2]
     out = {}
     for where, size in (("input", size_u), ("output", size_y)):
         name = f"disturbance_step_{where}"
@@ -208,6 +242,26 @@ def _disturbance_scenarios(plant: LTIPlant, base) -> dict[str, Scenario]:
             f"of the {'input' if where == 'input' else 'output'} range at step "
             f"{DISTURBANCE_AT}: IAE after it, peak deviation, recovery steps",
         )
+    out["disturbance_step_input_noisy"] = dataclasses.replace(
+        out["disturbance_step_input"],
+        name="disturbance_step_input_noisy",
+        output_noise_var=noise,
+        noise_seeds=seeds,
+        description=f"the input load step under output noise of variance {noise}",
+    )
+    walk = [(WALK_STD[family] * float(r)) ** 2 for r in ub.range]
+    out["process_noise_walk"] = Scenario(
+        "process_noise_walk",
+        y_set.clone(),
+        y_set.clone(),
+        steps=base.steps,
+        output_noise_var=noise,
+        load_walk_var=walk,
+        noise_seeds=seeds,
+        description=f"at rest at the setpoint, a random-walk load at the input (increment "
+        f"variance {', '.join(f'{w:.3g}' for w in walk)} per sample) under output noise "
+        f"{noise}",
+    )
     return out
 
 

@@ -1,0 +1,206 @@
+"""Independent references: the MPC's QP against scipy's bounded least squares, the
+metrics against a trajectory computed by hand, each criterion rule alone, the TD
+target's bootstrapping, and the estimator baselines against their stated covariances."""
+
+import numpy as np
+import pytest
+import scipy.optimize
+import torch
+
+from torchrl_pc.agents import AgentConfig, make_agent
+from torchrl_pc.agents.ddpg import make_loss
+from torchrl_pc.baselines import MPCController, PIController
+from torchrl_pc.envs import LoadDisturbance, ProcessControlEnv, RandomWalkLoad
+from torchrl_pc.evaluation import mimo_criterion
+from torchrl_pc.evaluation.criterion import run_episodes
+from torchrl_pc.evaluation.estimators import estimator_baselines
+from torchrl_pc.evaluation.metrics import episode_metrics
+from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
+from torchrl_pc.plants import LTIPlant, distillation_column, paper_machine
+
+F64 = torch.float64
+
+
+# ----------------------------------------------------------------------------- MPC's QP
+def _random_plant(rng, n_x, n_u, n_y):
+    a = rng.normal(size=(n_x, n_x))
+    a *= 0.9 / max(abs(np.linalg.eigvals(a)))  # stable
+    b, c = rng.normal(size=(n_x, n_u)), rng.normal(size=(n_y, n_x))
+    return LTIPlant(
+        a, b, c, np.zeros((n_y, n_u)), dt=1.0, u_bounds=(-1.0, 1.0), y_bounds=(-10.0, 10.0)
+    )
+
+
+def _predict(plant, x0, inputs, d, where):
+    """Outputs y_1..y_N by simulating the model step by step (no condensed matrices)."""
+    a, b, c = (m.numpy() for m in (plant.A, plant.B, plant.C))
+    x, ys = x0.copy(), []
+    for u in inputs:
+        x = a @ x + b @ (u + d if where == "input" else u)
+        ys.append(c @ x + (d if where == "output" else 0.0))
+    return np.concatenate(ys)
+
+
+@pytest.mark.parametrize("where", ["output", "input"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_mpc_qp_matches_scipy_bounded_least_squares(seed, where):
+    """The QP, written as the bounded least-squares problem it is and solved by scipy's
+    ``lsq_linear`` (trust-region reflective, no shared matrices), on random stable plants
+    with setpoints far enough that input bounds are active."""
+    rng = np.random.default_rng(seed)
+    n_x, n_u = 3, 2
+    plant = _random_plant(rng, n_x, n_u, n_u)
+    horizon, q, r = 6, 1.0, 0.05
+    mpc = MPCController(
+        plant, horizon=horizon, output_weight=q, move_penalty=r, disturbance_model=where
+    )
+    x0, d = rng.normal(size=n_x), rng.normal(size=n_u) * 0.3
+    y_set, u_prev = rng.normal(size=n_u) * 5.0, rng.uniform(-1, 1, size=n_u)
+    # residual(U) = [sqrt(q) (Y(U) - y_set); sqrt(r) (u_k - u_{k-1})], affine in U
+    n = horizon * n_u
+
+    def residual(flat):
+        inputs = flat.reshape(horizon, n_u)
+        track = _predict(plant, x0, inputs, d, where) - np.tile(y_set, horizon)
+        moves = np.diff(np.vstack([u_prev, inputs]), axis=0).ravel()
+        return np.concatenate([np.sqrt(q) * track, np.sqrt(r) * moves])
+
+    r0 = residual(np.zeros(n))
+    jac = np.column_stack([residual(np.eye(n)[i]) - r0 for i in range(n)])
+    ref = scipy.optimize.lsq_linear(jac, -r0, bounds=(-1.0, 1.0), tol=1e-12, method="bvls")
+    assert ref.success
+    assert np.isclose(np.abs(ref.x), 1.0).any(), "the instance should have active bounds"
+    got = mpc.solve(0, x0, d, y_set, u_prev)
+    np.testing.assert_allclose(got, ref.x, atol=2e-4)
+
+
+def test_input_disturbance_estimate_converges_to_the_load():
+    """Offset-free MPC with the input disturbance model: under a constant unmeasured input
+    load the estimate of d converges to the load and the output returns to the setpoint."""
+    plant = paper_machine()
+    env = ProcessControlEnv(
+        plant,
+        batch_size=[1],
+        settle_steps=0,
+        max_steps=120,
+        seed=0,
+        disturbance=LoadDisturbance("input", size=[8.0], at=5),
+    )
+    mpc = MPCController(plant, disturbance_model="input", disturbance_var=1.0, meas_noise_var=1e-4)
+    y = torch.tensor([[5.0]], dtype=F64)
+    traj = run_episodes(mpc, env, y0=y, y_set=y, steps=120)
+    assert mpc.disturbance_estimate[0].tolist() == pytest.approx([8.0], abs=1e-3)
+    assert abs(float(traj["y"][0, -1, 0]) - 5.0) < 1e-4
+
+
+# ----------------------------------------------------------------------------- metrics
+def test_metrics_on_a_hand_computed_mimo_trajectory():
+    """Two outputs, two inputs, a setpoint change of output 0 at t = 2, inputs at bounds.
+    Every value below is worked out by hand in the comments."""
+    ys = torch.tensor([[[1, 2], [1, 2], [3, 2], [3, 2], [3, 2]]], dtype=F64)
+    y = torch.tensor([[[0, 0], [0.5, 1.5], [1.2, 2.05], [2.5, 2.0], [3.02, 2.0]]], dtype=F64)
+    u = torch.tensor([[[10, 5], [7, 5], [7, 0], [6, 4]]], dtype=F64)
+    m = episode_metrics(
+        y,
+        ys,
+        u,
+        u_low=torch.zeros(2, dtype=F64),
+        u_high=torch.full((2,), 10.0, dtype=F64),
+        band=0.1,
+        final_window=2,
+    )
+    # e[t] = y[t] - ys[t-1]: [-.5,-.5], [.2,.05], [-.5,0], [.02,0]
+    assert m["iae"].item() == pytest.approx(0.5 + 0.5 + 0.2 + 0.05 + 0.5 + 0.02)
+    assert m["iae_per_output"][0].tolist() == pytest.approx([1.22, 0.55])
+    assert m["ise"].item() == pytest.approx(0.25 + 0.25 + 0.04 + 0.0025 + 0.25 + 0.0004)
+    assert m["settling_step"].item() == 4  # |e| > 0.1 last at t = 3
+    assert m["overshoot"].item() == pytest.approx(0.2)  # output 0 at t = 2, past 1 upwards
+    assert m["final_error"].item() == pytest.approx((0.5 + 0 + 0.02 + 0) / 4)  # t = 3, 4
+    assert m["input_tv"].item() == pytest.approx(3 + 0 + 0 + 5 + 1 + 4)
+    assert m["time_at_bounds"].item() == pytest.approx(0.5)  # steps 0 (10) and 2 (0)
+
+
+def test_mimo_criterion_band_start_alone_fails_an_episode():
+    crit = mimo_criterion(distillation_column())
+    t_len = crit.steps
+    base = torch.full((1, t_len + 1, 2), 2.0, dtype=F64)
+
+    def traj(err_from):
+        y = base.clone()
+        y[0, :err_from, 0] += 0.5  # out of band before ``err_from``
+        return {"y": y, "y_set": base.clone()}
+
+    assert crit.settled(traj(crit.band_from)).item()
+    assert not crit.settled(traj(crit.band_from + 1)).item()
+
+
+# ----------------------------------------------------------------------------- TD target
+def test_td_target_bootstraps_on_truncation_but_not_on_termination():
+    """DDPGLoss's TD(0) target is ``r + gamma Q'(s', pi'(s'))`` unless the step
+    *terminated*; a step cut by the time limit (truncated) still bootstraps."""
+    plant = paper_machine()
+    env = ProcessControlEnv(plant, batch_size=[4], seed=0)
+    agent = make_agent(env, AgentConfig())
+    gamma = 0.9
+    loss = make_loss(agent, gamma=gamma, loss_function="l2")
+    with torch.no_grad():
+        td = env.rollout(1, agent.actor, break_when_any_done=False)[:, 0]
+    term = torch.tensor([[True], [False], [False], [True]])
+    trunc = torch.tensor([[False], [True], [False], [False]])
+    td["next", "terminated"], td["next", "truncated"] = term, trunc
+    td["next", "done"] = term | trunc
+    agent.actor.eval(), agent.critic.eval()
+    with torch.no_grad():
+        q = agent.critic(td.clone())["state_action_value"]
+        nxt = td["next"].clone()
+        q_next = agent.critic(agent.actor(nxt))["state_action_value"]
+        out = loss(td.clone())
+    r = td["next", "reward"]
+    target = r + gamma * q_next * (~term)
+    # loss_value is the mean squared TD error with l2: compare through td_error
+    expected = (q - target).pow(2).mean()
+    assert out["loss_value"].item() == pytest.approx(expected.item(), rel=1e-5)
+    wrong = (q - (r + gamma * q_next * ~(term | trunc))).pow(2).mean()
+    assert abs(wrong.item() - expected.item()) > 1e-6  # the test can tell the two apart
+
+
+# ----------------------------------------------------------------------------- estimators
+def test_noise_tuned_mpc_reads_the_scenarios_stated_covariances():
+    plant = paper_machine()
+    sc = scenarios_for(plant)
+    walk = estimator_baselines(plant, sc["process_noise_walk"], horizon=10)
+    mpc = walk["MPC + KF (input d)"]
+    assert mpc.meas_noise_var == 0.1 and mpc.disturbance_var == pytest.approx(0.25)
+
+
+def test_noise_tuned_estimator_filters_output_noise():
+    """The issue's point, measured: with its covariances set from the stated measurement
+    noise, the offset-free MPC's IAE under output noise 0.1 comes back near its nominal
+    one, far below the fixed-gain filter's."""
+    plant = paper_machine()
+    sc = scenarios_for(plant)["output_noise_0.1"]
+    sc.noise_seeds = [0]
+    tuned = estimator_baselines(plant, sc, horizon=10)["MPC + KF (output d)"]
+    plain = MPCController(plant, horizon=10)
+    iae_tuned = run_scenario(sc, tuned, plant)["summary"]["mean_iae"]
+    iae_plain = run_scenario(sc, plain, plant)["summary"]["mean_iae"]
+    assert iae_tuned < 4.0 < 15.0 < iae_plain
+
+
+def test_pi_measurement_filter_is_first_order():
+    plant = paper_machine()
+    pi = PIController(plant, tuning="simc", filter_tau=2.0)
+    a = np.exp(-1.0 / 2.0)
+    obs = torch.tensor([[4.0, 5.0]], dtype=F64)
+    pi(obs)  # starts the filter at the first sample
+    pi(torch.tensor([[6.0, 5.0]], dtype=F64))
+    assert pi.filtered_output.item() == pytest.approx(a * 4.0 + (1 - a) * 6.0)
+
+
+def test_random_walk_load_has_the_stated_increment_variance():
+    w = RandomWalkLoad("input", var=[0.25], seed=3)
+    n, t_len = 400, 50
+    t = torch.full((n, 1), t_len)
+    d = w.value(t, n_envs=n)  # d(50) sums 50 increments (steps 1..50)
+    assert d.var().item() == pytest.approx(0.25 * t_len, rel=0.2)
+    assert torch.equal(w.value(torch.zeros(n, 1, dtype=torch.long), n_envs=n), torch.zeros(n, 1))
