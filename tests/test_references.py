@@ -204,3 +204,109 @@ def test_random_walk_load_has_the_stated_increment_variance():
     d = w.value(t, n_envs=n)  # d(50) sums 50 increments (steps 1..50)
     assert d.var().item() == pytest.approx(0.25 * t_len, rel=0.2)
     assert torch.equal(w.value(torch.zeros(n, 1, dtype=torch.long), n_envs=n), torch.zeros(n, 1))
+
+
+# ----------------------------------------------------------------------------- edges
+def test_in_band_is_every_output_within_epsilon_inclusive():
+    from torchrl_pc.envs.rewards import in_band
+
+    e = torch.tensor([[0.25, -0.25], [0.25, 0.5], [0.0, 0.0]], dtype=F64)
+    got = in_band(e, 0.25)
+    assert got.shape == (3, 1) and got.flatten().tolist() == [True, False, True]
+
+
+def test_reward_dtype_and_polar_tie_is_not_closer():
+    from torchrl_pc.envs.rewards import compute_reward
+
+    prev = torch.tensor([[1.0], [1.0]], dtype=F64)
+    now = torch.tensor([[1.0], [-1.0]], dtype=F64)  # the same |e|: not closer
+    r = compute_reward("polar", now, prev, c=5.0, epsilon=0.01)
+    assert r.dtype == F64 and r.flatten().tolist() == [-1.0, -1.0]
+
+
+def _m(y, ys, u, low, high, **kw):
+    return episode_metrics(
+        torch.tensor(y, dtype=F64),
+        torch.tensor(ys, dtype=F64),
+        torch.tensor(u, dtype=F64),
+        u_low=torch.tensor(low, dtype=F64),
+        u_high=torch.tensor(high, dtype=F64),
+        **kw,
+    )
+
+
+def test_metrics_edges_band_start_direction_and_bound_tolerance():
+    # |e| exactly at the band is in it; never out of band settles at t = 0
+    m = _m(
+        [[[1.0], [1.25], [1.0]]],
+        [[[1.0], [1.0], [1.0]]],
+        [[[0.0], [0.0]]],
+        [-10.0],
+        [10.0],
+        band=0.25,
+    )
+    assert m["settling_step"].tolist() == [0.0] and m["settling_step"].dtype == F64
+    # e[0] is against the setpoint shown at t = 0, e[t] against the one at t - 1
+    m = _m([[[0.0], [2.0]]], [[[1.0], [2.0]]], [[[0.0]]], [-10.0], [10.0], band=0.1)
+    assert m["iae"].item() == 1.0 and m["settling_step"].item() == 2.0
+    m = _m([[[1.0], [1.0]]], [[[1.0], [2.0]]], [[[0.0]]], [-10.0], [10.0], band=0.1)
+    assert m["settling_step"].item() == 0.0  # e[0] = 1 - 1, not 1 - 2
+    # a downward step from 2 to 1 that dips to 0.7: overshoot 0.3; two episodes, one
+    # starting at its setpoint (no step: no overshoot, and no division by the direction)
+    y = [[[2.0], [0.7], [1.0]], [[1.0], [1.4], [1.0]]]
+    ys = [[[1.0], [1.0], [1.0]], [[1.0], [1.0], [1.0]]]
+    m = _m(y, ys, [[[0.0], [0.0]], [[0.0], [0.0]]], [-10.0], [10.0])
+    assert m["overshoot"].tolist() == pytest.approx([0.3, 0.0])
+    # inputs within 1e-6 of the range from a bound count as at it, not further
+    low, high = [-10.0], [10.0]  # range 20: tolerance 2e-5
+    u = [[[-10.0 + 1e-5], [10.0 - 1e-5], [10.0 - 1e-4], [0.0]]]
+    m = _m([[[0.0]] * 5], [[[0.0]] * 5], u, low, high)
+    assert m["time_at_bounds"].item() == pytest.approx(0.5)
+
+
+def test_aggregate_names_and_means():
+    from torchrl_pc.evaluation.metrics import aggregate
+
+    out = aggregate(
+        {
+            "settled": torch.tensor([True, False, True, True]),
+            "iae": torch.tensor([1.0, 2.0, 3.0, 6.0]),
+            "iae_per_output": torch.tensor([[1.0, 0.0], [3.0, 2.0], [2.0, 4.0], [2.0, 2.0]]),
+            "settling_step": torch.tensor([3.0, 9.0, 4.0, 1.0]),
+        }
+    )
+    assert out == {
+        "frac_settled": 0.75,
+        "mean_iae": 3.0,
+        "mean_iae_per_output_0": 2.0,
+        "mean_iae_per_output_1": 2.0,
+        "mean_settling_step": 4.25,
+        "max_settling_step": 9.0,
+    }
+
+
+def test_the_paper_criteria_episodes_and_rules():
+    from torchrl_pc.evaluation import siso_criterion
+
+    c = siso_criterion()
+    assert (c.steps, c.band, c.band_from, c.final_window, c.final_tol) == (200, 0.1, 20, 100, 0.02)
+    pairs = {
+        (a, b) for a, b in zip(c.y0.flatten().tolist(), c.y_set.flatten().tolist(), strict=True)
+    }
+    assert pairs == {(a, float(b)) for a in (0.0, 5.0, 10.0) for b in range(11)}
+    assert len(c.y0) == 33 and c.y0.dtype == F64
+    c2 = siso_criterion((2.0, 6.0))
+    assert sorted(set(c2.y0.flatten().tolist())) == [2.0, 4.0, 6.0]
+    assert sorted(set(c2.y_set.flatten().tolist())) == [2.0, 3.0, 4.0, 5.0, 6.0]
+    plant = distillation_column()
+    m = mimo_criterion(plant)
+    assert (m.steps, m.band, m.band_from, m.final_window, m.final_tol) == (200, 0.1, 150, 50, None)
+    assert m.y0.shape == m.y_set.shape == (36, 2)
+    assert len({tuple(r) for r in m.y_set.tolist()}) == 12
+    assert len({tuple(r) for r in m.y0.tolist()}) == 3
+    assert ((m.y_set[:, 0] - m.y_set[:, 1]).abs() <= 0.5).all()
+    u = plant.input_for_output(m.y_set)
+    assert ((u >= plant.u_bounds.low) & (u <= plant.u_bounds.high)).all()  # reachable
+    again = mimo_criterion(plant)
+    assert torch.equal(again.y_set, m.y_set) and torch.equal(again.y0, m.y0)
+    assert not torch.equal(mimo_criterion(plant, seed=1).y_set, m.y_set)
