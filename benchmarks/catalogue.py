@@ -6,11 +6,18 @@ Run:  python benchmarks/catalogue.py [--plants fopdt sopdt ...] [--seeds 0 1 2]
 For each plant and seed it trains ``recipes/ddpg_siso.py plant=<name>`` with the
 recipe defaults (bounds are the only per-plant settings, and they live in the
 catalogue), stopping at the plant-scaled criterion's first solve or the wall budget,
-then runs the exported policy, SIMC PI and the MPC (with the plant's model and
-horizon) through the nominal, output-noise and load-disturbance scenarios. Prints
-one row per plant (median over seeds) with IAE ratios against the MPC (nominal, noise)
-and SIMC PI (disturbances). Targets (issue "Any plant"): solved within 10 minutes,
-nominal IAE <= 1.1x MPC, disturbance IAE <= SIMC PI, output-noise IAE <= MPC (SISO).
+then runs the exported policy, SIMC PI, the MPC (with the plant's model and
+horizon) and the estimator baselines tuned to each scenario's stated noise
+(:mod:`torchrl_pc.evaluation.estimators`) through the nominal, output-noise and
+load-disturbance scenarios. Prints one row per plant (median over seeds) with IAE
+ratios against the MPC (nominal, noise) and SIMC PI (disturbances), as the targets of
+the issue "Any plant" name them (solved within 10 minutes, nominal IAE <= 1.1x MPC,
+disturbance IAE <= SIMC PI, output-noise IAE <= MPC on the SISO plants), and against
+the best baseline of each scenario (the lowest IAE of every classical controller),
+which is the comparison the README states.
+
+``--evaluate-only`` re-evaluates run directories already under ``--out`` (each
+``<plant>_s<seed>``) without training.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from hydra import compose, initialize_config_dir
 
 from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
 from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
+from torchrl_pc.evaluation.estimators import estimator_baselines
 from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import PLANTS
@@ -54,9 +62,12 @@ def evaluate(run_dir: Path) -> dict:
     sc = scenarios_for(plant)
     out = {}
     for name in scenario_names(plant.n_y):
-        for c, ctrl in ctrls.items():
+        tuned = estimator_baselines(plant, sc[name], horizon=horizon)
+        for c, ctrl in {**ctrls, **tuned}.items():
             m = run_scenario(sc[name], ctrl, plant, **summary["eval_env"])["summary"]
             out[(name, c)] = m.get("mean_dist_iae", m["mean_iae"])
+        best = min((c for c in (*ctrls, *tuned) if c != "ddpg"), key=lambda c: out[(name, c)])
+        out[(name, "best")], out[(name, "best_name")] = out[(name, best)], best
     return {"summary": summary, "iae": out}
 
 
@@ -68,6 +79,9 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=200_000)
     parser.add_argument("--out", default="runs/catalogue")
     parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
+    parser.add_argument(
+        "--evaluate-only", action="store_true", help="re-evaluate the runs under --out"
+    )
     args = parser.parse_args()
     rows = []
     for name in args.plants:
@@ -86,7 +100,8 @@ def main() -> None:
                         *args.set,
                     ],
                 )
-            train(cfg, run_dir, progress=False)
+            if not args.evaluate_only:
+                train(cfg, run_dir, progress=False)
             per_seed.append(evaluate(run_dir))
         rows.append((name, per_seed))
         _print_row(name, per_seed)
@@ -117,6 +132,14 @@ def _row(name, per_seed) -> dict:
         "d_in_pi": _med([i[(d_in, "pi")] for i in iae]),
         "d_out": _med([i[(d_out, "ddpg")] for i in iae]),
         "d_out_pi": _med([i[(d_out, "pi")] for i in iae]),
+        **{
+            f"{k}_best": _med([i[(sc, "best")] for i in iae])
+            for k, sc in (("nominal", nom), ("noise", noise), ("d_in", d_in), ("d_out", d_out))
+        },
+        **{
+            f"{k}_best_name": "/".join(sorted({i[(sc, "best_name")] for i in iae}))
+            for k, sc in (("nominal", nom), ("noise", noise), ("d_in", d_in), ("d_out", d_out))
+        },
     }
 
 
@@ -140,6 +163,24 @@ def _table(rows) -> str:
             f"| {r['noise']:.2f} ({r['noise'] / r['noise_mpc']:.2f}x) "
             f"| {r['d_in']:.2f} ({r['d_in'] / r['d_in_pi']:.2f}x) "
             f"| {r['d_out']:.2f} ({r['d_out'] / r['d_out_pi']:.2f}x) |"
+        )
+    lines += [
+        "",
+        "Against the best baseline of each scenario (learned IAE / best baseline's IAE, and "
+        "which baseline that is):",
+        "",
+        "| plant | nominal | output noise | input load | output load |",
+        "|---|---|---|---|---|",
+    ]
+    for name, per_seed in rows:
+        r = _row(name, per_seed)
+        lines.append(
+            f"| {name} | "
+            + " | ".join(
+                f"{r[k] / r[k + '_best']:.2f}x {r[k + '_best_name']} ({r[k + '_best']:.3g})"
+                for k in ("nominal", "noise", "d_in", "d_out")
+            )
+            + " |"
         )
     return "\n".join(lines)
 

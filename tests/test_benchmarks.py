@@ -34,6 +34,7 @@ def test_catalogue_benchmark_runs(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| delay_dominant | " in out.stdout and "x MPC" in out.stdout
+    assert "Against the best baseline of each scenario" in out.stdout
     assert (tmp_path / "delay_dominant_s0" / "policy.onnx").is_file()
 
 

@@ -310,3 +310,83 @@ def test_the_paper_criteria_episodes_and_rules():
     again = mimo_criterion(plant)
     assert torch.equal(again.y_set, m.y_set) and torch.equal(again.y0, m.y0)
     assert not torch.equal(mimo_criterion(plant, seed=1).y_set, m.y_set)
+
+
+def test_plant_scaled_criterion_and_mpc_horizon_on_a_slow_lag():
+    """A lag of 8 s (no dead time): the MPC horizon covers 3 time constants (24 steps),
+    and the scaled criterion's band starts at 1.2x the worst settling step that MPC
+    reaches on the reachable episodes, the episodes lengthened to keep the final window."""
+    import math
+
+    import control
+
+    from torchrl_pc.evaluation.criterion import criterion_for, mpc_horizon_for, trajectory_metrics
+
+    def lag(tau, name):
+        return LTIPlant.from_control(
+            control.tf([1.0], [tau, 1.0]),
+            dt=1.0,
+            u_bounds=(0.0, 8.0),
+            y_bounds=(0.0, 10.0),
+            name=name,
+        )
+
+    assert mpc_horizon_for(lag(8.0, "lag8")) == 24
+    assert mpc_horizon_for(lag(1.0, "lag1")) == 10 and mpc_horizon_for(lag(30.0, "lag30")) == 40
+    plant = lag(8.0, "lag8")
+    crit = criterion_for(plant)
+    assert criterion_for(plant) is crit  # cached
+    assert crit.y_set.max().item() == 8.0 and crit.y_set.min().item() == 0.0  # 9, 10 dropped
+    assert crit.y0.shape[0] == 27 and crit.name == "siso_scaled"
+    env = ProcessControlEnv(plant, batch_size=[27], settle_steps=0, max_steps=600)
+    traj = run_episodes(
+        MPCController(plant, horizon=24), env, y0=crit.y0, y_set=crit.y_set, steps=600
+    )
+    settle = int(trajectory_metrics(traj, env, band=0.1)["settling_step"].max())
+    assert settle > 20 and crit.band_from == math.ceil(1.2 * settle)
+    assert crit.steps == max(200, crit.band_from + 100)
+    assert (crit.band, crit.final_window, crit.final_tol) == (0.1, 100, 0.02)
+    assert crit.evaluate(MPCController(plant, horizon=24), plant)["solved"]
+    assert criterion_for(paper_machine()).band_from == 20  # the paper's plants: unchanged
+
+
+def test_metrics_defaults_direction_from_the_first_setpoint_and_shape_errors():
+    from torchrl_pc.evaluation.criterion import trajectory_metrics
+    from torchrl_pc.evaluation.metrics import tracking_error
+
+    t_len = 200
+    y = torch.zeros(1, t_len + 1, 1, dtype=F64)
+    y[0, 100, 0] = 1.0  # outside the last 100 output steps (101..200)
+    m = episode_metrics(
+        y,
+        torch.zeros_like(y),
+        torch.zeros(1, t_len, 1, dtype=F64),
+        u_low=torch.full((1,), -1.0, dtype=F64),
+        u_high=torch.ones(1, dtype=F64),
+    )
+    assert m["final_error"].item() == 0.0  # the default window is the last 100 steps
+    # the step's direction is the first setpoint's: up from 0 to 1, then the setpoint
+    # moves to -1 at t = 1; the output's 1.5 at t = 1 overshoots the first setpoint by 0.5
+    y = torch.tensor([[[0.0], [1.5], [-1.0]]], dtype=F64)
+    ys = torch.tensor([[[1.0], [-1.0], [-1.0]]], dtype=F64)
+    m = episode_metrics(
+        y,
+        ys,
+        torch.zeros(1, 2, 1, dtype=F64),
+        u_low=torch.full((1,), -1.0, dtype=F64),
+        u_high=torch.ones(1, dtype=F64),
+    )
+    assert m["overshoot"].item() == pytest.approx(0.5)
+    with pytest.raises(ValueError, match=r"same shape, got \(1, 2, 1\) and \(1, 3, 1\)"):
+        tracking_error(torch.zeros(1, 2, 1), torch.zeros(1, 3, 1))
+    # trajectory_metrics passes its band and window on
+    env = ProcessControlEnv(paper_machine(), batch_size=[1], settle_steps=0, max_steps=3)
+    traj = {
+        "y": torch.tensor([[[0.0], [4.7], [5.0], [5.0]]], dtype=F64),
+        "y_set": torch.full((1, 4, 1), 5.0, dtype=F64),
+        "u": torch.full((1, 3, 1), 40.0, dtype=F64),
+    }
+    assert trajectory_metrics(traj, env, band=0.1)["settling_step"].item() == 2.0
+    assert trajectory_metrics(traj, env, band=0.5)["settling_step"].item() == 1.0
+    m = trajectory_metrics(traj, env, band=0.1, final_window=3)
+    assert m["final_error"].item() == pytest.approx(0.3 / 3)

@@ -163,30 +163,16 @@ def make_agent(env: ProcessControlEnv, cfg: AgentConfig | None = None) -> Agent:
         critic_net, in_keys=["observation", "action"], out_keys=["state_action_value"]
     )
     sigma = cfg.sigma_init * (high - low)  # action units, per input
+    # The modules' own annealing (``step``) is never called: NoiseSchedule sets their
+    # multiplier (``eps`` / ``sigma``, 1 until then) from the frames collected.
     if cfg.exploration == "ou":
         # dt = 1: one noise step per plant sample (TorchRL's default dt = 0.01 is tiny).
         noise = OrnsteinUhlenbeckProcessModule(
-            spec=env.action_spec,
-            eps_init=1.0,
-            eps_end=0.0,
-            annealing_num_steps=1,
-            theta=cfg.ou_theta,
-            sigma=sigma,
-            dt=1.0,
-            safe=True,
-            is_init_key="is_init",
+            spec=env.action_spec, theta=cfg.ou_theta, sigma=sigma, dt=1.0, safe=True
         )
     else:
-        noise = AdditiveGaussianModule(
-            spec=env.action_spec,
-            sigma_init=1.0,
-            sigma_end=0.0,
-            annealing_num_steps=1,
-            std=1.0,
-            safe=True,
-        )
-        noise.register_buffer("_std_units", sigma.clone())
-        noise.std = sigma
+        noise = AdditiveGaussianModule(spec=env.action_spec, safe=True)
+        noise.std = sigma  # the module's buffer, per input, in action units
     policy = TensorDictSequential(actor, noise)
     return Agent(actor, critic, policy, noise, actor_net, critic_net)
 

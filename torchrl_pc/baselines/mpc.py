@@ -104,6 +104,7 @@ class MPCController:
                 raise ValueError(f"{key}={val!r}: must be >= 0")
         self.disturbance_model = disturbance_model
         self.meas_noise_var, self.disturbance_var = meas_noise_var, disturbance_var
+        self.state_noise_var, self.input_noise_var = state_noise_var, input_noise_var
         self.plant = plant
         A, B, C = (plant.A.numpy(), plant.B.numpy(), plant.C.numpy())
         D = plant.D.numpy()
