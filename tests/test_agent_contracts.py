@@ -103,6 +103,7 @@ def _actor(mode, **kw):
         ("none", 0.0, 2.0),  # the center of [-2, 6]
         ("none", 1.0, 6.0),  # center + half
         ("tanh", 50.0, 6.0),
+        ("tanh", 0.5, 2.0 + 4.0 * 0.46211715726000974),  # inside: tanh(0.5), not 0.5
         ("tanh", -50.0, -2.0),
         ("clip", 3.0, 6.0),
         ("clip", -3.0, -2.0),
@@ -154,14 +155,38 @@ def test_critic_normalises_the_action_to_minus_one_one():
     )
 
 
+def test_network_defaults_and_their_errors():
+    obs = (torch.zeros(2), torch.ones(2))
+    bounds = (torch.tensor([-2.0]), torch.tensor([6.0]))
+    a = ActorNet(*obs, *bounds, hidden=[4])
+    assert a.invert.margin == 0.0 and a.head.weight.abs().max() <= 3e-3
+    assert "margin=0.0" in repr(a.invert)
+    flat = ActorNet(*obs, *bounds, hidden=[])  # no hidden layer: a linear policy
+    assert flat(torch.zeros(3, 2)).shape == (3, 1) and flat.head.in_features == 2
+    c = CriticNet(*obs, *bounds, hidden=[4, 3])  # the action joins at layer 1 by default
+    assert [m.out_features for m in _linears(c.pre)] == [4]
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in c.modules())
+    assert c.head.weight.abs().max() <= 3e-3
+    with pytest.raises(ValueError, match=r"^the critic needs at least one hidden layer"):
+        CriticNet(*obs, *bounds, hidden=[])
+    with pytest.raises(ValueError, match=r"^action_layer must be in \[0, 0\], got 1"):
+        CriticNet(*obs, *bounds, hidden=[4], action_layer=1)
+    with pytest.raises(ValueError, match=r"^unknown action_mode 'squash'"):
+        ActorNet(*obs, *bounds, action_mode="squash")
+
+
 def test_velocity_actor_validates_its_index_and_move():
     kw = dict(hidden=[4], max_move=0.5)
     args = (torch.zeros(3), torch.ones(3), torch.tensor([-2.0]), torch.tensor([6.0]))
     ActorNet(*args, u_prev_index=0, **kw)
     ActorNet(*args, u_prev_index=2, **kw)  # obs_dim 3, n_u 1: the last entry
     for bad in (None, -1, 3):
-        with pytest.raises(ValueError, match="max_move needs u_prev_index"):
+        with pytest.raises(ValueError, match=r"^max_move needs u_prev_index.*\(0 \.\. 2\), got"):
             ActorNet(*args, u_prev_index=bad, **kw)
+    ActorNet(*args, u_prev_index=2, hidden=[4], max_move=1.0)
+    for bad in (0.0, 1.0 + 1e-9, float("nan")):
+        with pytest.raises(ValueError, match=r"^max_move must be in \(0, 1\]"):
+            ActorNet(*args, u_prev_index=2, hidden=[4], max_move=bad)
     net = ActorNet(*args, u_prev_index=2, hidden=[4], max_move=0.25)
     assert net.u_move.item() == pytest.approx(0.25 * 8.0)
 
@@ -323,11 +348,14 @@ def _echo_trim(**kw):
 
 
 def test_trim_integrates_inside_the_window_inclusive_and_clamps_each_side():
-    t = _echo_trim(gain=0.5)  # window 0.1 by default
     obs = lambda y, ys: torch.tensor([[y, ys]], dtype=torch.float64)  # noqa: E731
-    assert t(obs(0.9, 1.0)).item() == 1.0  # fed y_set + z, z = 0 at the start
-    assert t(obs(0.9, 1.0)).item() == pytest.approx(1.05)  # e = 0.1 at the window: integrated
-    assert t(obs(0.8, 1.0)).item() == pytest.approx(1.1)  # e = 0.2: outside, z holds at 0.1
+    t = _echo_trim(gain=0.5, window=0.25)
+    assert t(obs(0.75, 1.0)).item() == 1.0  # fed y_set + z, z = 0 at the start
+    assert t(obs(0.75, 1.0)).item() == 1.125  # e = 0.25, exactly the window: integrated
+    assert t(obs(0.5, 1.0)).item() == 1.25  # e = 0.5: outside, z holds at 0.25
+    d = _echo_trim(gain=0.5)  # the default window is 0.1
+    d(obs(0.8, 1.0))
+    assert d(obs(0.8, 1.0)).item() == 1.0  # e = 0.2: outside
     hi = _echo_trim(gain=1.0, window=5.0, y_high=torch.tensor([1.2]))
     hi(obs(0.0, 1.0))
     assert hi(obs(0.0, 1.0)).item() == pytest.approx(1.2)  # 1 + 1 clamped above

@@ -77,7 +77,7 @@ CASES = [
     # export and load
     ("export non-actor", lambda: export_policy(torch.nn.Linear(2, 1), "."), "needs an ActorNet"),
     ("load missing", lambda: load_policy("no/such/policy.pt2"), "no/such/policy.pt2: no such file"),
-    ("load not a policy", lambda: load_policy(ROOT / "README.md"), "not an exported policy"),
+    ("load not a policy", lambda: load_policy(ROOT / "pyproject.toml"), "not an exported policy"),
 ]
 
 

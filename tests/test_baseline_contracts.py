@@ -49,6 +49,19 @@ def test_simc_integral_time_is_capped_at_four_times_tau_c_plus_theta():
         simc_pi_tuning(_lag(1.0, 20.0, 1.0), filter_tau=-1.0)
 
 
+def _two_inputs():
+    """One output driven by two inputs (not square)."""
+    return LTIPlant(
+        [[0.5]],
+        [[1.0, 1.0]],
+        [[1.0]],
+        [[0.0, 0.0]],
+        dt=1.0,
+        u_bounds=(0.0, 1.0),
+        y_bounds=(0.0, 4.0),
+    )
+
+
 def _static(g):
     """A 2x2 plant whose steady-state gain is ``g`` (A = 0.5 I, C = I, B = g / 2)."""
     g = np.asarray(g, dtype=float)
@@ -114,17 +127,7 @@ def test_pi_default_imc_tuning_and_decentralised_pairing():
     u = pi(torch.tensor([[0.0, 0.0, 0.1, 0.2]], dtype=F64))[0]
     assert u.tolist() == pytest.approx([kc[0] * (0.1 + 0.1 / ti[0]), kc[1] * (0.2 + 0.2 / ti[1])])
     with pytest.raises(ValueError, match="square plant"):
-        PIController(
-            LTIPlant(
-                [[0.5]],
-                [[1.0, 1.0]],
-                [[1.0]],
-                [[0.0, 0.0]],
-                dt=1.0,
-                u_bounds=(0.0, 1.0),
-                y_bounds=(0.0, 1.0),
-            )
-        )
+        PIController(_two_inputs())
 
 
 def test_pi_filter_below_one_sample_and_its_validation():
@@ -146,7 +149,7 @@ def test_deadbeat_reaches_the_setpoint_in_one_step_and_saturates():
     db = DeadbeatController(plant)
     obs = torch.tensor([[1.0, 2.0, 7.0], [1.0, 9.0, 7.0], [1.0, -9.0, 7.0]], dtype=F64)
     assert db(obs).flatten().tolist() == pytest.approx([1.4, 3.0, -1.0])
-    with pytest.raises(ValueError, match="first-order SISO plants without feedthrough"):
+    with pytest.raises(ValueError, match="^the deadbeat law here is for first-order SISO plants"):
         DeadbeatController(_static([[1.0, 0.0], [0.0, 1.0]]))
 
 
@@ -165,15 +168,7 @@ def test_mpc_validation_names_each_setting():
         with pytest.raises(ValueError, match=msg):
             MPCController(p, **kw)
     MPCController(p, horizon=1, move_penalty=0.0, state_noise_var=0.0)
-    wide = LTIPlant(
-        [[0.5]],
-        [[1.0, 1.0]],
-        [[1.0]],
-        [[0.0, 0.0]],
-        dt=1.0,
-        u_bounds=(0.0, 1.0),
-        y_bounds=(0.0, 2.0),
-    )
+    wide = _two_inputs()
     with pytest.raises(ValueError, match="input disturbance model needs n_u == n_y"):
         MPCController(wide, disturbance_model="input")
     MPCController(wide, disturbance_model="output")
@@ -244,3 +239,38 @@ def test_closed_loop_mpc_on_a_delayed_plant_reads_the_setpoint_block_and_is_offs
     traj = run_episodes(mpc, env, y0=y0, y_set=ys, steps=80)
     np.testing.assert_allclose(traj["y"][:, -1, 0].numpy(), ys[:, 0].numpy(), atol=1e-3)
     assert (traj["u"] >= -1e-6).all() and (traj["u"] <= 100.0 + 1e-6).all()
+
+
+def test_fopdt_fit_with_feedthrough_by_hand_and_its_limits():
+    """y = 0.5 u + x, x+ = 0.5 x + u: the unit step response is y_t = 2 (1 - 0.5^t) + 0.5
+    (gain 2.5); 28.3 % (0.7075) is crossed between t = 0 (y = 0) and t = 1 (1.5), 63.2 %
+    (1.58) between t = 1 and t = 2 (2.0), each by linear interpolation."""
+    plant = LTIPlant(
+        [[0.5]], [[1.0]], [[1.0]], [[0.5]], dt=1.0, u_bounds=(0.0, 1.0), y_bounds=(0.0, 3.0)
+    )
+    t1 = 0.283 * 2.5 / 1.5
+    t2 = 1 + (0.632 * 2.5 - 1.5) / 0.5
+    m = fopdt_fit(plant)[0]
+    assert m["k"] == pytest.approx(2.5)
+    assert m["tau"] == pytest.approx(1.5 * (t2 - t1)) and m["theta"] == pytest.approx(
+        max(t2 - 1.5 * (t2 - t1), 0.0)
+    )
+    slow = LTIPlant(
+        [[0.99999]], [[1.0]], [[1.0]], [[0.0]], dt=1.0, u_bounds=(0.0, 1.0), y_bounds=(0.0, 1e6)
+    )  # tau of 1e5 samples: past the 20,000-step window
+    with pytest.raises(ValueError, match="^loop 0: the step response never reaches 63 %"):
+        fopdt_fit(slow)
+    two = _static([[2.0, 0.5], [0.5, 1.0]])
+    assert fopdt_fit(two) == fopdt_fit(two, decouple=True)  # MIMO: decoupled by default
+    assert imc_pi_tuning(two, 1.0) == imc_pi_tuning(two, 1.0, decouple=True)
+
+
+def test_pi_passes_its_simc_settings_on_and_keeps_double_precision():
+    plant = _lag(0.5, 4.0, 1.0)
+    for kw in ({"tau_c": 2.0}, {"filter_tau": 1.5}):
+        pi = PIController(plant, tuning="simc", **kw)
+        kc, ti = simc_pi_tuning(plant, decouple=True, **kw)
+        assert pi.kc.tolist() == kc and pi.ti.tolist() == ti
+        assert pi.kc.dtype == F64 and pi.ti.dtype == F64
+    two = _static([[2.0, 0.0], [0.0, 0.5]])
+    assert PIController(two, tuning="simc", decouple=False).kc.dtype == F64

@@ -53,3 +53,11 @@ def test_soak_benchmark_runs(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "every checkpoint loadable: True" in out.stdout
+
+
+def test_update_cost_benchmark_runs():
+    out = _bench("update_cost.py", "--updates", "3", "--repeats", "1", "--batch", "32")
+    assert out.returncode == 0, out.stderr[-3000:]
+    for name in ("fast 64-64", "paper 400-300 + BN"):
+        assert name in out.stdout
+    assert out.stdout.count("x") >= 4  # both ratios on both rows

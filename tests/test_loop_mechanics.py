@@ -1,6 +1,7 @@
 """The training loop's mechanics observed through a real :class:`TrainingRun`: PER beta
 annealing and priority updates, the learning-rate drop at the first solve, gradient
-clipping, evaluating the target actor, and resuming after the replay buffer wrapped."""
+clipping and evaluating the target actor. (Resuming after the replay buffer wrapped:
+``tests/test_training.py::test_resume_gives_the_same_numbers``.)"""
 
 import pytest
 import torch
@@ -95,21 +96,3 @@ def test_eval_policy_target_judges_the_target_actor(make_cfg, tmp_path):
     live = run.criterion.evaluate(run.agent.actor_net.action, run.plant)
     assert got == pytest.approx(target["summary"]["mean_iae"], rel=1e-6)
     assert got != pytest.approx(live["summary"]["mean_iae"], rel=1e-6)
-
-
-def test_resume_after_the_replay_buffer_wrapped(make_cfg, tmp_path):
-    small = ("replay.size=512", "collector.init_random_frames=256", "eval.every_frames=512")
-    base = ("logger.backend=none", "eval.stop_when_solved=false", *small)
-    full = train(make_cfg(*base, "collector.total_frames=2048"), tmp_path / "full", progress=False)
-    train(make_cfg(*base, "collector.total_frames=1024"), tmp_path / "split", progress=False)
-    resumed = train(
-        make_cfg(*base, "collector.total_frames=2048", f"resume={tmp_path / 'split'}"),
-        tmp_path / "split",
-        progress=False,
-    )
-    a = load_checkpoint(tmp_path / "full")
-    b = load_checkpoint(tmp_path / "split" / "checkpoint.pt")
-    for part in ("actor", "critic"):
-        for k in a[part]:
-            assert torch.equal(a[part][k], b[part][k]), (part, k)
-    assert full["last_eval"] == resumed["last_eval"]

@@ -307,37 +307,47 @@ def test_the_paper_criteria_episodes_and_rules():
     assert ((m.y_set[:, 0] - m.y_set[:, 1]).abs() <= 0.5).all()
     u = plant.input_for_output(m.y_set)
     assert ((u >= plant.u_bounds.low) & (u <= plant.u_bounds.high)).all()  # reachable
-    again = mimo_criterion(plant)
+    again = mimo_criterion(plant, seed=2017)  # the default seed
     assert torch.equal(again.y_set, m.y_set) and torch.equal(again.y0, m.y0)
+    assert m.name == "mimo" and c.name == "siso"
     assert not torch.equal(mimo_criterion(plant, seed=1).y_set, m.y_set)
 
 
 def test_plant_scaled_criterion_and_mpc_horizon_on_a_slow_lag():
     """A lag of 8 s (no dead time): the MPC horizon covers 3 time constants (24 steps),
     and the scaled criterion's band starts at 1.2x the worst settling step that MPC
-    reaches on the reachable episodes, the episodes lengthened to keep the final window."""
+    reaches on the reachable episodes, the episodes lengthened to keep the final window.
+    (``scaled_criterion`` directly: ``criterion_for`` caches it per plant.)"""
     import math
 
     import control
 
-    from torchrl_pc.evaluation.criterion import criterion_for, mpc_horizon_for, trajectory_metrics
+    from torchrl_pc.evaluation.criterion import (
+        criterion_for,
+        mpc_horizon_for,
+        scaled_criterion,
+        siso_criterion,
+        trajectory_metrics,
+    )
 
-    def lag(tau, name):
+    def lag(tau, name, dt=1.0):
         return LTIPlant.from_control(
             control.tf([1.0], [tau, 1.0]),
-            dt=1.0,
+            dt=dt,
             u_bounds=(0.0, 8.0),
             y_bounds=(0.0, 10.0),
             name=name,
         )
 
     assert mpc_horizon_for(lag(8.0, "lag8")) == 24
+    assert mpc_horizon_for(lag(4.0, "lag4", dt=0.5)) == 24  # 3 x 4 s in steps of 0.5 s
     assert mpc_horizon_for(lag(1.0, "lag1")) == 10 and mpc_horizon_for(lag(30.0, "lag30")) == 40
     plant = lag(8.0, "lag8")
-    crit = criterion_for(plant)
-    assert criterion_for(plant) is crit  # cached
+    crit = scaled_criterion(plant, siso_criterion((0.0, 10.0)))
+    assert criterion_for(plant) is criterion_for(plant)  # cached
+    assert criterion_for(plant).band_from == crit.band_from
     assert crit.y_set.max().item() == 8.0 and crit.y_set.min().item() == 0.0  # 9, 10 dropped
-    assert crit.y0.shape[0] == 27 and crit.name == "siso_scaled"
+    assert crit.y0.shape == crit.y_set.shape == (27, 1) and crit.name == "siso_scaled"
     env = ProcessControlEnv(plant, batch_size=[27], settle_steps=0, max_steps=600)
     traj = run_episodes(
         MPCController(plant, horizon=24), env, y0=crit.y0, y_set=crit.y_set, steps=600
@@ -346,7 +356,11 @@ def test_plant_scaled_criterion_and_mpc_horizon_on_a_slow_lag():
     assert settle > 20 and crit.band_from == math.ceil(1.2 * settle)
     assert crit.steps == max(200, crit.band_from + 100)
     assert (crit.band, crit.final_window, crit.final_tol) == (0.1, 100, 0.02)
-    assert crit.evaluate(MPCController(plant, horizon=24), plant)["solved"]
+    res = crit.evaluate(MPCController(plant, horizon=24), plant)
+    assert res["solved"] and res["summary"]["solved"] is True
+    assert res["settled"].all() and res["episodes"]["iae"].shape == (27,)
+    noisy = crit.evaluate(MPCController(plant, horizon=24), plant, output_noise_var=0.5)
+    assert not noisy["solved"] and noisy["summary"]["solved"] is False  # kwargs reach the env
     assert criterion_for(paper_machine()).band_from == 20  # the paper's plants: unchanged
 
 

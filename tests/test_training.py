@@ -23,7 +23,14 @@ SMALL = (
 )
 
 
-@pytest.mark.parametrize("extra", [(), ("eval.trim_gain=0.2", "collector.trim=true")])
+@pytest.mark.parametrize(
+    "extra",
+    [
+        (),
+        ("eval.trim_gain=0.2", "collector.trim=true"),
+        ("replay.size=1024",),  # 3,072 frames: the buffer has wrapped before the resume
+    ],
+)
 def test_resume_gives_the_same_numbers(make_cfg, tmp_path, extra):
     full = train(make_cfg(*SMALL, *extra), tmp_path / "full", progress=False)
     half_cfg = make_cfg(*SMALL[:1], *SMALL[2:], *extra, "collector.total_frames=1536")

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
+import subprocess
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -30,6 +32,26 @@ MODULES = (
     "torchrl_pc/baselines/",
 )
 KILLED = {"killed", "timeout"}
+#: Why a surviving mutant is equivalent (no input can tell it from the original), by the
+#: shape of its diff: (pattern on the mutated line, reason). Anything else is "left".
+EQUIVALENT = (
+    (
+        r"\((all|any|amax|mean|sum|max)\(\+1|shape\[\+1\]|\.(all|any|amax|mean|max)\(\+1",
+        "dimension +1 for -1 on a 2-D tensor: the same axis",
+    ),
+    (
+        r"dtype=None|as_tensor\([^,]+, \)|tensor\([^,]+, \)|\.to\(None\)",
+        "dtype dropped where the value already has it",
+    ),
+    (r"device=None|arange\(t_len \+ 1, \)", "device dropped: CPU either way"),
+    (r"strict=(False|None)|zip\([^)]*, \)", "zip strict: the lists have one length"),
+    (
+        r"verbose=|polishing=|max_iter=|format=|raise_error=|status_val not in",
+        "OSQP setting that does not change a converged solution",
+    ),
+    (r"steps = 20001|set_to_none=", "loop cap / gradient zeroing: the same result"),
+    (r"siso = |if \(siso\)", "the SISO shortcut: both branches compute the same"),
+)
 
 
 def verdicts(mutants: Path) -> dict[str, dict[str, str]]:
@@ -40,6 +62,19 @@ def verdicts(mutants: Path) -> dict[str, dict[str, str]]:
         codes = json.loads(meta.read_text())["exit_code_by_key"]
         out[rel] = {k: status_by_exit_code.get(c, f"exit {c}") for k, c in codes.items()}
     return out
+
+
+def _classify(name: str) -> tuple[str, str]:
+    """The mutated line of a mutant (from ``mutmut show``) and why it survives."""
+    diff = subprocess.run(
+        [sys.executable, "-m", "mutmut", "show", name], capture_output=True, text=True, cwd=ROOT
+    ).stdout
+    added = [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("+ ")]
+    line = added[0] if added else "(a line removed)"
+    for pattern, why in EQUIVALENT:
+        if any(re.search(pattern, a) for a in added):
+            return line, f"equivalent, {why}"
+    return line, "left"
 
 
 def main() -> int:
@@ -78,11 +113,12 @@ def main() -> int:
         if name == MODULES[-1]:
             print("-" * 82)
     if args.survivors:
-        print("\nnot killed:")
+        print("\nnot killed (status, mutant, why, the mutated line):")
         for per in found.values():
             for k, s in per.items():
                 if s not in KILLED:
-                    print(f"  {s:9s} {k}")
+                    line, why = _classify(k)
+                    print(f"  {s:9s} {k}\n      {why}: {line}")
     if failed:
         print(f"\nunder the {args.target:.0%} target: {', '.join(failed)}")
         return 1

@@ -31,6 +31,7 @@ __all__ = [
     "siso_criterion",
     "mimo_criterion",
     "criterion_for",
+    "scaled_criterion",
     "mpc_horizon_for",
     "PAPER_PLANTS",
 ]
@@ -215,7 +216,7 @@ def criterion_for(plant: LTIPlant, y_bounds=None) -> SolvedCriterion:
         ).encode()
     )
     if key not in _SCALED:
-        _SCALED[key] = _scaled(plant, base)
+        _SCALED[key] = scaled_criterion(plant, base)
     return _SCALED[key]
 
 
@@ -229,7 +230,11 @@ def mpc_horizon_for(plant: LTIPlant) -> int:
     return int(min(max(need, 10), 40))
 
 
-def _scaled(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
+def scaled_criterion(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
+    """``base`` scaled to ``plant``'s time scale (what :func:`criterion_for` caches): the
+    reachable episodes, the band from 1.2x the worst settling step of a bounded-input MPC
+    with the plant's model (never before ``base.band_from``), the episodes lengthened so
+    the final window follows."""
     from torchrl_pc.baselines.mpc import MPCController
     from torchrl_pc.envs.process_control import _unreachable
 
