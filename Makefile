@@ -60,7 +60,7 @@ soak: $(STAMP)
 mutation: $(STAMP)
 	rm -rf mutants
 	OMP_NUM_THREADS=1 $(PY) -m mutmut run --max-children 2 > /dev/null || true
-	$(PY) tools/mutation.py $(ARGS)
+	OMP_NUM_THREADS=1 $(PY) tools/mutation.py --recheck $(ARGS)
 
 lint: $(STAMP)
 	$(PY) -m ruff check torchrl_pc recipes tests benchmarks notebooks/execute.py tools

@@ -404,3 +404,24 @@ def test_metrics_defaults_direction_from_the_first_setpoint_and_shape_errors():
     assert trajectory_metrics(traj, env, band=0.5)["settling_step"].item() == 1.0
     m = trajectory_metrics(traj, env, band=0.1, final_window=3)
     assert m["final_error"].item() == pytest.approx(0.3 / 3)
+
+
+def test_criterion_rules_at_their_exact_edges():
+    """Binary-exact values: |e| equal to the band is in it, a final mean equal to the
+    tolerance passes, and the final window is the last ``final_window`` steps only."""
+    from torchrl_pc.evaluation.criterion import SolvedCriterion
+
+    crit = SolvedCriterion(
+        torch.zeros(1, 1, dtype=F64),
+        torch.zeros(1, 1, dtype=F64),
+        steps=8,
+        band=0.5,
+        band_from=2,
+        final_window=4,
+        final_tol=0.25,
+    )
+    y = torch.tensor([[[3.0], [2.0], [0.25], [0.25], [0.5], [0.25], [0.25], [0.25], [0.25]]])
+    traj = {"y": y.to(F64), "y_set": torch.zeros(1, 9, 1, dtype=F64)}
+    assert crit.settled(traj).item()  # band edge at t = 4, final mean exactly 0.25
+    traj["y"][0, 6, 0] = 0.5  # the final mean rises to 0.3125
+    assert not crit.settled(traj).item()

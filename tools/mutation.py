@@ -7,7 +7,12 @@ prints, per module the README reports (``envs/rewards.py``, ``evaluation/metrics
 test. "Not covered" counts against the rate. Lists every mutant that was not killed
 (``mutmut show <name>`` prints its diff) and exits 1 when a module is under the target.
 
-Run:  python tools/mutation.py [--target 0.9] [--survivors]
+Run:  python tools/mutation.py [--target 0.9] [--survivors] [--recheck]
+
+``--recheck`` first runs every mutant not killed once more, one at a time (``mutmut run
+--max-children 1 <names>``): in the parallel run a few mutants that a selected test
+kills when run alone come back as survivors, so ``make mutation`` reports the verdicts
+after this second, sequential pass.
 """
 
 from __future__ import annotations
@@ -81,8 +86,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--target", type=float, default=0.9)
     ap.add_argument("--survivors", action="store_true", help="list every mutant not killed")
+    ap.add_argument("--recheck", action="store_true", help="rerun the survivors one by one")
     args = ap.parse_args()
     found = verdicts(ROOT / "mutants")
+    if args.recheck and found:
+        names = [k for per in found.values() for k, s in per.items() if s not in KILLED]
+        subprocess.run(
+            [sys.executable, "-m", "mutmut", "run", "--max-children", "1", *names],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            check=False,
+        )
+        found = verdicts(ROOT / "mutants")
     if not found:
         print("no mutmut results under mutants/: run `make mutation`", file=sys.stderr)
         return 2
