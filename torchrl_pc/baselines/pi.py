@@ -135,8 +135,7 @@ def simc_pi_tuning(
     """
     if tau_c is not None and (not math.isfinite(tau_c) or tau_c <= 0):
         raise ValueError(f"tau_c must be a positive time, got {tau_c}")
-    if not (math.isfinite(filter_tau) and filter_tau >= 0):
-        raise ValueError(f"filter_tau must be a time >= 0, got {filter_tau}")
+    _check_filter_tau(filter_tau)
     kc, ti = [], []
     for m in fopdt_fit(plant, decouple=decouple):
         theta = m["theta"] + plant.dt / 2 + filter_tau
@@ -144,6 +143,11 @@ def simc_pi_tuning(
         kc.append(m["tau"] / (m["k"] * (tc + theta)))
         ti.append(min(m["tau"], 4 * (tc + theta)))
     return kc, ti
+
+
+def _check_filter_tau(filter_tau: float) -> None:
+    if not (math.isfinite(filter_tau) and filter_tau >= 0):
+        raise ValueError(f"filter_tau must be a time >= 0, got {filter_tau}")
 
 
 def diagonal_pairing_ok(plant: LTIPlant) -> bool:
@@ -228,12 +232,11 @@ class PIController:
             raise ValueError(f"tuning={tuning!r}: choose 'imc' or 'simc'")
         self.plant, self.lam, self.dt, self.tuning = plant, lam, plant.dt, tuning
         self.n = plant.n_y
+        _check_filter_tau(filter_tau)
         if tuning == "imc":
             kc, ti = imc_pi_tuning(plant, lam, decouple=decouple)
         else:
             kc, ti = simc_pi_tuning(plant, tau_c=tau_c, decouple=decouple, filter_tau=filter_tau)
-        if not (math.isfinite(filter_tau) and filter_tau >= 0):
-            raise ValueError(f"filter_tau must be a time >= 0, got {filter_tau}")
         self.filter_tau = filter_tau
         self._a = math.exp(-plant.dt / filter_tau) if filter_tau > 0 else 0.0
         g0 = plant.dc_gain

@@ -29,9 +29,8 @@ report means over all of them, with the spread of the per-seed means.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 
@@ -242,7 +241,7 @@ def _disturbance_scenarios(plant: LTIPlant, base) -> dict[str, Scenario]:
             f"of the {'input' if where == 'input' else 'output'} range at step "
             f"{DISTURBANCE_AT}: IAE after it, peak deviation, recovery steps",
         )
-    out["disturbance_step_input_noisy"] = dataclasses.replace(
+    out["disturbance_step_input_noisy"] = replace(
         out["disturbance_step_input"],
         name="disturbance_step_input_noisy",
         output_noise_var=noise,
