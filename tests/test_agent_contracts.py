@@ -5,7 +5,6 @@ exploration statistics, and the DDPG update's direction."""
 
 import pytest
 import torch
-from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_pc.agents import AgentConfig, make_agent
 from torchrl_pc.agents.ddpg import (
@@ -18,6 +17,8 @@ from torchrl_pc.agents.inverting_gradients import InvertGradients, invert_gradie
 from torchrl_pc.agents.networks import ActorNet, CriticNet, ExportedPolicy
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import LTIPlant, paper_machine
+
+from conftest import exploration_samples
 
 F32 = torch.float32
 
@@ -215,16 +216,7 @@ def _noise(kind, sigma=0.1, n=4096, steps=40, center=2.0):
         torch.nn.init.zeros_(p)
     agent.actor_net.head.bias.data.fill_((center - 2.0) / 4.0)
     td = env.reset()
-    samples = []
-    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-        for _ in range(steps):
-            out = agent.policy(td.clone())
-            samples.append(out["action"] - center)
-            td["is_init"] = torch.zeros_like(td["is_init"])
-            for k in ("_ou_prev_noise", "_ou_steps"):
-                if k in out.keys():
-                    td[k] = out[k]
-    return torch.stack(samples)[..., 0]  # [steps, n]
+    return exploration_samples(agent, td, center, steps)[..., 0]  # [steps, n]
 
 
 def test_exploration_scale_before_any_schedule_is_sigma_times_the_range():

@@ -11,6 +11,8 @@ from torchrl_pc.evaluation import siso_criterion
 from torchrl_pc.evaluation.metrics import episode_metrics, tracking_error
 from torchrl_pc.plants import distillation_column, paper_machine
 
+from conftest import exploration_samples
+
 F64 = torch.float64
 
 
@@ -89,20 +91,11 @@ def test_exploration_noise_scale_is_sigma_times_the_action_range(kind):
     cfg = AgentConfig(exploration=kind, sigma_init=0.1, sigma_end=0.1)
     agent = make_agent(env, cfg)
     td = env.reset_to(torch.full((4096, 1), 5.0, dtype=F64), torch.full((4096, 1), 5.0, dtype=F64))
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-        agent.actor_net.eval()
+    agent.actor_net.eval()
+    with torch.no_grad():
         mean = agent.actor(td.clone())["action"]
-        samples = []
-        for _ in range(30):
-            out = agent.policy(td.clone())
-            samples.append(out["action"] - mean)
-            td["is_init"] = torch.zeros_like(td["is_init"])
-            for k in ("_ou_prev_noise", "_ou_steps"):
-                if k in out.keys():
-                    td[k] = out[k]
-    noise = torch.stack(samples)  # [30, N, 1], clipping at u in [0, 100] is far away
+    # [30, N, 1]; clipping at u in [0, 100] is far away
+    noise = exploration_samples(agent, td, mean, 30)
     if kind == "gaussian":
         assert noise.std().item() == pytest.approx(10.0, rel=0.05)
     else:
