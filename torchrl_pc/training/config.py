@@ -381,6 +381,8 @@ class LoggerConfig:
     """wandb project."""
     exp_name: str = "ddpg"
     """Experiment name."""
+    group: str | None = None
+    """wandb group the run belongs to (a sweep sets it to the sweep's name)."""
 
     def __post_init__(self):
         check_choice("logger.backend", self.backend, ("wandb", "csv", "tensorboard", "none"))

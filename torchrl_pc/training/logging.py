@@ -59,6 +59,7 @@ def make_logger(
                 "mode": mode,
                 "log_env_packages": False,
                 "id": wandb_id,
+                "group": cfg.group,
             },
         )
         return logger

@@ -17,7 +17,7 @@ checkpoint and a ``summary.json`` naming the error.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 from torchrl.checkpoint import StopOnSignal
@@ -29,7 +29,13 @@ from torchrl_pc.training.run import TrainingDiverged, TrainingRun
 __all__ = ["train"]
 
 
-def train(cfg: TrainConfig | Mapping, run_dir: str | Path, *, progress: bool = True) -> dict:
+def train(
+    cfg: TrainConfig | Mapping,
+    run_dir: str | Path,
+    *,
+    progress: bool = True,
+    on_eval: Callable[[dict, TrainingRun], None] | None = None,
+) -> dict:
     """Train DDPG as configured; returns the summary also written to ``summary.json``.
 
     Parameters
@@ -41,6 +47,11 @@ def train(cfg: TrainConfig | Mapping, run_dir: str | Path, *, progress: bool = T
         Where the run writes its files.
     progress : bool
         Show a tqdm progress bar.
+    on_eval : callable, optional
+        Called as ``on_eval(result, run)`` after every evaluation (``result`` is the
+        criterion's verdict, ``result["summary"]`` its metrics; ``run.frames``,
+        ``run.wall_s``, ``run.solve`` say where the run is). A sweep reports to Ray Tune
+        here; an exception raised in it stops the run like any other error.
 
     Returns
     -------
@@ -71,7 +82,10 @@ def train(cfg: TrainConfig | Mapping, run_dir: str | Path, *, progress: bool = T
                 run.update(cfg.collector.updates_per_batch)  # critic, actor, priorities, targets
                 bar.update(batch.numel())
                 if run.eval_due:
-                    _show(bar, run.evaluate(), run)  # the solved criterion; keeps the policy
+                    result = run.evaluate()  # the solved criterion; keeps the policy
+                    _show(bar, result, run)
+                    if on_eval is not None:
+                        on_eval(result, run)
                     if run.done_solving:
                         stop_reason = "solved"
                         break
