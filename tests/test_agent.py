@@ -123,7 +123,9 @@ def test_exploration_clipped_and_annealed():
 
 def test_batch_norm_nets_act_on_batch_of_one_in_eval():
     env = ProcessControlEnv(paper_machine(), batch_size=[1], seed=0)
-    agent = make_agent(env, AgentConfig(actor_batch_norm=True, critic_batch_norm=True))
+    cfg = AgentConfig(actor_batch_norm=True, critic_batch_norm=True, critic_action_layer=1)
+    agent = make_agent(env, cfg)
+    assert any(isinstance(m, torch.nn.BatchNorm1d) for m in agent.critic_net.modules())
     agent.actor_net.eval()
     assert agent.actor_net(env.reset()["observation"]).shape == (1, 1)
 

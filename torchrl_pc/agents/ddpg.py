@@ -51,7 +51,8 @@ class AgentConfig:
     actor_batch_norm: bool = False
     """Batch-normalise the actor (the paper does; it prevents learning here, notebooks/)."""
     critic_batch_norm: bool = False
-    """Batch-normalise the critic."""
+    """Batch-normalise the critic's layers before the action joins (DDPG); needs
+    ``critic_action_layer >= 1``."""
     critic_action_layer: int = 0
     """Hidden layer the action joins the critic at: 0 (input) solves 3x faster than DDPG's 1."""
     action_mode: str = "invert"
@@ -81,6 +82,12 @@ class AgentConfig:
             raise ValueError(
                 f"agent.critic_action_layer={self.critic_action_layer}: must be in "
                 f"[0, {len(self.critic_hidden) - 1}] (one less than agent.critic_hidden's length)"
+            )
+        if self.critic_batch_norm and self.critic_action_layer == 0:
+            raise ValueError(
+                "agent.critic_batch_norm=true: batch norm acts on the critic's layers before "
+                "the action joins (DDPG), and with agent.critic_action_layer=0 there are none; "
+                "set agent.critic_action_layer=1 (DDPG's layout) or leave it off"
             )
         check_choice("agent.action_mode", self.action_mode, ACTION_MODES)
         check_range("agent.invert_margin", self.invert_margin, low=0.0)
