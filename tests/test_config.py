@@ -96,6 +96,9 @@ BAD = [
     ("eval.every_frames=0", "eval.every_frames=0"),
     ("checkpoint.every_s=-1", "checkpoint.every_s=-1"),
     ("logger.backend=mlflow", "logger.backend='mlflow'"),
+    ("relearn.probe_frames=0", "relearn.probe_frames=0"),
+    ("relearn.model_based=true", "relearn.model_based=true needs init_from"),
+    ("agent.critic_batch_norm=true", "agent.critic_batch_norm=true: batch norm acts on"),
 ]
 
 

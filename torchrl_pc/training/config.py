@@ -49,6 +49,7 @@ __all__ = [
     "EvalConfig",
     "CheckpointConfig",
     "LoggerConfig",
+    "RelearnConfig",
     "TrainConfig",
     "make_config",
     "SCHEMA_NAME",
@@ -390,6 +391,28 @@ class LoggerConfig:
 
 
 @dataclass
+class RelearnConfig:
+    """The ``relearn`` section: online re-learning from a model identified on the plant.
+
+    With ``model_based: true``, ``init_from`` (the trained run) and ``plant`` (the changed
+    plant), the recipe runs :func:`torchrl_pc.training.relearn.relearn`: short probes of
+    the policy on one plant, an ARX model fitted to them, training on ``env.num_envs``
+    copies of the model, a check on the plant, until the criterion holds there.
+    """
+
+    model_based: bool = False
+    """Re-learn on an identified model (SISO plants); false: train on the plant itself."""
+    probe_frames: int = 32
+    """Plant steps per round (one plant, the policy with exploration): the plant time."""
+    max_rounds: int = 6
+    """Rounds of probe, fit, re-learn, check before giving up."""
+
+    def __post_init__(self):
+        check_int("relearn.probe_frames", self.probe_frames, low=1)
+        check_int("relearn.max_rounds", self.max_rounds, low=1)
+
+
+@dataclass
 class TrainConfig:
     """A whole training run: the sections above and the run-level keys."""
 
@@ -411,6 +434,7 @@ class TrainConfig:
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    relearn: RelearnConfig = field(default_factory=RelearnConfig)
 
     def __post_init__(self):
         check_int("seed", self.seed)
@@ -423,6 +447,11 @@ class TrainConfig:
             raise ValueError(
                 f"collector.frames_per_batch={c.frames_per_batch}: must be a multiple of "
                 f"env.num_envs={e.num_envs} (every plant steps the same number of times)"
+            )
+        if self.relearn.model_based and not self.init_from:
+            raise ValueError(
+                "relearn.model_based=true needs init_from=<run_dir>: the trained run whose "
+                "policy re-learns on the changed plant"
             )
         if c.trim and self.eval.trim_gain is None:
             raise ValueError("collector.trim needs eval.trim_gain (the trim to collect with)")
@@ -477,7 +506,8 @@ def _section_type(dotted: str):
 
 
 _SECTIONS = (
-    "plant", "env", "agent", "loss", "optim", "replay", "collector", "eval", "checkpoint", "logger"
+    "plant", "env", "agent", "loss", "optim", "replay", "collector", "eval", "checkpoint", "logger",
+    "relearn",
 )  # fmt: skip
 
 

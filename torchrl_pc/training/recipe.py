@@ -51,7 +51,13 @@ def run_recipe(cfg) -> dict:
         run_dir = r.parent if r.is_file() else r
     else:
         run_dir = Path(hydra_cfg.runtime.output_dir)
-    summary = train(cfg, run_dir)
+    if cfg.relearn.model_based:  # online re-learning on an identified model
+        from torchrl_pc.training.relearn import relearn
+
+        summary = relearn(cfg, run_dir)
+        print(f"re-learned in {summary['plant_seconds']:g} {summary['time_unit']} of plant time")
+    else:
+        summary = train(cfg, run_dir)
     print(json.dumps({k: summary[k] for k in ("solved", "wall_time_s", "frames", "updates")}))
     print(f"run directory: {run_dir}")
     print(f"summary:       {run_dir / 'summary.json'}")
