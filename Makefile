@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "$(TORCH_SPEC)"
-	$(PY) -m pip install --quiet -e ".[dev,ray]"
+	$(PY) -m pip install --quiet -e ".[dev,ray,sb3]"
 	touch $(STAMP)
 
 train: $(STAMP)
@@ -70,5 +70,5 @@ clean:
 	rm -rf $(VENV) outputs runs wandb .pytest_cache mutants
 
 ablations: $(STAMP)
-	ABLATION_SEEDS=$${ABLATION_SEEDS:-0,1,2} ABLATION_BUDGET_S=$${ABLATION_BUDGET_S:-30} \
+	ABLATION_FIGURE=docs/figures/ablation_curves.png \
 		$(PY) notebooks/execute.py notebooks/ablations.ipynb

@@ -15,7 +15,8 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path: Path, monkeypatch):
     monkeypatch.setenv("ABLATION_SEEDS", "0")
-    monkeypatch.setenv("ABLATION_BUDGET_S", "2")
+    monkeypatch.setenv("ABLATION_FRAMES", "1024")
+    monkeypatch.setenv("ABLATION_BUDGET_S", "30")
     monkeypatch.setenv("ABLATION_EVAL_EVERY", "512")
     monkeypatch.setenv("TORCHRL_PC_ROOT", str(ROOT))
     monkeypatch.setenv("WANDB_MODE", "offline")
@@ -29,4 +30,8 @@ def test_notebook_executes(path: Path, monkeypatch):
     outputs = "".join(
         o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
     )
-    assert "| variant |" in outputs or path.name != "ablations.ipynb"
+    if path.name == "ablations.ipynb":  # every arm ran through the sweep and is tabled
+        assert "errors: []" in outputs
+        assert outputs.count("| journal hyperparameters (preset=paper) | ") == 1
+        kinds = {k for c in nb.cells for o in c.get("outputs", []) for k in o.get("data", {})}
+        assert "image/png" in kinds  # the learning curves
