@@ -1,10 +1,12 @@
 """Sweeps on Ray Tune (recipes/sweep.py, torchrl_pc/training/sweep.py)."""
 
 import csv
+import shutil
 import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from omegaconf import OmegaConf
@@ -123,3 +125,48 @@ def test_two_trial_sweep_runs_on_ray_and_writes_its_tables(tmp_path):
     assert best["arm"] in {r["arm"] for r in rows}
     assert make_config(best["config"]).agent.exploration == best["arm"].split("=")[1]
     assert best["config"]["logger"]["group"] == "test-sweep"
+
+
+def test_wandb_runs_join_the_group_the_sweep_names(tmp_path, monkeypatch):
+    """A trial's logger (wandb, offline) belongs to the sweep's group."""
+    pytest.importorskip("wandb")
+    from torchrl_pc.training.config import LoggerConfig
+    from torchrl_pc.training.logging import make_logger
+
+    monkeypatch.chdir(tmp_path)
+    logger = make_logger(LoggerConfig(group="ablations", exp_name="trial-0"), tmp_path)
+    try:
+        assert logger.experiment.group == "ablations"
+    finally:
+        logger.experiment.finish()
+
+
+@pytest.mark.slow
+def test_the_same_sweep_runs_on_an_existing_ray_cluster(tmp_path):
+    """`sweep.address=...`: a head node started apart (`ray start --head`), the sweep
+    unchanged but for the address."""
+    pytest.importorskip("ray.tune")
+    ray_bin = str(ROOT / ".venv" / "bin" / "ray")
+    ray_bin = ray_bin if Path(ray_bin).exists() else shutil.which("ray")
+    port = "6399"
+    start = subprocess.run(
+        [ray_bin, "start", "--head", f"--port={port}", "--num-cpus=2",
+         "--include-dashboard=false", "--disable-usage-stats"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert start.returncode == 0, start.stderr[-2000:]
+    try:
+        out = tmp_path / "sweep"
+        cmd = [
+            sys.executable, str(ROOT / "recipes" / "sweep.py"),
+            "sweep.params={agent.exploration: [ou, gaussian]}", "sweep.seeds=[0]",
+            "sweep.overrides=[" + ",".join(f'"{o}"' for o in TINY) + "]",
+            f"sweep.address=127.0.0.1:{port}", "sweep.verbose=0", f"sweep.out_dir={out}",
+        ]  # fmt: skip
+        proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        rows = list(csv.DictReader(open(out / "results.csv")))
+        assert len(rows) == 2 and all(r["error"] == "" and r["total_frames"] == "2048"
+                                      for r in rows)  # fmt: skip
+    finally:
+        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, timeout=120)

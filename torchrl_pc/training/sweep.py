@@ -414,13 +414,15 @@ def run_sweep(
     started = not ray.is_initialized()
     if started:
         os.environ.setdefault("RAY_DEDUP_LOGS", "0")
-        ray.init(
-            address=cfg.address,
-            num_cpus=None if cfg.address else os.cpu_count(),
-            include_dashboard=False,
-            log_to_driver=cfg.verbose > 1,
-            logging_level="WARNING",
-        )
+        if cfg.address:  # an existing cluster: its own resources and settings
+            ray.init(address=cfg.address, log_to_driver=cfg.verbose > 1)
+        else:
+            ray.init(
+                num_cpus=os.cpu_count(),
+                include_dashboard=False,
+                log_to_driver=cfg.verbose > 1,
+                logging_level="WARNING",
+            )
     try:
         scheduler = None
         if cfg.scheduler == "asha":
