@@ -61,3 +61,49 @@ def test_update_cost_benchmark_runs():
     for name in ("fast 64-64", "paper 400-300 + BN"):
         assert name in out.stdout
     assert out.stdout.count("x") >= 4  # both ratios on both rows
+
+
+def test_compare_pcgym_benchmark_runs():
+    """Runs with or without pc-gym installed (it says which) and prints both tables."""
+    out = _bench("compare_pcgym.py", "--batches", "1", "8", "--steps", "5",
+                 "--pcgym-steps", "20", "--repeats", "1")  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "| torchrl-pc step_and_maybe_reset, 8 plants | " in out.stdout
+    assert "| torchrl-pc gymnasium adapter (1 plant) | " in out.stdout
+    assert "| 8 | " in out.stdout  # the bare-loop comparison
+    assert "pc-gym first_order_system (casadi)" in out.stdout or "not installed" in out.stdout
+
+
+@pytest.mark.slow
+def test_relearn_benchmark_runs():
+    out = _bench("relearn.py", "--seeds", "0", "--probe-frames", "32")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "| model-based, 32-s probes | " in out.stdout
+
+
+@pytest.mark.slow
+def test_scaling_benchmark_runs(tmp_path):
+    out = _bench("scaling.py", "--plants", "1", "16", "--states", "1", "3", "--train-plants",
+                 "16", "--train-states", "2", "--max-wall", "3", "--steps", "3", "--repeats",
+                 "1", "--figure", str(tmp_path / "s.png"))  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    for row in ("| 16 | ", "| 3 | ", "| 2 | "):
+        assert row in out.stdout
+    assert (tmp_path / "s.png").is_file()
+
+
+@pytest.mark.slow
+def test_compare_sb3_benchmark_runs():
+    out = _bench("compare_sb3.py", "--seeds", "0", "--budget", "6", "--jobs", "1",
+                 "--algos", "TD3", "--presets", "sample_efficient", "--stability", "0")  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "| torchrl-pc sample_efficient | " in out.stdout
+    assert "| SB3 TD3 (noise 0.1) | " in out.stdout or "not installed" in out.stdout
+
+
+def test_profile_training_benchmark_runs():
+    out = _bench("profile_training.py", "--frames", "1536", "--top", "5")
+    assert out.returncode == 0, out.stderr[-3000:]
+    for phase in ("| collect | ", "| update | ", "| evaluate | ", "| finish (export"):
+        assert phase in out.stdout
+    assert "tottime" in out.stdout

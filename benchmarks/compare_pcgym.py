@@ -1,0 +1,166 @@
+"""Env steps per second: this project's env against pc-gym's and a bare torch loop.
+
+Run:  python benchmarks/compare_pcgym.py [--batches 1 64 4096 65536] [--steps 200]
+      [--pcgym-steps 2000]
+
+In one process, with random actions and episode resets included everywhere:
+
+- pc-gym (`pip install pcgym`; the script says so and goes on without it): its
+  `first_order_system` (the linear first-order ODE `dx/dt = (K u - x) / tau`, pc-gym's
+  LTI model) and its `cstr`, each one gymnasium env integrated by CasADi (pc-gym's
+  default) and by JAX (the other method it offers), 100-step episodes;
+- this project, on the same first-order plant (`K = 1`, `tau = 0.5`, `dt = 0.1`, exact
+  zero-order-hold discretisation): the gymnasium adapter (one plant, numpy in and out)
+  and the batched `ProcessControlEnv` through `step_and_maybe_reset` at every batch
+  size, which is how TorchRL's collectors step it;
+- a bare torch loop doing the same arithmetic with resets (the paper machine, as
+  `benchmarks/env_throughput.py`), beside `step_and_maybe_reset` on the paper machine.
+
+Prints plant-steps/s and the ratios. Targets: batched env >= 10,000x pc-gym's single-env
+steps/s; `step_and_maybe_reset` <= 1.5x the bare loop with resets at 4,096 plants.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import control
+import numpy as np
+import torch
+
+from torchrl_pc.envs import ProcessControlEnv, ProcessControlGymEnv
+from torchrl_pc.plants import LTIPlant, paper_machine
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from env_throughput import bare_loop  # noqa: E402  (the bare loop, one definition)
+
+K, TAU, DT, EPISODE = 1.0, 0.5, 0.1, 100
+
+
+def first_order_plant() -> LTIPlant:
+    """pc-gym's first_order_system, discretised exactly at its sample time."""
+    return LTIPlant.from_control(
+        control.tf([K], [TAU, 1.0]),
+        dt=DT,
+        u_bounds=(0.0, 1.0),
+        y_bounds=(0.0, 1.0),
+        name="first_order_system",
+    )
+
+
+def pcgym_rate(model: str, method: str, steps: int) -> float:
+    """Steps/s of one pc-gym env with random actions, resetting every episode."""
+    from pcgym import make_env
+
+    rng = np.random.default_rng(0)
+    if model == "first_order_system":
+        params = {
+            "model": "first_order_system",
+            "SP": {"x": [0.5] * EPISODE},
+            "o_space": {"low": np.array([0.0, 0.0]), "high": np.array([1.0, 1.0])},
+            "a_space": {"low": np.array([0.0]), "high": np.array([1.0])},
+            "x0": np.array([0.1, 0.5]),
+        }
+    else:  # pc-gym's CSTR example: coolant temperature -> concentration
+        params = {
+            "model": "cstr",
+            "SP": {"Ca": [0.85] * EPISODE},
+            "o_space": {"low": np.array([0.7, 300, 0.8]), "high": np.array([1, 350, 0.9])},
+            "a_space": {"low": np.array([295.0]), "high": np.array([302.0])},
+            "x0": np.array([0.8, 330, 0.8]),
+        }
+    params.update(N=EPISODE, tsim=EPISODE * DT, integration_method=method)
+    env = make_env(params)
+    env.reset()
+    for _ in range(5):  # warm-up (JAX compiles its step)
+        env.step(rng.uniform(-1, 1, 1))
+    env.reset()
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, done, trunc, _ = env.step(rng.uniform(-1, 1, 1))
+        if done or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def gym_adapter_rate(plant: LTIPlant, steps: int) -> float:
+    env = ProcessControlGymEnv(plant, max_steps=EPISODE)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, term, trunc, _ = env.step(rng.uniform(0, 1, (1,)).astype(np.float32))
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def batched_time(plant: LTIPlant, n: int, steps: int, u: torch.Tensor, max_steps: int) -> float:
+    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` on ``n`` plants."""
+    env = ProcessControlEnv(plant, batch_size=[n], seed=0, settle_steps=5, max_steps=max_steps)
+    td = env.reset()
+    for _ in range(3):
+        _, td = env.step_and_maybe_reset(td.set("action", u))
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, td = env.step_and_maybe_reset(td.set("action", u))
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 4096, 65536])
+    parser.add_argument("--steps", type=int, default=200, help="batched steps per timing")
+    parser.add_argument("--pcgym-steps", type=int, default=2000)
+    parser.add_argument("--repeats", type=int, default=3, help="best of this many timings")
+    args = parser.parse_args()
+    torch.manual_seed(0)
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}")
+    have_pcgym = importlib.util.find_spec("pcgym") is not None
+    rates: dict[str, float] = {}
+    if have_pcgym:
+        for model in ("first_order_system", "cstr"):
+            for method in ("casadi", "jax"):
+                try:
+                    rates[f"pc-gym {model} ({method})"] = pcgym_rate(
+                        model, method, args.pcgym_steps
+                    )
+                except Exception as err:  # one integrator failing leaves the others
+                    print(f"pc-gym {model} ({method}) failed: {type(err).__name__}: {err}")
+    else:
+        print("pc-gym is not installed (pip install pcgym): its rows are left out")
+    plant = first_order_plant()
+    rates["torchrl-pc gymnasium adapter (1 plant)"] = max(
+        gym_adapter_rate(plant, args.pcgym_steps) for _ in range(args.repeats)
+    )
+    for n in args.batches:
+        steps = args.steps if n < 65536 else max(args.steps // 4, 20)
+        u = torch.rand(n, 1)
+        t = min(batched_time(plant, n, steps, u, EPISODE) for _ in range(args.repeats))
+        rates[f"torchrl-pc step_and_maybe_reset, {n} plants"] = n * steps / t
+    ref_key = "pc-gym first_order_system (casadi)"
+    ref = rates.get(ref_key)
+    print(f"\n| env (first-order plant unless named) | steps/s | x {ref_key if ref else '-'} |")
+    print("|---|---|---|")
+    for name, r in rates.items():
+        print(f"| {name} | {r:.3g} | {r / ref:.3g} |" if ref else f"| {name} | {r:.3g} | - |")
+
+    print(
+        "\n| paper machine, N plants | bare loop + resets steps/s | step_and_maybe_reset steps/s "
+        "| ratio |\n|---|---|---|---|"
+    )
+    pm = paper_machine()
+    for n in args.batches:
+        steps = args.steps if n < 65536 else max(args.steps // 4, 20)
+        u = torch.rand(n, 1) * 100.0
+        tb = min(bare_loop(n, steps, u, resets=True) for _ in range(args.repeats))
+        te = min(batched_time(pm, n, steps, u, 200) for _ in range(args.repeats))
+        print(f"| {n} | {n * steps / tb:.3g} | {n * steps / te:.3g} | {te / tb:.2f}x |")
+
+
+if __name__ == "__main__":
+    main()
