@@ -99,9 +99,9 @@ def gym_adapter_rate(plant: LTIPlant, steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def batched_time(plant: LTIPlant, n: int, steps: int, u: torch.Tensor, max_steps: int) -> float:
-    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` on ``n`` plants."""
-    env = ProcessControlEnv(plant, batch_size=[n], seed=0, settle_steps=5, max_steps=max_steps)
+def step_and_reset_time(env: ProcessControlEnv, u: torch.Tensor, steps: int) -> float:
+    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` with action ``u`` (after 3
+    warm-up calls): how TorchRL's collectors step the env."""
     td = env.reset()
     for _ in range(3):
         _, td = env.step_and_maybe_reset(td.set("action", u))
@@ -109,6 +109,12 @@ def batched_time(plant: LTIPlant, n: int, steps: int, u: torch.Tensor, max_steps
     for _ in range(steps):
         _, td = env.step_and_maybe_reset(td.set("action", u))
     return time.perf_counter() - start
+
+
+def batched_time(plant: LTIPlant, n: int, steps: int, u: torch.Tensor, max_steps: int) -> float:
+    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` on ``n`` plants."""
+    env = ProcessControlEnv(plant, batch_size=[n], seed=0, settle_steps=5, max_steps=max_steps)
+    return step_and_reset_time(env, u, steps)
 
 
 def main() -> None:

@@ -158,13 +158,13 @@ def main() -> None:
     print(f"\none thread per run, {args.budget:.0f} s budget, seeds {args.seeds}\n")
     print(
         "| run | solved | median wall s to solved | median plant steps to solved | "
-        "stability | final IAE | wall x the faster SB3 |\n|---|---|---|---|---|---|---|"
+        "stability | final IAE | faster than the faster SB3 |\n|---|---|---|---|---|---|---|"
     )
     for name, rs in rows.items():
         ok = [r for r in rs if r["solved"]]
         stabs = [r["stability"] for r in ok if r["stability"] is not None]
         w = med([r["wall_s"] for r in ok])
-        ratio = f"1/{sb3_best / w:.0f}" if ok and sb3_best == sb3_best else "-"
+        ratio = f"{sb3_best / w:.1f}x" if ok and sb3_best == sb3_best else "-"
         print(
             f"| {name} | {len(ok)}/{len(rs)} | {w:.1f} | {med([r['steps'] for r in ok]):.0f} | "
             f"{med(stabs):.2f} | {med([r['iae'] for r in rs]):.3g} | {ratio} |"

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import tempfile
-import time
 from pathlib import Path
 
 import control
@@ -36,6 +36,9 @@ from torchrl_pc.plants import LTIPlant, paper_machine
 from torchrl_pc.training import train
 from torchrl_pc.training.builders import make_environment
 from torchrl_pc.training.config import EnvConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from compare_pcgym import step_and_reset_time  # noqa: E402  (one timing loop)
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 
@@ -71,13 +74,7 @@ def step_time(plant: LTIPlant, n: int, steps: int, repeats: int, **env_kwargs) -
             env = make_environment(plant, EnvConfig(), num_envs=n, seed=0)
         lo, hi = env.u_box.low, env.u_box.high
         u = lo + (hi - lo) * torch.rand(n, plant.n_u)
-        td = env.reset()
-        for _ in range(3):
-            _, td = env.step_and_maybe_reset(td.set("action", u))
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            _, td = env.step_and_maybe_reset(td.set("action", u))
-        best = min(best, (time.perf_counter() - t0) / steps)
+        best = min(best, step_and_reset_time(env, u, steps) / steps)
     return best
 
 
