@@ -56,12 +56,9 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
     ValueError
         No ``init_from``, or a plant with more than one output or input.
     """
-    cfg = make_config(cfg)
+    cfg = make_config(cfg)  # refuses relearn.model_based without init_from
     if not cfg.init_from:
-        raise ValueError(
-            "relearn.model_based=true needs init_from=<run_dir>: the trained run whose "
-            "policy re-learns on the changed plant"
-        )
+        raise ValueError("relearn: needs init_from=<run_dir>, the trained run that re-learns")
     plant = make_plant_from_config(cfg.plant)
     if plant.n_y != 1 or plant.n_u != 1:
         raise ValueError(
