@@ -70,7 +70,7 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     criterion = criterion_for(plant)
     t0 = time.perf_counter()
-    source, probes, rounds = str(cfg.init_from), [], []
+    source, probes, rounds, check_env = str(cfg.init_from), [], [], None
     for k in range(1, cfg.relearn.max_rounds + 1):
         batch, options, layout = _probe(cfg, source, run_dir / f"round{k}" / "probe", k)
         probes.append(batch)
@@ -82,8 +82,8 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
         summary = train(_model_config(cfg, plant, fit, options, source, model_dir), model_dir,
                         progress=False)  # fmt: skip
         source = str(model_dir)
-        policy = load_policy(model_dir)
-        check = criterion.evaluate(policy, plant, env=criterion.make_env(plant, **options))
+        check_env = check_env or criterion.make_env(plant, **options)  # same every round
+        check = criterion.evaluate(load_policy(model_dir), plant, env=check_env)
         rounds.append(
             {
                 "round": k,
@@ -128,12 +128,11 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
 
 def _probe(cfg: TrainConfig, source: str, probe_dir: Path, k: int):
     """``probe_frames`` steps of the policy from ``source`` with exploration on one plant."""
-    d = cfg.to_dict()
-    d.update(init_from=source, run_dir=str(probe_dir), resume=None, seed=cfg.seed + 1000 * k)
+    d = _started_from(cfg, source, probe_dir)
+    d["seed"] = cfg.seed + 1000 * k
     d["env"]["num_envs"] = 1
-    d["collector"].update(frames_per_batch=cfg.relearn.probe_frames, init_random_frames=0)
+    d["collector"]["frames_per_batch"] = cfg.relearn.probe_frames
     d["logger"]["backend"] = "none"
-    d["relearn"]["model_based"] = False
     run = TrainingRun(make_config(d), probe_dir)
     try:
         batch = run.collect().reshape(-1)
@@ -144,7 +143,7 @@ def _probe(cfg: TrainConfig, source: str, probe_dir: Path, k: int):
 
 def _model_config(cfg, plant, fit, options, source, model_dir) -> dict:
     """The recipe's config on the fitted model, observing what the policy observes."""
-    d = cfg.to_dict()
+    d = _started_from(cfg, source, model_dir)
     lo, hi = plant.u_bounds.low.tolist(), plant.u_bounds.high.tolist()
     ylo, yhi = plant.y_bounds.low.tolist(), plant.y_bounds.high.tolist()
     d["plant"] = {
@@ -154,7 +153,14 @@ def _model_config(cfg, plant, fit, options, source, model_dir) -> dict:
     }
     d["env"].update(observation="manual", history_y=options["history_y"],
                     history_u=options["history_u"])  # fmt: skip
-    d.update(init_from=source, run_dir=str(model_dir), resume=None)
+    return d
+
+
+def _started_from(cfg: TrainConfig, source: str, run_dir: Path) -> dict:
+    """The recipe's config as a plain run from the policy at ``source`` into ``run_dir``:
+    no resume, no random prefill (a running plant allows none), no re-learning inside."""
+    d = cfg.to_dict()
+    d.update(init_from=source, run_dir=str(run_dir), resume=None)
     d["collector"]["init_random_frames"] = 0
     d["relearn"]["model_based"] = False
     return d
