@@ -6,8 +6,10 @@ Run:  python benchmarks/catalogue.py [--plants fopdt sopdt ...] [--seeds 0 1 2]
 For each plant and seed it trains ``recipes/ddpg_siso.py plant=<name>`` with the
 recipe defaults (bounds are the only per-plant settings, and they live in the
 catalogue), stopping at the plant-scaled criterion's first solve or the wall budget,
-then runs the exported policy, SIMC PI, the MPC (with the plant's model and
-horizon) and the estimator baselines tuned to each scenario's stated noise
+then runs the exported policy inside the run's trim (``eval.trim_gain=auto``: the
+load-rejecting trim of :func:`torchrl_pc.agents.auto_trim`, the deployed controller;
+the bare policy's IAE is kept as ``ddpg bare``), SIMC PI, the MPC (with the plant's
+model and horizon) and the estimator baselines tuned to each scenario's stated noise
 (:mod:`torchrl_pc.evaluation.estimators`) through the nominal, output-noise and
 load-disturbance scenarios. Prints one row per plant (median over seeds) with IAE
 ratios against the MPC (nominal, noise) and SIMC PI (disturbances), as the targets of
@@ -29,6 +31,8 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 
+from torchrl_pc.agents import IntegralTrim
+from torchrl_pc.agents.integral_trim import trim_settings
 from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
 from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
 from torchrl_pc.evaluation.estimators import estimator_baselines
@@ -50,12 +54,15 @@ def evaluate(run_dir: Path) -> dict:
     """IAE of the exported policy, SIMC PI and MPC on each scenario."""
     summary = json.loads((run_dir / "summary.json").read_text())
     plant = plant_from_summary(summary)
-    layout_from_summary(summary)  # the run's observation layout must be readable
+    layout = layout_from_summary(summary)
     policy = load_policy(run_dir)
     horizon = 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
     decouple = plant.n_y == 1 or not diagonal_pairing_ok(plant)
+    bare = lambda o: policy(o.float())  # noqa: E731
+    trim = summary.get("trim")
     ctrls = {
-        "ddpg": lambda o: policy(o.float()),
+        # The deployed controller: the policy inside the run's trim (auto: load-rejecting).
+        "ddpg": bare if trim is None else IntegralTrim(bare, layout, **trim_settings(trim, plant.y_bounds)),
         "pi": PIController(plant, tuning="simc", decouple=decouple),
         "mpc": MPCController(plant, horizon=horizon),
     }
@@ -66,6 +73,9 @@ def evaluate(run_dir: Path) -> dict:
         for c, ctrl in {**ctrls, **tuned}.items():
             m = run_scenario(sc[name], ctrl, plant, **summary["eval_env"])["summary"]
             out[(name, c)] = m.get("mean_dist_iae", m["mean_iae"])
+        if trim is not None:  # the policy without its trim, for the record
+            m = run_scenario(sc[name], bare, plant, **summary["eval_env"])["summary"]
+            out[(name, "ddpg bare")] = m.get("mean_dist_iae", m["mean_iae"])
         best = min((c for c in (*ctrls, *tuned) if c != "ddpg"), key=lambda c: out[(name, c)])
         out[(name, "best")], out[(name, "best_name")] = out[(name, best)], best
     return {"summary": summary, "iae": out}

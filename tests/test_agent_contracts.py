@@ -325,9 +325,14 @@ def test_trim_settings_carry_gain_window_and_the_box():
     from torchrl_pc.agents.integral_trim import trim_settings
 
     box = SimpleNamespace(low=torch.tensor([-1.0]), high=torch.tensor([4.0]))
-    assert trim_settings({"gain": 0.3, "window": 0.2}) == {"gain": 0.3, "window": 0.2}
-    out = trim_settings({"gain": 0.3, "window": 0.2}, box)
-    assert set(out) == {"gain", "window", "y_low", "y_high"}
+    # a summary from before the hold has none: the window rule
+    assert trim_settings({"gain": 0.3, "window": 0.2}) == {
+        "gain": 0.3,
+        "window": 0.2,
+        "hold": None,
+    }
+    out = trim_settings({"gain": 0.3, "window": 0.2, "hold": 12}, box)
+    assert set(out) == {"gain", "window", "hold", "y_low", "y_high"} and out["hold"] == 12
     assert (out["y_low"].item(), out["y_high"].item()) == (-1.0, 4.0)
 
 

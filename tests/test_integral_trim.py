@@ -110,7 +110,7 @@ def test_trimmed_actor_keeps_one_trim_per_plant_and_restarts_it_at_is_init():
     obs = torch.tensor([[0.9, 1.0], [0.8, 1.0]])
     first = torch.tensor([[True], [True]])
     act(obs, first)  # z = 0.05, 0.1
-    assert torch.allclose(act.state, torch.tensor([[0.05], [0.1]]))
+    assert torch.allclose(act.state["z"], torch.tensor([[0.05], [0.1]]))
     out = act(obs, torch.tensor([[False], [True]]))  # copy 1 starts a new episode
     assert torch.allclose(out, torch.tensor([[1.05], [1.0]]))
     saved = act.state
@@ -118,3 +118,100 @@ def test_trimmed_actor_keeps_one_trim_per_plant_and_restarts_it_at_is_init():
     act(obs, first)
     act.state = saved  # restoring the state (a checkpoint) gives the same next action
     assert torch.allclose(act(obs, ~first), torch.tensor([[1.1], [1.1]]))
+
+
+def _hold_trim(hold, gain=0.5):
+    layout = {"y": slice(0, 1), "y_set": slice(1, 2)}
+    return IntegralTrim(lambda o: o[:, 1:2].clone(), layout, gain=gain, window=0.1, hold=hold)
+
+
+def test_hold_leaves_a_setpoint_transient_alone_then_integrates_any_error():
+    trim = _hold_trim(hold=3)
+    trim.reset(1)
+    far = torch.tensor([[0.0, 1.0]])  # starts 1.0 from its setpoint: a setpoint step
+    for _ in range(3):  # samples 0, 1, 2 after the step: no integration, whatever |e|
+        assert torch.allclose(trim(far), torch.tensor([[1.0]]))
+    assert torch.allclose(trim(far), torch.tensor([[1.0]]))  # sample 3 integrates ...
+    assert torch.allclose(trim(far), torch.tensor([[1.5]]))  # ... z = 0.5 * 1.0 fed on
+    trim(torch.tensor([[0.0, 2.0]]))  # a new setpoint restarts the hold: z kept, not grown
+    assert torch.allclose(trim.z, torch.tensor([[1.0]]))
+    assert torch.allclose(trim(torch.tensor([[0.0, 2.0]])), torch.tensor([[3.0]]))
+    assert torch.allclose(trim.z, torch.tensor([[1.0]]))  # still inside the hold
+
+
+def test_hold_integrates_a_load_at_once_when_the_episode_starts_at_rest():
+    trim = _hold_trim(hold=50, gain=0.25)
+    trim.reset(2)
+    at_rest = torch.tensor([[1.0, 1.0], [0.0, 1.0]])  # copy 0 at its setpoint, copy 1 far
+    trim(at_rest)
+    loaded = torch.tensor([[0.6, 1.0], [0.6, 1.0]])  # an output load of -0.4, far > window
+    trim(loaded)
+    assert torch.allclose(trim.z, torch.tensor([[0.1], [0.0]]))  # only the one at rest
+
+
+def test_trimmed_actor_state_carries_the_hold():
+    from torchrl_pc.agents import TrimmedActor
+
+    layout = {"y": slice(0, 1), "y_set": slice(1, 2)}
+    act = TrimmedActor(lambda o: o[:, 1:2].clone(), layout, gain=0.5, window=0.1, hold=2)
+    obs, first = torch.tensor([[0.0, 1.0]]), torch.tensor([[True]])
+    act(obs, first)
+    act(obs, ~first)
+    saved = act.state
+    assert saved["age"].item() == 1.0
+    twin = TrimmedActor(lambda o: o[:, 1:2].clone(), layout, gain=0.5, window=0.1, hold=2)
+    twin.state = saved
+    for _ in range(3):
+        assert torch.allclose(act(obs, ~first), twin(obs, ~first))
+
+
+def test_auto_trim_follows_the_fopdt_fit_and_the_band():
+    from torchrl_pc.agents import auto_trim
+    from torchrl_pc.plants import fopdt, inverse_response
+
+    # fopdt: theta 3 -> dt / (2 theta) = 0.167, capped at 0.1
+    assert auto_trim(fopdt(), band_from=60) == {"gain": 0.1, "window": 0.1, "hold": 60}
+    # inverse response: its effective delay ~10.6 min (zero and lags) -> ~0.047
+    assert auto_trim(inverse_response(), band_from=56)["gain"] == pytest.approx(0.047, abs=2e-3)
+
+
+@pytest.mark.parametrize("hold", [-1, 1.5, True])
+def test_bad_hold_is_refused(hold):
+    with pytest.raises(ValueError, match="hold must be an integer"):
+        _hold_trim(hold=hold)
+
+
+def test_eval_trim_auto_is_off_on_the_paper_plants_and_load_rejecting_elsewhere():
+    from torchrl_pc.plants import fopdt, paper_machine
+    from torchrl_pc.training.config import EvalConfig
+
+    auto = EvalConfig()
+    assert auto.trim_for(paper_machine(), band_from=20) is None
+    assert auto.trim_for(distillation_column(), band_from=20) is None
+    assert auto.trim_for(fopdt(), band_from=60) == {"gain": 0.1, "window": 0.1, "hold": 60}
+    # a gain set by hand keeps the window rule on the paper's plants (the column recipe)
+    column = EvalConfig(trim_gain=0.2).trim_for(distillation_column(), band_from=20)
+    assert column == {"gain": 0.2, "window": 0.1, "hold": None}
+    assert EvalConfig(trim_gain=None).trim_for(fopdt(), band_from=60) is None
+    assert EvalConfig(trim_hold=None).trim_for(fopdt(), band_from=60)["hold"] is None
+    assert EvalConfig(trim_gain=0.3, trim_hold=7).trim_for(fopdt(), band_from=60) == {
+        "gain": 0.3,
+        "window": 0.1,
+        "hold": 7,
+    }
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"trim_gain": "on"}, "eval.trim_gain='on': must be null, auto or a number"),
+        ({"trim_gain": 1.5}, "eval.trim_gain=1.5: must be in"),
+        ({"trim_hold": "later"}, "eval.trim_hold='later': must be null, auto or an integer"),
+        ({"trim_hold": -3}, "eval.trim_hold=-3: must be an integer >= 0"),
+    ],
+)
+def test_bad_eval_trim_values_name_the_key(kwargs, match):
+    from torchrl_pc.training.config import EvalConfig
+
+    with pytest.raises(ValueError, match=match):
+        EvalConfig(**kwargs)

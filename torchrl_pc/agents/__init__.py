@@ -10,7 +10,7 @@ from torchrl_pc.agents.ddpg import (
     make_loss,
     make_target_updater,
 )
-from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor
+from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor, auto_trim
 from torchrl_pc.agents.inverting_gradients import InvertGradients, invert_gradients
 from torchrl_pc.agents.networks import ACTION_MODES, ActorNet, CriticNet, ExportedPolicy
 
@@ -24,6 +24,7 @@ __all__ = [
     "make_target_updater",
     "IntegralTrim",
     "TrimmedActor",
+    "auto_trim",
     "InvertGradients",
     "invert_gradients",
     "ACTION_MODES",

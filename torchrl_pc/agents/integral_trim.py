@@ -26,6 +26,19 @@ off-policy, but the replay buffer then holds offset-free steady states. On the
 column the three together take the IAE from 9.2 (the earlier bare actor) to 2.4, against
 the MPC's 2.64 (README, seeds 0-2).
 
+Against unmeasured loads the window is the wrong gate: a load moves the output
+further than the window, and the trim never starts. With ``hold`` set the gate is
+time instead: the trim integrates once the setpoint has been constant for ``hold``
+samples (an episode that starts more than ``window`` from its setpoint counts as a
+setpoint step), so a setpoint transient is left to the policy and any later
+deviation, a load's included, is integrated away. The training loop sets it for any
+plant other than the paper's two (``eval.trim_gain`` and ``eval.trim_hold`` ``auto``,
+:func:`auto_trim`): the hold is the plant-scaled criterion's band start (where a
+bounded-input MPC has settled) and the gain ``dt / (2 theta)`` from the plant's FOPDT
+fit, capped at 0.1: SIMC's integral-only rule (``tau_c = theta``) for a loop of unit
+gain whose delay is the plant's effective delay, which is what the closed loop of the
+policy and the plant looks like from the shifted setpoint.
+
 It integrates the measured output, so measurement noise enters the trim: on
 the paper machine under output noise 0.1 it raises the learned policy's IAE
 (2.66 -> 9.5 with ``k = 0.2``); use it where the offset, not the noise,
@@ -39,16 +52,40 @@ from collections.abc import Callable
 import torch
 from torch import nn
 
-__all__ = ["IntegralTrim", "TrimmedActor", "trim_settings"]
+__all__ = ["IntegralTrim", "TrimmedActor", "trim_settings", "auto_trim"]
+
+#: Largest gain per sample :func:`auto_trim` sets.
+AUTO_GAIN_CAP = 0.1
 
 
 def trim_settings(trim: dict, y_box=None) -> dict:
-    """Keyword arguments of :class:`IntegralTrim` from a recorded ``{"gain", "window"}``
-    (``summary.json``'s ``trim``) and an output box (anything with ``low``/``high``)."""
-    out = {"gain": trim["gain"], "window": trim["window"]}
+    """Keyword arguments of :class:`IntegralTrim` from a recorded ``{"gain", "window",
+    "hold"}`` (``summary.json``'s ``trim``; ``hold`` may be absent) and an output box
+    (anything with ``low``/``high``)."""
+    out = {"gain": trim["gain"], "window": trim["window"], "hold": trim.get("hold")}
     if y_box is not None:
         out.update(y_low=y_box.low, y_high=y_box.high)
     return out
+
+
+def auto_trim(plant, *, band_from: int) -> dict:
+    """The load-rejecting trim of ``plant``: ``{"gain", "window", "hold"}``.
+
+    ``gain = min(0.1, dt / (2 theta))`` with ``theta`` the largest effective delay of
+    the plant's FOPDT fits (at least ``dt``), ``hold = band_from`` (the solved
+    criterion's band start), ``window = 0.1`` (the start test).
+
+    Examples
+    --------
+    >>> from torchrl_pc.plants import delay_dominant
+    >>> auto_trim(delay_dominant(), band_from=22)
+    {'gain': 0.0619, 'window': 0.1, 'hold': 22}
+    """
+    from torchrl_pc.baselines.pi import fopdt_fit
+
+    theta = max(max(m["theta"] for m in fopdt_fit(plant)), plant.dt)
+    gain = min(AUTO_GAIN_CAP, plant.dt / (2.0 * theta))
+    return {"gain": round(gain, 4), "window": 0.1, "hold": int(band_from)}
 
 
 class IntegralTrim:
@@ -67,7 +104,12 @@ class IntegralTrim:
     gain : float
         Integral gain ``k`` per sample, in ``(0, 1]``.
     window : float
-        Integrate an output's error only while ``|e| <= window`` (> 0).
+        Integrate an output's error only while ``|e| <= window`` (> 0); with ``hold``,
+        only the start test (see below).
+    hold : int, optional
+        Gate the integration by time instead: integrate every output once the setpoint
+        has been constant for ``hold`` samples; an episode start more than ``window``
+        from the setpoint counts as a setpoint step (one at rest integrates at once).
     y_low, y_high : tensor ``[n_y]``, optional
         Output box the shifted setpoint is clamped to.
 
@@ -95,6 +137,7 @@ class IntegralTrim:
         window: float = 0.1,
         y_low: torch.Tensor | None = None,
         y_high: torch.Tensor | None = None,
+        hold: int | None = None,
     ):
         for block in ("y", "y_set"):
             if block not in layout:
@@ -105,28 +148,48 @@ class IntegralTrim:
             raise ValueError(f"gain must be in (0, 1] per sample, got {gain}")
         if not window > 0.0:
             raise ValueError(f"window must be > 0, got {window}")
+        if hold is not None and (isinstance(hold, bool) or int(hold) != hold or hold < 0):
+            raise ValueError(f"hold must be an integer >= 0 (samples) or None, got {hold!r}")
         self.policy, self.gain, self.window = policy, float(gain), float(window)
+        self.hold = None if hold is None else int(hold)
         self.y, self.y_set = layout["y"], layout["y_set"]
         self.error = layout.get("error")
         self.y_low, self.y_high = y_low, y_high
         self.z: torch.Tensor | None = None
+        self.prev: torch.Tensor | None = None  # last setpoint seen (hold only)
+        self.age: torch.Tensor | None = None  # samples since the last setpoint step, [E, 1]
 
     def reset(self, n_envs: int) -> None:
         """Zero the trim of ``n_envs`` plant copies."""
-        self.z = None
+        self.z = self.prev = self.age = None
 
-    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+    def __call__(self, obs: torch.Tensor, start: torch.Tensor | None = None) -> torch.Tensor:
+        """The policy's action on ``obs`` with the shifted setpoint; ``start`` (``[E, 1]``
+        bool, optional) marks copies beginning a new episode (the first call after
+        :meth:`reset` starts all)."""
         y, y_set = obs[:, self.y], obs[:, self.y_set]
         if self.z is None:
             self.z = torch.zeros_like(y_set)
+            self.prev, self.age = y_set.clone(), torch.zeros_like(y_set[:, :1])
+            start = torch.ones_like(y_set[:, :1], dtype=torch.bool)
+        if start is not None:
+            self.z = torch.where(start, torch.zeros_like(self.z), self.z)
+        e = y_set - y
+        if self.hold is not None:
+            stepped = (y_set != self.prev).any(-1, keepdim=True)
+            age = torch.where(stepped, torch.zeros_like(self.age), self.age + 1)
+            if start is not None:
+                away = (e.abs() > self.window).any(-1, keepdim=True)
+                age = torch.where(start, torch.where(away, 0.0, float(self.hold)), age)
+            self.age, self.prev = age.clamp(max=float(self.hold)), y_set.clone()
         fed = self._clamp(y_set + self.z)
         obs = obs.clone()
         obs[:, self.y_set] = fed
         if self.error is not None:
             obs[:, self.error] = y - fed
         action = self.policy(obs)
-        e = y_set - y
-        z = self.z + self.gain * torch.where(e.abs() <= self.window, e, torch.zeros_like(e))
+        on = e.abs() <= self.window if self.hold is None else self.age >= self.hold
+        z = self.z + self.gain * torch.where(on, e, torch.zeros_like(e))
         # Anti-windup: the shifted setpoint stays in the box.
         self.z = self._clamp(y_set + z) - y_set
         return action
@@ -162,15 +225,20 @@ class TrimmedActor(nn.Module):
         self.trim = IntegralTrim(actor, layout, **trim_kwargs)
 
     @property
-    def state(self) -> torch.Tensor | None:
-        return self.trim.z
+    def state(self) -> dict | None:
+        t = self.trim
+        if t.z is None:
+            return None
+        return {"z": t.z.clone(), "prev": t.prev.clone(), "age": t.age.clone()}
 
     @state.setter
-    def state(self, z: torch.Tensor | None) -> None:
-        self.trim.z = None if z is None else z.clone()
+    def state(self, state: dict | None) -> None:
+        t = self.trim
+        if state is None:
+            t.reset(0)
+        else:
+            t.z, t.prev, t.age = (state[k].clone() for k in ("z", "prev", "age"))
 
     def forward(self, observation: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
-        z = self.trim.z  # None before the first call: the trim starts every copy at zero
-        if z is not None:
-            self.trim.z = torch.where(is_init.reshape(-1, 1), torch.zeros_like(z), z)
-        return self.trim(observation)
+        # The first call starts every copy; later ones restart those beginning an episode.
+        return self.trim(observation, start=is_init.reshape(-1, 1))

@@ -329,10 +329,16 @@ class EvalConfig:
     """Evaluate and export the ``live`` actor or the Polyak-averaged ``target`` one."""
     sigma_after_solve: float | None = None
     """Cap the exploration sigma once solved (null: no cap)."""
-    trim_gain: float | None = None
-    """Judge the actor inside an integrating setpoint trim with this gain per sample ..."""
+    trim_gain: Any = "auto"
+    """Judge (and deploy) the actor inside an integrating setpoint trim with this gain per
+    sample (null: no trim; ``auto``: off on the paper's plants, ``dt / (2 theta)`` capped at
+    0.1 on any other, from its FOPDT fit) ..."""
     trim_window: float = 0.1
-    """... integrating only while ``|e| <= trim_window``."""
+    """... integrating only while ``|e| <= trim_window`` (without a hold) ..."""
+    trim_hold: Any = "auto"
+    """... or, with a hold, once the setpoint has been constant this many samples, which
+    rejects loads (null: no hold; ``auto``: the plant-scaled criterion's band start, none
+    on the paper's plants)."""
 
     def __post_init__(self):
         check_int("eval.every_frames", self.every_frames, low=1)
@@ -344,16 +350,38 @@ class EvalConfig:
         check_choice("eval.policy", self.policy, ("live", "target"))
         if self.sigma_after_solve is not None:
             check_range("eval.sigma_after_solve", self.sigma_after_solve, low=0.0)
-        if self.trim_gain is not None:
+        if self.trim_gain not in (None, "auto"):
+            if isinstance(self.trim_gain, bool) or not isinstance(self.trim_gain, (int, float)):
+                raise ValueError(
+                    f"eval.trim_gain={self.trim_gain!r}: must be null, auto or a number in (0, 1]"
+                )
             check_range("eval.trim_gain", self.trim_gain, low=0.0, high=1.0, low_open=True)
         check_range("eval.trim_window", self.trim_window, low=0.0, low_open=True)
+        if self.trim_hold not in (None, "auto"):
+            if isinstance(self.trim_hold, bool) or not isinstance(self.trim_hold, int):
+                raise ValueError(
+                    f"eval.trim_hold={self.trim_hold!r}: must be null, auto or an integer >= 0"
+                )
+            check_int("eval.trim_hold", self.trim_hold)
 
-    @property
-    def trim(self) -> dict | None:
-        """``{"gain", "window"}`` as ``summary.json`` records it, or None without a trim."""
-        if self.trim_gain is None:
+    def trim_for(self, plant, *, band_from: int) -> dict | None:
+        """``{"gain", "window", "hold"}`` on ``plant`` as ``summary.json`` records it, or None
+        without a trim; ``auto`` resolved (:func:`~torchrl_pc.agents.auto_trim`), with
+        ``band_from`` the plant's criterion band start."""
+        from torchrl_pc.agents.integral_trim import auto_trim
+        from torchrl_pc.evaluation.criterion import PAPER_PLANTS
+
+        paper = plant.name in PAPER_PLANTS
+        auto = None if paper else auto_trim(plant, band_from=band_from)
+        gain = (None if auto is None else auto["gain"]) if self.trim_gain == "auto" else self.trim_gain
+        if gain is None:
             return None
-        return {"gain": float(self.trim_gain), "window": float(self.trim_window)}
+        hold = (None if paper else int(band_from)) if self.trim_hold == "auto" else self.trim_hold
+        return {
+            "gain": float(gain),
+            "window": float(self.trim_window),
+            "hold": None if hold is None else int(hold),
+        }
 
 
 @dataclass
@@ -455,6 +483,7 @@ class TrainConfig:
             )
         if c.trim and self.eval.trim_gain is None:
             raise ValueError("collector.trim needs eval.trim_gain (the trim to collect with)")
+
         if self.agent.max_move is not None and e.history_u < 1:
             raise ValueError(
                 f"agent.max_move={self.agent.max_move} (velocity-form actor) adds its move to "

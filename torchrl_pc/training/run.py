@@ -135,7 +135,13 @@ class TrainingRun:
         self.noise_schedule = NoiseSchedule(self.agent.noise, cfg.agent)
         self.criterion = criterion_for(self.plant)
         self.eval_env = self.criterion.make_env(self.plant, **self.env.observation_options)
-        self.trim = cfg.eval.trim
+        self.trim = cfg.eval.trim_for(self.plant, band_from=self.criterion.band_from)
+        if cfg.collector.trim and self.trim is None:
+            raise ValueError(
+                "collector.trim needs eval.trim_gain (the trim to collect with), and "
+                f"eval.trim_gain={cfg.eval.trim_gain} gives none on plant {self.plant.name!r}: "
+                "set it to a number"
+            )
         self.deployed(self.agent.actor_net.action)  # a bad trim fails here, not at an evaluation
         self.trimmed_actor, collect_policy = self._collection_policy()
         self.solve = SolveTracker(keep=cfg.eval.keep)
