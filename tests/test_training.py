@@ -304,6 +304,15 @@ def test_evaluate_recipe_writes_the_report(tmp_path):
     text = (rep / "report.md").read_text()
     assert "| controller |" in text and "![nominal](nominal.png)" in text
     assert text.count("the best baseline on this scenario") == len(SISO_SCENARIOS)
+    # the tuning of every controller is stated: SIMC on the paper machine's FOPDT fit
+    # (k 0.125, tau 1.89, theta 0.08 s; digital half rule theta + dt/2 = 0.58, tau_c = it:
+    # Kc = 1.89 / (0.125 x 1.16) = 13.1, tau_I = min(1.89, 4 x 1.16) = 1.89)
+    assert "## Controllers and their tuning" in text
+    simc = next(line for line in text.splitlines() if line.startswith("| PI (SIMC) |"))
+    assert "SIMC (tau_c = theta)" in simc and "tau_I 1.89" in simc, simc
+    kc = float(simc.split("Kc ")[1].split()[0])
+    assert kc == pytest.approx(13.1, rel=0.02), simc
+    assert "N = 10" in next(line for line in text.splitlines() if line.startswith("| MPC (N=10) |"))
 
 
 @pytest.mark.slow
@@ -385,8 +394,9 @@ def test_init_from_relearns_after_the_plant_gain_doubles(make_cfg, tmp_path):
 @pytest.mark.slow
 def test_a_catalogue_plant_learns_with_the_recipe_defaults(make_cfg, tmp_path):
     """plant=fopdt (2 e^(-3s)/(10s+1)) with every default: the observation gets the three
-    inputs in flight, and the policy meets the plant-scaled criterion (measured: solved at
-    67,584 frames, IAE 29.3 against the MPC's 26.7)."""
+    inputs in flight, the policy meets the plant-scaled criterion inside its load-rejecting
+    trim (measured: solved at 27,648 frames), and the deployed controller rejects an
+    unmeasured input load better than SIMC PI (measured: IAE after the load 8.6 vs 14.0)."""
     s = train(
         make_cfg("plant=fopdt", "logger.backend=none", "seed=0", "collector.total_frames=90000"),
         tmp_path,
@@ -395,3 +405,27 @@ def test_a_catalogue_plant_learns_with_the_recipe_defaults(make_cfg, tmp_path):
     assert s["criterion"] == "siso_scaled" and s["plant"]["input_delay"] == [3]
     assert s["eval_env"]["history_u"] == 3
     assert s["solved"] and s["policy"]["metrics"]["settled_fraction"] == 1.0, s["last_eval"]
+    from torchrl_pc.agents import IntegralTrim, auto_trim
+    from torchrl_pc.agents.integral_trim import trim_settings
+    from torchrl_pc.baselines import PIController
+    from torchrl_pc.evaluation.criterion import criterion_for
+    from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
+    from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
+
+    plant = plant_from_summary(s)
+    assert s["trim"] == auto_trim(plant, band_from=criterion_for(plant).band_from)
+    policy = load_policy(tmp_path)
+    bare = lambda o: policy(o.float())  # noqa: E731
+    deployed = IntegralTrim(
+        bare, layout_from_summary(s), **trim_settings(s["trim"], plant.y_bounds)
+    )
+    load = scenarios_for(plant)["disturbance_step_input"]
+    iae = {
+        name: run_scenario(load, ctrl, plant, **s["eval_env"])["summary"]["mean_dist_iae"]
+        for name, ctrl in [
+            ("deployed", deployed),
+            ("bare", bare),
+            ("pi", PIController(plant, tuning="simc")),
+        ]
+    }
+    assert iae["deployed"] < iae["pi"] and iae["deployed"] < iae["bare"] / 3, iae

@@ -231,6 +231,7 @@ class PIController:
         if tuning not in ("imc", "simc"):
             raise ValueError(f"tuning={tuning!r}: choose 'imc' or 'simc'")
         self.plant, self.lam, self.dt, self.tuning = plant, lam, plant.dt, tuning
+        self.decoupled = bool(decouple)
         self.n = plant.n_y
         _check_filter_tau(filter_tau)
         if tuning == "imc":

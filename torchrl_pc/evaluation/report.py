@@ -42,6 +42,7 @@ __all__ = [
     "controllers_for",
     "resolve_mpc_horizon",
     "best_baseline",
+    "describe_controllers",
     "REPORT_METRICS",
 ]
 
@@ -192,6 +193,65 @@ def _check_policy_fits(policy, summary: dict, plant, run_dir: Path) -> None:
         )
 
 
+def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
+    """A markdown table: each controller of the report and how it is tuned.
+
+    PI: the rule, ``Kc`` and ``tau_I`` per loop (on the decoupler's unit-gain loops, or
+    per diagonal pairing), the FOPDT fit SIMC reads; MPC: horizon, weights, the model's
+    states (the dead time included as shift states), the disturbance model; the trim:
+    gain, window, hold. Controllers of other kinds are listed by class.
+
+    Examples
+    --------
+    >>> from torchrl_pc.plants import fopdt
+    >>> rows = describe_controllers({"PI (SIMC)": PIController(fopdt(), tuning="simc")}, fopdt())
+    >>> rows[2].split(": Kc ")[0]
+    '| PI (SIMC) | SIMC (tau_c = theta)'
+    """
+    from torchrl_pc.baselines.pi import fopdt_fit
+
+    unit = plant.time_unit
+    rows = ["| controller | tuning |", "|---|---|"]
+    for name, c in ctrls.items():
+        if isinstance(c, PIController):
+            rule = "SIMC (tau_c = theta)" if c.tuning == "simc" else f"IMC (lambda = {c.lam:g})"
+            ti = ", ".join(f"{v:.3g}" for v in c.ti.tolist())
+            if plant.n_y == 1 or not c.decoupled:  # per loop in the plant's own units
+                kc = ", ".join(f"{v:.3g}" for v in (c.kc * torch.diagonal(c.dec)).tolist())
+                text = f"{rule}: Kc {kc} (input per output unit), tau_I {ti} {unit}"
+            else:
+                kc = ", ".join(f"{v:.3g}" for v in c.kc.tolist())
+                text = f"{rule}: Kc {kc} on the decoupled unit-gain loops, tau_I {ti} {unit}"
+            if c.tuning == "simc":
+                fits = fopdt_fit(plant, decouple=c.decoupled and plant.n_y > 1)
+                text += "; FOPDT fit " + ", ".join(
+                    f"k {m['k']:.3g} tau {m['tau']:.3g} theta {m['theta']:.3g}" for m in fits
+                )
+            if c.filter_tau > 0:
+                text += f"; measurement filter T_f {c.filter_tau:g} {unit}"
+            if plant.n_y > 1:
+                text += "; static decoupler G(1)^-1" if c.decoupled else "; diagonal pairing"
+        elif isinstance(c, MPCController):
+            text = (
+                f"N = {c.N}, Q = {c.Qb[0, 0]:g} I, R = {c.Rb[0, 0]:g} I on moves, input "
+                f"bounds; the plant's model ({c.n_x} state{'s' if c.n_x > 1 else ''}, any dead "
+                f"time included); "
+                f"{c.disturbance_model} disturbance in a Kalman filter, V = "
+                f"{c.meas_noise_var:.3g}, W_d = {c.disturbance_var:.3g}"
+            )
+        elif isinstance(c, IntegralTrim):
+            gate = f"once the setpoint held {c.hold} samples" if c.hold is not None else (
+                f"while |e| <= {c.window:g}"
+            )
+            text = f"the learned policy inside a setpoint trim: gain {c.gain:g}, integrating {gate}"
+        elif isinstance(c, DeadbeatController):
+            text = "the model's one-step inverse, clipped to the input bounds (no tuning)"
+        else:
+            text = "the learned policy (exported actor), bare"
+        rows.append(f"| {name} | {text} |")
+    return rows
+
+
 def evaluate_run(
     run_dir: str | Path,
     *,
@@ -238,6 +298,7 @@ def evaluate_run(
             "",
         ],
     )
+    md += ["## Controllers and their tuning", "", *describe_controllers(ctrls, plant), ""]
     if _learning_curve(run_dir, out / "learning_curve.png"):
         md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
     horizon = resolve_mpc_horizon(plant, mpc_horizon)

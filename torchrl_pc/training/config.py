@@ -32,7 +32,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
-from torchrl_pc.agents.ddpg import AgentConfig
+from torchrl_pc.agents.ddpg import LOSS_IMPLEMENTATIONS, AgentConfig
 from torchrl_pc.envs.rewards import REWARDS
 from torchrl_pc.plants.catalogue import PLANTS
 from torchrl_pc.validation import check_choice, check_int, check_range
@@ -222,6 +222,9 @@ class LossConfig:
     """Soft-update rate: slow targets keep a solved policy solved (0.88 -> 0.98, 5 seeds)."""
     hard_every: int = 500
     """Updates between hard target copies."""
+    implementation: str = "direct"
+    """``direct``: ``DDPGLoss`` calling its networks without parameter swaps and a one-call
+    soft update (the same numbers, faster); ``torchrl``: TorchRL's forward and ``SoftUpdate``."""
 
     def __post_init__(self):
         check_range("loss.gamma", self.gamma, low=0.0, high=1.0, high_open=True)
@@ -229,6 +232,7 @@ class LossConfig:
         check_choice("loss.target_update", self.target_update, ("soft", "hard"))
         check_range("loss.tau", self.tau, low=0.0, high=1.0, low_open=True)
         check_int("loss.hard_every", self.hard_every, low=1)
+        check_choice("loss.implementation", self.implementation, LOSS_IMPLEMENTATIONS)
 
 
 @dataclass
@@ -483,7 +487,6 @@ class TrainConfig:
             )
         if c.trim and self.eval.trim_gain is None:
             raise ValueError("collector.trim needs eval.trim_gain (the trim to collect with)")
-
         if self.agent.max_move is not None and e.history_u < 1:
             raise ValueError(
                 f"agent.max_move={self.agent.max_move} (velocity-form actor) adds its move to "
