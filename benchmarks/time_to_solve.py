@@ -2,12 +2,15 @@
 
 Run:  python benchmarks/time_to_solve.py [--seeds 0 1 2 3 4] [--presets fast sample_efficient]
       [--stability 20] [--max-wall 60] [--set key=value ...]
+      [--implementations direct torchrl]
 
 For each preset and seed it trains with the recipe's config (hydra compose of
 recipes/config/ddpg_siso.yaml, logger off), stopping at the first solved
 evaluation, then (with --stability K) keeps training for K more evaluations and
 reports the fraction of them still solved. Prints one row per run and the
-median and spread per preset. Targets (2-core CPU): fast median <= 10 s and
+median and spread per preset. ``--implementations direct torchrl`` runs every preset and
+seed under both ``loss.implementation`` values, one after the other (they give the same
+frames, so the wall times are a before/after of the loss's overhead). Targets (2-core CPU): fast median <= 10 s and
 every seed <= 30 s; sample_efficient median <= 5,000 frames; stability >= 0.9.
 """
 
@@ -53,23 +56,30 @@ def main() -> None:
     )
     parser.add_argument("--max-wall", type=float, default=120.0, help="per-run wall budget (s)")
     parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
+    parser.add_argument(
+        "--implementations", nargs="+", default=[], choices=["direct", "torchrl"],
+        help="loss.implementation values to run side by side (default: the config's)",
+    )  # fmt: skip
     args = parser.parse_args()
+    variants = [(p, i) for p in args.presets for i in (args.implementations or [None])]
 
     print(
         f"{'preset':<17} {'seed':>4} {'solved':>6} {'wall s':>8} {'frames':>8} {'updates':>8} "
         f"{'stability':>9}"
     )
     rows = {}
-    for preset in args.presets:
-        for seed in args.seeds:
-            s = run(preset, seed, args.stability, args.max_wall, args.set)
+    for seed in args.seeds:
+        for preset, impl in variants:
+            label = preset if impl is None else f"{preset}/{impl}"
+            extra = [*args.set, *([] if impl is None else [f"loss.implementation={impl}"])]
+            s = run(preset, seed, args.stability, args.max_wall, extra)
             stab = "-" if s["stability"] is None else f"{s['stability']:.2f}"
             print(
-                f"{preset:<17} {seed:>4} {str(s['solved']):>6} {s['wall_time_s']:>8.1f} "
+                f"{label:<17} {seed:>4} {str(s['solved']):>6} {s['wall_time_s']:>8.1f} "
                 f"{s['frames']:>8} {s['updates']:>8} {stab:>9}",
                 flush=True,
             )
-            rows.setdefault(preset, []).append(s)
+            rows.setdefault(label, []).append(s)
     print()
     print(
         f"{'preset':<17} {'solved':>7} {'median s':>9} {'min-max s':>12} {'median frames':>14} "

@@ -7,19 +7,23 @@ on actor and critic, on the paper machine, it times in one process:
 
 - ``project``: one update as the training loop runs it
   (:meth:`torchrl_pc.training.run.TrainingRun.update`): prioritized sampling from a
-  100k-transition ``TensorDictPrioritizedReplayBuffer``, TorchRL's ``DDPGLoss`` through
+  100k-transition ``TensorDictPrioritizedReplayBuffer``, the loss through
   :func:`torchrl_pc.agents.ddpg.ddpg_update` (both losses, both Adam steps), the
   priority write-back and the soft target update;
-- ``project, given batch``: the same without sampling and priorities (the update on a
-  batch already drawn);
+- ``given batch``: the same without sampling and priorities (the update on a batch
+  already drawn);
+- ``before``: the given-batch update as the previous release ran it: ``DDPGLoss``'s own
+  forward (``loss.implementation=torchrl``, four parameter swaps per update), TorchRL's
+  ``SoftUpdate`` (now: :class:`~torchrl_pc.agents.direct_loss.DirectDDPGLoss` and
+  :class:`~torchrl_pc.agents.ddpg.FlatSoftUpdate`, the same numbers);
 - ``bare``: the same math in plain PyTorch on the same networks (copies) and the same
   batch: TD(0) target from the target nets, importance-weighted critic MSE, the actor's
-  ``-Q(s, pi(s))``, two Adam steps, ``|td|`` as the new priorities, and a soft update with
-  ``torch._foreach_lerp_``; no TensorDict, no sampling.
+  ``-Q(s, pi(s))``, two ``foreach`` Adam steps (the project's), ``|td|`` as the new priorities, and a soft
+  update with ``torch._foreach_lerp_``; no TensorDict, no sampling.
 
 Prints the median milliseconds per update over ``--repeats`` timings of ``--updates``
 updates each (after a warm-up), and the ratios to ``bare``. The target (issue
-"Benchmarks side by side"): ``project, given batch`` <= 1.2x ``bare``.
+"Benchmarks side by side"): ``given batch`` <= 1.2x ``bare``.
 """
 
 from __future__ import annotations
@@ -51,12 +55,13 @@ NETS = {
 GAMMA, TAU, LR = 0.99, 0.005, 1e-3
 
 
-def _setup(cfg: AgentConfig, batch: int):
+def _setup(cfg: AgentConfig, batch: int, *, before: bool = False):
     torch.manual_seed(0)
     env = ProcessControlEnv(paper_machine(), batch_size=[1024], seed=0)
     agent = make_agent(env, cfg)
-    loss = make_loss(agent, gamma=GAMMA, loss_function="l2")
-    updater = make_target_updater(loss, kind="soft", tau=TAU, hard_every=1)
+    impl = "torchrl" if before else "direct"
+    loss = make_loss(agent, gamma=GAMMA, loss_function="l2", implementation=impl)
+    updater = make_target_updater(loss, kind="soft", tau=TAU, hard_every=1, implementation=impl)
     opt_a, opt_c = make_optimizers(loss, actor_lr=LR, critic_lr=LR, critic_weight_decay=0.0)
     rb = make_replay_buffer(
         size=100_000, batch_size=batch, prioritized=True, alpha=0.6, beta=0.4, seed=0
@@ -114,21 +119,23 @@ def main() -> None:
     args = parser.parse_args()
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch {args.batch}")
     print(
-        f"{'networks':<20} {'project ms':>11} {'given batch ms':>15} {'bare ms':>8} "
-        f"{'project/bare':>13} {'given/bare':>11}"
+        f"{'networks':<20} {'project ms':>11} {'given batch ms':>15} {'before ms':>10} "
+        f"{'bare ms':>8} {'project/bare':>13} {'given/bare':>11} {'before/bare':>12}"
     )
     for name, cfg in NETS.items():
-        t_project, t_given, t_bare = measure(cfg, args)
+        t = measure(cfg, args)
         print(
-            f"{name:<20} {t_project:>11.3f} {t_given:>15.3f} {t_bare:>8.3f} "
-            f"{t_project / t_bare:>12.2f}x {t_given / t_bare:>10.2f}x",
+            f"{name:<20} {t['project']:>11.3f} {t['given']:>15.3f} {t['before']:>10.3f} "
+            f"{t['bare']:>8.3f} {t['project'] / t['bare']:>12.2f}x "
+            f"{t['given'] / t['bare']:>10.2f}x {t['before'] / t['bare']:>11.2f}x",
             flush=True,
         )
 
 
-def measure(cfg: AgentConfig, args) -> tuple[float, float, float]:
-    """Milliseconds per update: the project's, the project's on a given batch, bare."""
+def measure(cfg: AgentConfig, args) -> dict[str, float]:
+    """Milliseconds per update: ``project``, ``given`` (batch), ``before``, ``bare``."""
     agent, loss, updater, opt_a, opt_c, rb = _setup(cfg, args.batch)
+    _, old_loss, old_updater, old_a, old_c, _ = _setup(cfg, args.batch, before=True)
 
     def project():
         batch = rb.sample()
@@ -141,6 +148,12 @@ def measure(cfg: AgentConfig, args) -> tuple[float, float, float]:
     def given():
         ddpg_update(loss, fixed.clone(False), opt_actor=opt_a, opt_critic=opt_c, grad_clip=None)
         updater.step()
+
+    def before():
+        ddpg_update(
+            old_loss, fixed.clone(False), opt_actor=old_a, opt_critic=old_c, grad_clip=None
+        )
+        old_updater.step()
 
     actor, critic = copy.deepcopy(agent.actor_net), copy.deepcopy(agent.critic_net)
     actor_t, critic_t = copy.deepcopy(actor), copy.deepcopy(critic)
@@ -165,10 +178,12 @@ def measure(cfg: AgentConfig, args) -> tuple[float, float, float]:
         "term": fixed["next", "terminated"],
         "w": fixed["priority_weight"].unsqueeze(-1),
     }
-    t_project = _timed(project, args.updates, args.repeats)
-    t_given = _timed(given, args.updates, args.repeats)
-    t_bare = _timed(lambda: bare_step(nets, batch), args.updates, args.repeats)
-    return t_project, t_given, t_bare
+    return {
+        "project": _timed(project, args.updates, args.repeats),
+        "given": _timed(given, args.updates, args.repeats),
+        "before": _timed(before, args.updates, args.repeats),
+        "bare": _timed(lambda: bare_step(nets, batch), args.updates, args.repeats),
+    }
 
 
 if __name__ == "__main__":

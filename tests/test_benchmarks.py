@@ -107,3 +107,18 @@ def test_profile_training_benchmark_runs():
     for phase in ("| collect | ", "| update | ", "| evaluate | ", "| finish (export"):
         assert phase in out.stdout
     assert "tottime" in out.stdout
+
+
+def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames():
+    out = _bench("time_to_solve.py", "--seeds", "0", "--presets", "fast", "--stability", "0",
+                 "--implementations", "direct", "torchrl",
+                 "--set", "collector.total_frames=3072", "eval.every_frames=1024")  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = {
+        line.split()[0]: line.split()
+        for line in out.stdout.splitlines()
+        if line.startswith("fast/") and len(line.split()) == 7
+    }
+    assert set(rows) == {"fast/direct", "fast/torchrl"}, out.stdout
+    # same numbers: same frames and updates (only the wall time may differ)
+    assert rows["fast/direct"][4:6] == rows["fast/torchrl"][4:6]

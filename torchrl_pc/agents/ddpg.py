@@ -22,6 +22,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule, ValueOperator
 from torchrl.objectives import DDPGLoss, HardUpdate, SoftUpdate, ValueEstimators
 
+from torchrl_pc.agents.direct_loss import DirectDDPGLoss
 from torchrl_pc.agents.networks import ACTION_MODES, ActorNet, CriticNet
 from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.validation import check_choice, check_hidden, check_int, check_range
@@ -216,30 +217,73 @@ class NoiseSchedule:
         return sigma
 
 
-def make_loss(agent: Agent, *, gamma: float, loss_function: str) -> DDPGLoss:
+#: ``loss.implementation`` choices: the swap-free subclass, or TorchRL's own forward.
+LOSS_IMPLEMENTATIONS = ("direct", "torchrl")
+
+
+def make_loss(
+    agent: Agent, *, gamma: float, loss_function: str, implementation: str = "direct"
+) -> DDPGLoss:
     """TorchRL's ``DDPGLoss`` with target actor and target critic, TD(0) targets.
 
-    The loss writes the *squared* TD error to ``"td_error"`` (the priority) and
-    weights each sample by ``"priority_weight"`` when the batch carries one.
+    ``implementation="direct"`` gives :class:`~torchrl_pc.agents.direct_loss.DirectDDPGLoss`
+    (the same loss without the parameter swaps of its forward), ``"torchrl"``
+    ``DDPGLoss`` itself. The loss writes the *squared* TD error to ``"td_error"`` (the
+    priority) and weights each sample by ``"priority_weight"`` when the batch carries one.
     """
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-    loss = DDPGLoss(
+    check_choice("loss.implementation", implementation, LOSS_IMPLEMENTATIONS)
+    cls = DirectDDPGLoss if implementation == "direct" else DDPGLoss
+    loss = cls(
         agent.actor, agent.critic, loss_function=loss_function, delay_actor=True, delay_value=True
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
     return loss
 
 
-def make_target_updater(loss: DDPGLoss, *, kind: str, tau: float, hard_every: int):
-    """``SoftUpdate`` with rate ``tau`` or ``HardUpdate`` every ``hard_every`` updates.
+class FlatSoftUpdate(SoftUpdate):
+    """TorchRL's ``SoftUpdate`` whose :meth:`step` is one ``foreach`` lerp over flat lists.
+
+    ``SoftUpdate.step`` walks tensordicts of sources and targets and lerps leaf by leaf
+    (0.2-0.3 ms per update on the 64-64 networks, a tenth of an update); this takes the
+    same pairs, every parameter of the actor and the critic and its target copy, once
+    at construction and updates them in one call: the same numbers (a test). Like
+    ``SoftUpdate``'s own cached tensordicts, the lists hold the loss's tensors: build a
+    new updater if the loss is moved to another device.
+    """
+
+    def __init__(self, loss_module: DDPGLoss, *, tau: float):
+        super().__init__(loss_module, tau=tau)
+        sources, targets = [], []
+        for name in ("actor_network", "value_network"):
+            src = getattr(loss_module, f"{name}_params").flatten_keys(".")
+            tgt = getattr(loss_module, f"target_{name}_params").flatten_keys(".")
+            for key, param in src.items():
+                if isinstance(param, torch.nn.Parameter):  # SoftUpdate's rule: no buffers
+                    sources.append(param.data)
+                    targets.append(tgt[key].data)
+        self._flat = (sources, targets)
+
+    def step(self) -> None:
+        sources, targets = self._flat
+        torch._foreach_lerp_(targets, sources, 1.0 - self.eps)
+
+
+def make_target_updater(
+    loss: DDPGLoss, *, kind: str, tau: float, hard_every: int, implementation: str = "direct"
+):
+    """``SoftUpdate`` with rate ``tau`` (:class:`FlatSoftUpdate` with
+    ``implementation="direct"``, TorchRL's own with ``"torchrl"``) or ``HardUpdate``
+    every ``hard_every`` updates.
 
     Call ``.step()`` after each optimisation step.
     """
+    check_choice("loss.implementation", implementation, LOSS_IMPLEMENTATIONS)
     if kind == "soft":
         if not 0.0 < tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1], got {tau}")
-        return SoftUpdate(loss, tau=tau)
+        return (FlatSoftUpdate if implementation == "direct" else SoftUpdate)(loss, tau=tau)
     if kind == "hard":
         if hard_every < 1:
             raise ValueError(f"hard_every must be >= 1, got {hard_every}")
@@ -264,12 +308,17 @@ def ddpg_update(
     are the caller's (:meth:`torchrl_pc.training.run.TrainingRun.update`).
     """
     out = loss(batch)
+    critic_params = opt_critic.param_groups[0]["params"]
+    actor_params = opt_actor.param_groups[0]["params"]
     opt_critic.zero_grad(set_to_none=True)
     opt_actor.zero_grad(set_to_none=True)
-    (out["loss_value"] + out["loss_actor"]).backward()
+    # Each loss into its own network only: the actor's loss flows through the critic
+    # (DirectDDPGLoss) but must not move it.
+    torch.autograd.backward(out["loss_value"], inputs=critic_params)
+    torch.autograd.backward(out["loss_actor"], inputs=actor_params)
     if grad_clip is not None:
-        for opt in (opt_critic, opt_actor):
-            torch.nn.utils.clip_grad_norm_(opt.param_groups[0]["params"], grad_clip)
+        for params in (critic_params, actor_params):
+            torch.nn.utils.clip_grad_norm_(params, grad_clip)
     opt_critic.step()
     opt_actor.step()
     return out

@@ -109,13 +109,17 @@ class TrainingRun:
         self.env = make_environment(self.plant, cfg.env, seed=cfg.seed)
         self.agent = make_agent(self.env, cfg.agent)
         self.loss = make_loss(
-            self.agent, gamma=cfg.loss.gamma, loss_function=cfg.loss.loss_function
+            self.agent,
+            gamma=cfg.loss.gamma,
+            loss_function=cfg.loss.loss_function,
+            implementation=cfg.loss.implementation,
         )
         self.target_updater = make_target_updater(
             self.loss,
             kind=cfg.loss.target_update,
             tau=cfg.loss.tau,
             hard_every=cfg.loss.hard_every,
+            implementation=cfg.loss.implementation,
         )
         self.opt_actor, self.opt_critic = make_optimizers(
             self.loss,
