@@ -266,7 +266,7 @@ def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
     assert m["mean_iae"] < 60.0, m
     assert s["plant"]["dt"] == 10.0 and s["plant"]["u_bounds"] == [[0.0, 0.0], [50.0, 50.0]]
     # The recipe judges the actor inside its integrating setpoint trim; the report shows both.
-    assert s["trim"] == {"gain": 0.2, "window": 0.1}
+    assert s["trim"] == {"gain": 0.2, "window": 0.1, "hold": None}  # the window rule
     from torchrl_pc.evaluation.report import evaluate_run
 
     metrics = evaluate_run(tmp_path, scenarios=["nominal"])
