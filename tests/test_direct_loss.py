@@ -106,3 +106,24 @@ def test_bad_loss_implementation_names_the_key():
     env = ProcessControlEnv(paper_machine(), batch_size=[4], seed=0)
     with pytest.raises(ValueError, match="loss.implementation='fast'"):
         make_loss(make_agent(env), gamma=0.9, loss_function="l2", implementation="fast")
+
+
+@pytest.mark.parametrize("assign", [False, True], ids=["in-place", "assign"])
+def test_direct_loss_follows_a_loaded_state(assign):
+    """A checkpoint loaded into the loss (in place, or replacing the tensors) moves the
+    bound target copies with it: the same losses as TorchRL's with that state."""
+    torch.manual_seed(0)
+    env = ProcessControlEnv(paper_machine(), batch_size=[32], seed=0)
+    with torch.no_grad():
+        batch = env.rollout(3, make_agent(env).policy, break_when_any_done=False).reshape(-1)
+    losses = {}
+    for impl in ("torchrl", "direct"):
+        torch.manual_seed(0)
+        loss = make_loss(make_agent(env), gamma=0.9, loss_function="l2", implementation=impl)
+        make_target_updater(loss, kind="soft", tau=0.05, hard_every=1, implementation=impl)
+        loss(batch.clone())  # binds the direct loss's target copies
+        state = {k: v + 0.01 if k.startswith("target_") else v for k, v in loss.state_dict().items()}
+        loss.load_state_dict(state, assign=assign)
+        losses[impl] = loss(batch.clone())
+    for k in ("loss_value", "loss_actor", "td_error"):
+        torch.testing.assert_close(losses["direct"][k], losses["torchrl"][k], rtol=0, atol=1e-6)

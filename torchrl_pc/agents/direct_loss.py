@@ -70,35 +70,35 @@ class DirectDDPGLoss(DDPGLoss):
                     f"DirectDDPGLoss: the {name}'s parameters are not the ones the loss "
                     "holds (this torchrl release stores them differently); use DDPGLoss"
                 )
-        self._bound: dict[str, tuple] = {}
+        self._bound: dict[str, torch.nn.Module] = {}
 
     # ------------------------------------------------------------------ targets
     def _target(self, name: str) -> torch.nn.Module:
-        """The target copy of network ``name``, bound to the loss's target parameters
-        (rebound only if those tensors were replaced, e.g. by ``.to(device)``)."""
-        params = getattr(self, f"target_{name}_params")
-        tensors = tuple(params.flatten_keys(".").values())
-        entry = self._bound.get(name)
-        if entry is None or len(entry[1]) != len(tensors) or any(
-            a is not b for a, b in zip(entry[1], tensors, strict=True)
-        ):
+        """The target copy of network ``name``, bound to the loss's target parameters."""
+        module = self._bound.get(name)
+        if module is None:
             module = copy.deepcopy(getattr(self, name).module)
-            flat = dict(params.flatten_keys(".").items())
-            for key, tensor in flat.items():
+            for key, tensor in getattr(self, f"target_{name}_params").flatten_keys(".").items():
                 owner_path, _, leaf = key.removeprefix("module.").rpartition(".")
                 owner = module.get_submodule(owner_path)
                 if leaf in owner._parameters:  # the target is a buffer, not a Parameter
                     del owner._parameters[leaf]
-                    owner.register_buffer(leaf, tensor)
-                else:
-                    owner._buffers[leaf] = tensor
-            entry = (module, tensors)
-            self._bound[name] = entry
-        module = entry[0]
+                owner._buffers[leaf] = tensor
+            self._bound[name] = module
         live = getattr(self, name).module
         if module.training != live.training:
             module.train(live.training)
         return module
+
+    # Target updates and in-place loads keep the bound tensors; what replaces them
+    # (a device or dtype move, an assigning load) rebinds at the next forward.
+    def _apply(self, *args, **kwargs):
+        self._bound = {}
+        return super()._apply(*args, **kwargs)
+
+    def load_state_dict(self, *args, **kwargs):
+        self._bound = {}
+        return super().load_state_dict(*args, **kwargs)
 
     # ------------------------------------------------------------------ loss
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
