@@ -1,7 +1,7 @@
 """Every catalogue plant learned with the recipe defaults, side by side with SIMC PI and MPC.
 
 Run:  python benchmarks/catalogue.py [--plants fopdt sopdt ...] [--seeds 0 1 2]
-      [--max-wall 600] [--frames 200000] [--out runs/catalogue]
+      [--max-wall 600] [--frames 1500000] [--out runs/catalogue]
 
 For each plant and seed it trains ``recipes/ddpg_siso.py plant=<name>`` with the
 recipe defaults (bounds are the only per-plant settings, and they live in the
@@ -86,7 +86,9 @@ def main() -> None:
     parser.add_argument("--plants", nargs="+", default=DEFAULT_PLANTS)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--max-wall", type=float, default=600.0)
-    parser.add_argument("--frames", type=int, default=200_000)
+    parser.add_argument(
+        "--frames", type=int, default=1_500_000, help="frame budget (beyond 10 min of updates)"
+    )
     parser.add_argument("--out", default="runs/catalogue")
     parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
     parser.add_argument(
