@@ -62,7 +62,9 @@ def evaluate(run_dir: Path) -> dict:
     trim = summary.get("trim")
     ctrls = {
         # The deployed controller: the policy inside the run's trim (auto: load-rejecting).
-        "ddpg": bare if trim is None else IntegralTrim(bare, layout, **trim_settings(trim, plant.y_bounds)),
+        "ddpg": bare
+        if trim is None
+        else IntegralTrim(bare, layout, **trim_settings(trim, plant.y_bounds)),
         "pi": PIController(plant, tuning="simc", decouple=decouple),
         "mpc": MPCController(plant, horizon=horizon),
     }

@@ -10,8 +10,9 @@ evaluation, then (with --stability K) keeps training for K more evaluations and
 reports the fraction of them still solved. Prints one row per run and the
 median and spread per preset. ``--implementations direct torchrl`` runs every preset and
 seed under both ``loss.implementation`` values, one after the other (they give the same
-frames, so the wall times are a before/after of the loss's overhead). Targets (2-core CPU): fast median <= 10 s and
-every seed <= 30 s; sample_efficient median <= 5,000 frames; stability >= 0.9.
+frames, so the wall times are a before/after of the loss's overhead). Targets (2-core
+CPU): fast median <= 10 s and every seed <= 30 s; sample_efficient median <= 5,000 frames;
+stability >= 0.9.
 """
 
 from __future__ import annotations

@@ -18,8 +18,8 @@ on actor and critic, on the paper machine, it times in one process:
   :class:`~torchrl_pc.agents.ddpg.FlatSoftUpdate`, the same numbers);
 - ``bare``: the same math in plain PyTorch on the same networks (copies) and the same
   batch: TD(0) target from the target nets, importance-weighted critic MSE, the actor's
-  ``-Q(s, pi(s))``, two ``foreach`` Adam steps (the project's), ``|td|`` as the new priorities, and a soft
-  update with ``torch._foreach_lerp_``; no TensorDict, no sampling.
+  ``-Q(s, pi(s))``, two ``foreach`` Adam steps (the project's), ``|td|`` as the new
+  priorities, and a soft update with ``torch._foreach_lerp_``; no TensorDict, no sampling.
 
 Prints the median milliseconds per update over ``--repeats`` timings of ``--updates``
 updates each (after a warm-up), and the ratios to ``bare``. The target (issue
@@ -150,9 +150,7 @@ def measure(cfg: AgentConfig, args) -> dict[str, float]:
         updater.step()
 
     def before():
-        ddpg_update(
-            old_loss, fixed.clone(False), opt_actor=old_a, opt_critic=old_c, grad_clip=None
-        )
+        ddpg_update(old_loss, fixed.clone(False), opt_actor=old_a, opt_critic=old_c, grad_clip=None)
         old_updater.step()
 
     actor, critic = copy.deepcopy(agent.actor_net), copy.deepcopy(agent.critic_net)

@@ -22,8 +22,10 @@ def _setup(kind="soft", tau=0.1, hard_every=3, prioritized=True, plant=None, **a
     torch.manual_seed(0)
     env = ProcessControlEnv(plant or paper_machine(), batch_size=[16], seed=0)
     agent = make_agent(env, AgentConfig(actor_hidden=[16, 16], critic_hidden=[16, 16], **agent_kw))
-    loss = make_loss(agent, gamma=0.9, loss_function="l2")
-    updater = make_target_updater(loss, kind=kind, tau=tau, hard_every=hard_every)
+    loss = make_loss(agent, gamma=0.9, loss_function="l2", implementation="direct")
+    updater = make_target_updater(
+        loss, kind=kind, tau=tau, hard_every=hard_every, implementation="direct"
+    )
     opt_a, opt_c = make_optimizers(loss, actor_lr=1e-2, critic_lr=1e-2, critic_weight_decay=0.0)
     rb = make_replay_buffer(
         size=1000, batch_size=64, prioritized=prioritized, alpha=0.6, beta=0.4, seed=0

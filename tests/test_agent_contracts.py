@@ -261,13 +261,13 @@ def test_loss_and_target_updater_ranges():
     env = ProcessControlEnv(paper_machine(), batch_size=[2], seed=0)
     agent = make_agent(env)
     for gamma in (0.0, 1.0):
-        make_loss(agent, gamma=gamma, loss_function="l2")
+        make_loss(agent, gamma=gamma, loss_function="l2", implementation="direct")
     for gamma in (-1e-9, 1.0 + 1e-9):
         with pytest.raises(ValueError, match="gamma must be in"):
-            make_loss(agent, gamma=gamma, loss_function="l2")
-    loss = make_loss(agent, gamma=0.99, loss_function="l2")
-    make_target_updater(loss, kind="soft", tau=1.0, hard_every=1)
-    make_target_updater(loss, kind="hard", tau=0.5, hard_every=1)
+            make_loss(agent, gamma=gamma, loss_function="l2", implementation="direct")
+    loss = make_loss(agent, gamma=0.99, loss_function="l2", implementation="direct")
+    make_target_updater(loss, kind="soft", tau=1.0, hard_every=1, implementation="direct")
+    make_target_updater(loss, kind="hard", tau=0.5, hard_every=1, implementation="direct")
     for kw, msg in (
         ({"kind": "soft", "tau": 0.0}, "tau must be in"),
         ({"kind": "soft", "tau": 1.0 + 1e-9}, "tau must be in"),
@@ -275,7 +275,9 @@ def test_loss_and_target_updater_ranges():
         ({"kind": "polyak"}, "target update kind must be"),
     ):
         with pytest.raises(ValueError, match=msg):
-            make_target_updater(loss, **{"tau": 0.5, "hard_every": 1, **kw})
+            make_target_updater(
+                loss, **{"tau": 0.5, "hard_every": 1, "implementation": "direct", **kw}
+            )
 
 
 def _batch(env, agent, n=32):
@@ -288,8 +290,12 @@ def test_loss_function_reaches_the_critic_loss():
     env = ProcessControlEnv(paper_machine(), batch_size=[16], seed=0)
     agent = make_agent(env)
     batch = _batch(env, agent)
-    l1 = make_loss(agent, gamma=0.9, loss_function="l1")(batch.clone())["loss_value"]
-    l2 = make_loss(agent, gamma=0.9, loss_function="l2")(batch.clone())["loss_value"]
+    l1 = make_loss(agent, gamma=0.9, loss_function="l1", implementation="direct")(batch.clone())[
+        "loss_value"
+    ]
+    l2 = make_loss(agent, gamma=0.9, loss_function="l2", implementation="direct")(batch.clone())[
+        "loss_value"
+    ]
     assert l1.item() != pytest.approx(l2.item())
 
 
@@ -297,7 +303,7 @@ def test_one_update_moves_the_actor_up_the_critic_and_clips_each_network():
     torch.manual_seed(0)
     env = ProcessControlEnv(paper_machine(), batch_size=[16], seed=0)
     agent = make_agent(env, AgentConfig(action_mode="none"))
-    loss = make_loss(agent, gamma=0.9, loss_function="l2")
+    loss = make_loss(agent, gamma=0.9, loss_function="l2", implementation="direct")
     batch = _batch(env, agent)
     opt_a = torch.optim.SGD(agent.actor_net.parameters(), lr=1e-3)
     opt_c = torch.optim.SGD(agent.critic_net.parameters(), lr=0.0)  # the critic stays put

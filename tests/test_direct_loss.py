@@ -27,7 +27,9 @@ def _train(cfg: AgentConfig, implementation: str, *, updates: int = 6, updater_c
     agent = make_agent(env, cfg)
     loss = make_loss(agent, gamma=0.9, loss_function="l2", implementation=implementation)
     updater = (
-        make_target_updater(loss, kind="soft", tau=0.05, hard_every=1)
+        make_target_updater(
+            loss, kind="soft", tau=0.05, hard_every=1, implementation=implementation
+        )
         if updater_cls is None
         else updater_cls(loss, tau=0.05)
     )
@@ -66,7 +68,7 @@ def test_direct_loss_leaves_the_critic_alone_in_the_actor_loss():
     torch.manual_seed(0)
     env = ProcessControlEnv(paper_machine(), batch_size=[16], seed=0)
     agent = make_agent(env)
-    loss = make_loss(agent, gamma=0.9, loss_function="l2")
+    loss = make_loss(agent, gamma=0.9, loss_function="l2", implementation="direct")
     with torch.no_grad():
         batch = env.rollout(4, agent.policy, break_when_any_done=False).reshape(-1)
     # lr 0: the update computes its gradients and moves nothing
@@ -122,7 +124,9 @@ def test_direct_loss_follows_a_loaded_state(assign):
         loss = make_loss(make_agent(env), gamma=0.9, loss_function="l2", implementation=impl)
         make_target_updater(loss, kind="soft", tau=0.05, hard_every=1, implementation=impl)
         loss(batch.clone())  # binds the direct loss's target copies
-        state = {k: v + 0.01 if k.startswith("target_") else v for k, v in loss.state_dict().items()}
+        state = {
+            k: v + 0.01 if k.startswith("target_") else v for k, v in loss.state_dict().items()
+        }
         loss.load_state_dict(state, assign=assign)
         losses[impl] = loss(batch.clone())
     for k in ("loss_value", "loss_actor", "td_error"):

@@ -142,7 +142,7 @@ def test_td_target_bootstraps_on_truncation_but_not_on_termination():
     env = ProcessControlEnv(plant, batch_size=[4], seed=0)
     agent = make_agent(env, AgentConfig())
     gamma = 0.9
-    loss = make_loss(agent, gamma=gamma, loss_function="l2")
+    loss = make_loss(agent, gamma=gamma, loss_function="l2", implementation="direct")
     with torch.no_grad():
         td = env.rollout(1, agent.actor, break_when_any_done=False)[:, 0]
     term = torch.tensor([[True], [False], [False], [True]])

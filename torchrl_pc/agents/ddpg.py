@@ -221,9 +221,7 @@ class NoiseSchedule:
 LOSS_IMPLEMENTATIONS = ("direct", "torchrl")
 
 
-def make_loss(
-    agent: Agent, *, gamma: float, loss_function: str, implementation: str = "direct"
-) -> DDPGLoss:
+def make_loss(agent: Agent, *, gamma: float, loss_function: str, implementation: str) -> DDPGLoss:
     """TorchRL's ``DDPGLoss`` with target actor and target critic, TD(0) targets.
 
     ``implementation="direct"`` gives :class:`~torchrl_pc.agents.direct_loss.DirectDDPGLoss`
@@ -271,7 +269,7 @@ class FlatSoftUpdate(SoftUpdate):
 
 
 def make_target_updater(
-    loss: DDPGLoss, *, kind: str, tau: float, hard_every: int, implementation: str = "direct"
+    loss: DDPGLoss, *, kind: str, tau: float, hard_every: int, implementation: str
 ):
     """``SoftUpdate`` with rate ``tau`` (:class:`FlatSoftUpdate` with
     ``implementation="direct"``, TorchRL's own with ``"torchrl"``) or ``HardUpdate``

@@ -123,9 +123,11 @@ class DirectDDPGLoss(DDPGLoss):
         with torch.no_grad():
             nxt = tensordict.get("next")
             next_obs = nxt.get(self.actor_network.in_keys[0])
-            q_next = self._target("value_network")(next_obs, self._target("actor_network")(next_obs))
+            q_next = self._target("value_network")(
+                next_obs, self._target("actor_network")(next_obs)
+            )
             not_term = (~nxt.get(self.tensor_keys.terminated)).to(q_next.dtype)
-            target = (nxt.get(self.tensor_keys.reward) + estimator.gamma * not_term * q_next)
+            target = nxt.get(self.tensor_keys.reward) + estimator.gamma * not_term * q_next
             target = target.squeeze(-1)
         loss_value = _mean(distance_loss(pred, target, loss_function=self.loss_function), weights)
         td_error = (pred - target).detach().pow(2)

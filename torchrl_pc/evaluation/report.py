@@ -240,8 +240,10 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
                 f"{c.meas_noise_var:.3g}, W_d = {c.disturbance_var:.3g}"
             )
         elif isinstance(c, IntegralTrim):
-            gate = f"once the setpoint held {c.hold} samples" if c.hold is not None else (
-                f"while |e| <= {c.window:g}"
+            gate = (
+                f"once the setpoint held {c.hold} samples"
+                if c.hold is not None
+                else (f"while |e| <= {c.window:g}")
             )
             text = f"the learned policy inside a setpoint trim: gain {c.gain:g}, integrating {gate}"
         elif isinstance(c, DeadbeatController):

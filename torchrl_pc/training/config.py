@@ -377,7 +377,9 @@ class EvalConfig:
 
         paper = plant.name in PAPER_PLANTS
         auto = None if paper else auto_trim(plant, band_from=band_from)
-        gain = (None if auto is None else auto["gain"]) if self.trim_gain == "auto" else self.trim_gain
+        gain = (
+            (None if auto is None else auto["gain"]) if self.trim_gain == "auto" else self.trim_gain
+        )
         if gain is None:
             return None
         hold = (None if paper else int(band_from)) if self.trim_hold == "auto" else self.trim_hold
