@@ -131,3 +131,12 @@ def test_direct_loss_follows_a_loaded_state(assign):
         losses[impl] = loss(batch.clone())
     for k in ("loss_value", "loss_actor", "td_error"):
         torch.testing.assert_close(losses["direct"][k], losses["torchrl"][k], rtol=0, atol=1e-6)
+
+
+def test_direct_loss_refuses_a_reduction_it_does_not_compute():
+    env = ProcessControlEnv(paper_machine(), batch_size=[4], seed=0)
+    agent = make_agent(env)
+    with pytest.raises(ValueError, match="reduction='sum'"):
+        DirectDDPGLoss(
+            agent.actor, agent.critic, delay_actor=True, delay_value=True, reduction="sum"
+        )

@@ -60,6 +60,11 @@ class DirectDDPGLoss(DDPGLoss):
 
     def __init__(self, actor_network, value_network, **kwargs):
         super().__init__(actor_network, value_network, **kwargs)
+        if self.reduction != "mean":
+            raise ValueError(
+                f"DirectDDPGLoss: reduction={self.reduction!r}, it reduces as 'mean' only "
+                "(the recipe's); use DDPGLoss for others"
+            )
         for name in ("actor_network", "value_network"):
             live = dict(getattr(self, f"{name}_params").flatten_keys(".").items())
             held = dict(getattr(self, name).named_parameters())
