@@ -170,7 +170,7 @@ def test_auto_trim_follows_the_fopdt_fit_and_the_band():
     from torchrl_pc.plants import fopdt, inverse_response
 
     # fopdt: theta 3 -> dt / (2 theta) = 0.167, capped at 0.1
-    assert auto_trim(fopdt(), band_from=60) == {"gain": 0.1, "window": 0.1, "hold": 60}
+    assert auto_trim(fopdt(), band_from=60) == {"gain": 0.1, "hold": 60}
     # inverse response: its effective delay ~10.6 min (zero and lags) -> ~0.047
     assert auto_trim(inverse_response(), band_from=56)["gain"] == pytest.approx(0.047, abs=2e-3)
 

@@ -413,7 +413,10 @@ def test_a_catalogue_plant_learns_with_the_recipe_defaults(make_cfg, tmp_path):
     from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 
     plant = plant_from_summary(s)
-    assert s["trim"] == auto_trim(plant, band_from=criterion_for(plant).band_from)
+    assert s["trim"] == {
+        **auto_trim(plant, band_from=criterion_for(plant).band_from),
+        "window": 0.1,
+    }
     policy = load_policy(tmp_path)
     bare = lambda o: policy(o.float())  # noqa: E731
     deployed = IntegralTrim(

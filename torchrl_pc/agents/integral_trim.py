@@ -69,23 +69,24 @@ def trim_settings(trim: dict, y_box=None) -> dict:
 
 
 def auto_trim(plant, *, band_from: int) -> dict:
-    """The load-rejecting trim of ``plant``: ``{"gain", "window", "hold"}``.
+    """The load-rejecting trim of ``plant``: ``{"gain", "hold"}`` (the window, the start
+    test, is the config's ``eval.trim_window``).
 
     ``gain = min(0.1, dt / (2 theta))`` with ``theta`` the largest effective delay of
     the plant's FOPDT fits (at least ``dt``), ``hold = band_from`` (the solved
-    criterion's band start), ``window = 0.1`` (the start test).
+    criterion's band start).
 
     Examples
     --------
     >>> from torchrl_pc.plants import delay_dominant
     >>> auto_trim(delay_dominant(), band_from=22)
-    {'gain': 0.0619, 'window': 0.1, 'hold': 22}
+    {'gain': 0.0619, 'hold': 22}
     """
     from torchrl_pc.baselines.pi import fopdt_fit
 
     theta = max(max(m["theta"] for m in fopdt_fit(plant)), plant.dt)
     gain = min(AUTO_GAIN_CAP, plant.dt / (2.0 * theta))
-    return {"gain": round(gain, 4), "window": 0.1, "hold": int(band_from)}
+    return {"gain": round(gain, 4), "hold": int(band_from)}
 
 
 class IntegralTrim:

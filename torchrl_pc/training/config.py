@@ -375,14 +375,13 @@ class EvalConfig:
         from torchrl_pc.agents.integral_trim import auto_trim
         from torchrl_pc.evaluation.criterion import PAPER_PLANTS
 
-        paper = plant.name in PAPER_PLANTS
-        auto = None if paper else auto_trim(plant, band_from=band_from)
-        gain = (
-            (None if auto is None else auto["gain"]) if self.trim_gain == "auto" else self.trim_gain
-        )
+        auto = {"gain": None, "hold": None}  # off on the paper's plants
+        if plant.name not in PAPER_PLANTS:
+            auto = auto_trim(plant, band_from=band_from)
+        gain = auto["gain"] if self.trim_gain == "auto" else self.trim_gain
         if gain is None:
             return None
-        hold = (None if paper else int(band_from)) if self.trim_hold == "auto" else self.trim_hold
+        hold = auto["hold"] if self.trim_hold == "auto" else self.trim_hold
         return {
             "gain": float(gain),
             "window": float(self.trim_window),
