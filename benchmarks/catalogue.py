@@ -7,8 +7,8 @@ For each plant and seed it trains ``recipes/ddpg_siso.py plant=<name>`` with the
 recipe defaults (bounds are the only per-plant settings, and they live in the
 catalogue), stopping at the plant-scaled criterion's first solve or the wall budget,
 then runs the exported policy inside the run's trim (``eval.trim_gain=auto``: the
-load-rejecting trim of :func:`torchrl_pc.agents.auto_trim`, the deployed controller;
-the bare policy's IAE is kept as ``ddpg bare``), SIMC PI, the MPC (with the plant's
+load-rejecting trim of :func:`torchrl_pc.agents.auto_trim`, the deployed controller),
+SIMC PI, the MPC (with the plant's
 model and horizon) and the estimator baselines tuned to each scenario's stated noise
 (:mod:`torchrl_pc.evaluation.estimators`) through the nominal, output-noise and
 load-disturbance scenarios. Prints one row per plant (median over seeds) with IAE
@@ -75,9 +75,6 @@ def evaluate(run_dir: Path) -> dict:
         for c, ctrl in {**ctrls, **tuned}.items():
             m = run_scenario(sc[name], ctrl, plant, **summary["eval_env"])["summary"]
             out[(name, c)] = m.get("mean_dist_iae", m["mean_iae"])
-        if trim is not None:  # the policy without its trim, for the record
-            m = run_scenario(sc[name], bare, plant, **summary["eval_env"])["summary"]
-            out[(name, "ddpg bare")] = m.get("mean_dist_iae", m["mean_iae"])
         best = min((c for c in (*ctrls, *tuned) if c != "ddpg"), key=lambda c: out[(name, c)])
         out[(name, "best")], out[(name, "best_name")] = out[(name, best)], best
     return {"summary": summary, "iae": out}
