@@ -62,6 +62,7 @@ def run_sb3(algo: str, seed: int, budget: float, stability: int, noise: float) -
     import stable_baselines3 as sb3
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.noise import NormalActionNoise
 
     import torchrl_pc  # noqa: F401  (registers the gymnasium ids)
@@ -76,6 +77,7 @@ def run_sb3(algo: str, seed: int, budget: float, stability: int, noise: float) -
         "MlpPolicy", env, seed=seed, verbose=0, device="cpu",
         action_noise=NormalActionNoise(np.zeros(1), noise * np.ones(1)),
     )  # fmt: skip
+    model.set_logger(Logger(folder=None, output_formats=[]))  # else an SB3-<date> temp folder per run
 
     def policy(obs):
         action, _ = model.predict(obs.numpy().astype(np.float32), deterministic=True)

@@ -13,11 +13,12 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_executes(path: Path, monkeypatch):
+def test_notebook_executes(path: Path, monkeypatch, tmp_path):
     monkeypatch.setenv("ABLATION_SEEDS", "0")
     monkeypatch.setenv("ABLATION_FRAMES", "1024")
     monkeypatch.setenv("ABLATION_BUDGET_S", "30")
     monkeypatch.setenv("ABLATION_EVAL_EVERY", "512")
+    monkeypatch.setenv("ABLATION_OUT", str(tmp_path))  # not a new folder in the temp dir
     monkeypatch.setenv("TORCHRL_PC_ROOT", str(ROOT))
     monkeypatch.setenv("WANDB_MODE", "offline")
     nb = nbformat.read(path, as_version=4)
