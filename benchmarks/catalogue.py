@@ -29,8 +29,6 @@ import json
 import statistics
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
-
 from torchrl_pc.agents import IntegralTrim
 from torchrl_pc.agents.integral_trim import trim_settings
 from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
@@ -39,7 +37,7 @@ from torchrl_pc.evaluation.estimators import estimator_baselines
 from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import PLANTS
-from torchrl_pc.training import load_policy, train
+from torchrl_pc.training import compose_recipe, load_policy, train
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 DEFAULT_PLANTS = [p for p in PLANTS if p not in PAPER_PLANTS]
@@ -99,18 +97,15 @@ def main() -> None:
         per_seed = []
         for seed in args.seeds:
             run_dir = Path(args.out) / f"{name}_s{seed}"
-            with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
-                cfg = compose(
-                    config_name="ddpg_siso",
-                    overrides=[
-                        f"plant={name}",
-                        f"seed={seed}",
-                        "logger.backend=none",
-                        f"eval.max_wall_time_s={args.max_wall}",
-                        f"collector.total_frames={args.frames}",
-                        *args.set,
-                    ],
-                )
+            overrides = [
+                f"plant={name}",
+                f"seed={seed}",
+                "logger.backend=none",
+                f"eval.max_wall_time_s={args.max_wall}",
+                f"collector.total_frames={args.frames}",
+                *args.set,
+            ]
+            cfg = compose_recipe("ddpg_siso", overrides, config_dir=CONFIG_DIR)
             if not args.evaluate_only:
                 train(cfg, run_dir, progress=False)
             per_seed.append(evaluate(run_dir))

@@ -36,15 +36,14 @@ CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 
 def run_ours(preset: str, seed: int, budget: float, stability: int) -> dict:
     import torch
-    from hydra import compose, initialize_config_dir
 
-    from torchrl_pc.training import train
+    from torchrl_pc.training import compose_recipe, train
 
     torch.set_num_threads(1)
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
-        cfg = compose(config_name="ddpg_siso", overrides=[
-            f"preset={preset}", f"seed={seed}", "logger.backend=none",
-            f"eval.max_wall_time_s={budget}", f"eval.evals_after_solve={stability}"])  # fmt: skip
+    cfg = compose_recipe("ddpg_siso", [
+        f"preset={preset}", f"seed={seed}", "logger.backend=none",
+        f"eval.max_wall_time_s={budget}", f"eval.evals_after_solve={stability}",
+    ], config_dir=CONFIG_DIR)  # fmt: skip
     with tempfile.TemporaryDirectory() as d:
         s = train(cfg, d, progress=False)
     return {
@@ -77,7 +76,8 @@ def run_sb3(algo: str, seed: int, budget: float, stability: int, noise: float) -
         "MlpPolicy", env, seed=seed, verbose=0, device="cpu",
         action_noise=NormalActionNoise(np.zeros(1), noise * np.ones(1)),
     )  # fmt: skip
-    model.set_logger(Logger(folder=None, output_formats=[]))  # else an SB3-<date> temp folder per run
+    # No outputs: SB3 would make an SB3-<date> folder in the temp dir for every run.
+    model.set_logger(Logger(folder=None, output_formats=[]))
 
     def policy(obs):
         action, _ = model.predict(obs.numpy().astype(np.float32), deterministic=True)

@@ -25,8 +25,8 @@ from collections import defaultdict
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
 
+from torchrl_pc.training import compose_recipe
 from torchrl_pc.training.config import make_config
 from torchrl_pc.training.run import TrainingRun
 
@@ -68,10 +68,10 @@ def main() -> None:
     parser.add_argument("--top", type=int, default=25)
     parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
     args = parser.parse_args()
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
-        composed = compose(config_name="ddpg_siso", overrides=[
-            "logger.backend=none", f"seed={args.seed}", f"collector.total_frames={args.frames}",
-            "eval.stop_when_solved=false", *args.set])  # fmt: skip
+    composed = compose_recipe("ddpg_siso", [
+        "logger.backend=none", f"seed={args.seed}", f"collector.total_frames={args.frames}",
+        "eval.stop_when_solved=false", *args.set,
+    ], config_dir=CONFIG_DIR)  # fmt: skip
     cfg = make_config(composed)
     print(
         f"torch {torch.__version__}, threads {torch.get_num_threads()}, {args.frames} frames, "

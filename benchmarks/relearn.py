@@ -29,10 +29,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
 
 from torchrl_pc.evaluation.criterion import criterion_for
-from torchrl_pc.training import load_policy, make_plant_from_config, train
+from torchrl_pc.training import compose_recipe, load_policy, make_plant_from_config, train
 from torchrl_pc.training.config import make_config
 from torchrl_pc.training.relearn import relearn
 
@@ -41,8 +40,7 @@ CHANGE = "plant.gain_scale=2"
 
 
 def compose_cfg(*overrides: str):
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
-        return compose(config_name="ddpg_siso", overrides=["logger.backend=none", *overrides])
+    return compose_recipe("ddpg_siso", ["logger.backend=none", *overrides], config_dir=CONFIG_DIR)
 
 
 def model_based(base: Path, seed: int, probe: int, noise: float, out: Path) -> dict:

@@ -29,11 +29,10 @@ from pathlib import Path
 import control
 import numpy as np
 import torch
-from hydra import compose, initialize_config_dir
 
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import LTIPlant, paper_machine
-from torchrl_pc.training import train
+from torchrl_pc.training import compose_recipe, train
 from torchrl_pc.training.builders import make_environment
 from torchrl_pc.training.config import EnvConfig
 
@@ -79,9 +78,9 @@ def step_time(plant: LTIPlant, n: int, steps: int, repeats: int, **env_kwargs) -
 
 
 def train_run(overrides: list[str], max_wall: float, plant_cfg: dict | None = None) -> dict:
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
-        cfg = compose(config_name="ddpg_siso", overrides=["logger.backend=none", "seed=0",
-                      f"eval.max_wall_time_s={max_wall}", *overrides])  # fmt: skip
+    cfg = compose_recipe("ddpg_siso", [
+        "logger.backend=none", "seed=0", f"eval.max_wall_time_s={max_wall}", *overrides,
+    ], config_dir=CONFIG_DIR)  # fmt: skip
     if plant_cfg is not None:
         from omegaconf import OmegaConf
 

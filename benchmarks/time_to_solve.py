@@ -23,9 +23,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
 
-from torchrl_pc.training import train
+from torchrl_pc.training import compose_recipe, train
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 
@@ -39,8 +38,7 @@ def run(preset: str, seed: int, stability: int, max_wall: float, extra: list[str
         f"eval.max_wall_time_s={max_wall}",
         *extra,
     ]
-    with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
-        cfg = compose(config_name="ddpg_siso", overrides=overrides)
+    cfg = compose_recipe("ddpg_siso", overrides, config_dir=CONFIG_DIR)
     with tempfile.TemporaryDirectory() as d:
         return train(cfg, d, progress=False)
 

@@ -25,7 +25,6 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
 
 from torchrl_pc.evaluation.estimators import estimator_baselines
 from torchrl_pc.evaluation.report import (
@@ -35,7 +34,7 @@ from torchrl_pc.evaluation.report import (
     resolve_mpc_horizon,
 )
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
-from torchrl_pc.training import load_policy, train
+from torchrl_pc.training import compose_recipe, load_policy, train
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 SISO = ["nominal", "unseen_setpoints", "output_noise_0.1", "output_noise_0.3", "input_noise_0.1"]
@@ -83,8 +82,7 @@ def main() -> None:
     rows: dict[str, list[dict]] = {}
     for i, seed in enumerate(args.seeds):
         overrides = [f"preset={args.preset}", f"seed={seed}", "logger.backend=none", *args.set]
-        with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
-            cfg = compose(config_name=args.recipe, overrides=overrides)
+        cfg = compose_recipe(args.recipe, overrides, config_dir=CONFIG_DIR)
         with tempfile.TemporaryDirectory() as d:
             s = train(cfg, d, progress=False)
             res = evaluate(Path(d), scenarios, baselines=i == 0)

@@ -2,9 +2,7 @@ import os
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
-
-import torchrl_pc.training.config  # noqa: F401  (registers the schema with hydra)
+from torchrl_pc.training import compose_recipe
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "recipes" / "config"
@@ -18,8 +16,7 @@ def make_cfg():
     """Compose a recipe config with overrides, as `python recipes/<name>.py k=v` would."""
 
     def _make(*overrides, name="ddpg_siso"):
-        with initialize_config_dir(version_base="1.3", config_dir=str(CONFIG_DIR)):
-            return compose(config_name=name, overrides=list(overrides))
+        return compose_recipe(name, overrides, config_dir=CONFIG_DIR)
 
     return _make
 

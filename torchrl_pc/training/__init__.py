@@ -11,6 +11,7 @@ from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint
 from torchrl_pc.training.config import TrainConfig, make_config
 from torchrl_pc.training.export import export_policy, load_policy
 from torchrl_pc.training.loop import train
+from torchrl_pc.training.recipe import compose_recipe
 from torchrl_pc.training.run import TrainingRun
 
 __all__ = [
@@ -26,5 +27,6 @@ __all__ = [
     "export_policy",
     "load_policy",
     "train",
+    "compose_recipe",
     "TrainingRun",
 ]

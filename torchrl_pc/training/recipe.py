@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import signal
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 from omegaconf import OmegaConf
@@ -15,7 +16,32 @@ from torchrl_pc.training.config import TrainConfig, make_config
 from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE
 from torchrl_pc.training.loop import train
 
-__all__ = ["run_recipe", "resumed_config"]
+__all__ = ["compose_recipe", "run_recipe", "resumed_config"]
+
+
+def compose_recipe(name: str, overrides: Sequence[str] = (), *, config_dir: str | Path):
+    """The config ``python recipes/<name>.py <overrides>`` trains with, as a ``DictConfig``.
+
+    For code that trains outside the recipe scripts (benchmarks, sweeps, notebooks):
+    ``config_dir`` is the recipes' ``config`` folder. Inside a running hydra app (a recipe
+    script) hydra's own search path is used instead and ``config_dir`` is not read.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import torchrl_pc
+    >>> config_dir = Path(torchrl_pc.__file__).parents[1] / "recipes" / "config"
+    >>> cfg = compose_recipe("ddpg_siso", ["loss.gamma=0.95"], config_dir=config_dir)
+    >>> cfg.loss.gamma, cfg.plant.name
+    (0.95, 'paper_machine')
+    """
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    if GlobalHydra.instance().is_initialized():
+        return compose(config_name=name, overrides=list(overrides))
+    with initialize_config_dir(version_base="1.3", config_dir=str(Path(config_dir).resolve())):
+        return compose(config_name=name, overrides=list(overrides))
 
 
 def resumed_config(cfg, overrides: list[str]) -> TrainConfig:

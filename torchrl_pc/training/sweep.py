@@ -323,15 +323,10 @@ def make_trials(cfg: SweepConfig, *, config_dir: str | Path, out_dir: str | Path
 
 
 def _compose(config_dir, recipe: str, overrides: list[str], arm: str) -> dict:
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from torchrl_pc.training.recipe import compose_recipe
 
     try:
-        if GlobalHydra.instance().is_initialized():  # inside a hydra app (recipes/sweep.py)
-            composed = compose(config_name=recipe, overrides=overrides)
-        else:
-            with initialize_config_dir(version_base="1.3", config_dir=str(Path(config_dir))):
-                composed = compose(config_name=recipe, overrides=overrides)
+        composed = compose_recipe(recipe, overrides, config_dir=config_dir)
         return OmegaConf.to_container(composed, resolve=True)
     except Exception as err:  # hydra's own errors name the override; add the arm
         msg = str(err).split("\n")[0]
