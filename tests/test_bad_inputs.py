@@ -52,6 +52,7 @@ CASES = [
     ("unknown sampler", lambda: ProcessControlEnv(P(), setpoints="rang"), "kind 'rang'; use"),
     ("negative noise", lambda: ProcessControlEnv(P(), output_noise_var=-1.0), "output_noise_var"),
     ("nan noise", lambda: ProcessControlEnv(P(), input_noise_var=nan), "input_noise_var"),
+    ("negative move penalty", lambda: ProcessControlEnv(P(), move_penalty=-0.5), "move_penalty"),
     ("zero episode", lambda: ProcessControlEnv(P(), max_steps=0), "max_steps must be an int"),
     ("zero plants", lambda: ProcessControlEnv(P(), batch_size=[0]), "batch_size must be"),
     (

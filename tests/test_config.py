@@ -80,6 +80,7 @@ BAD = [
     ("env.num_envs=0", "env.num_envs=0"),
     ("env.reward=l3", "env.reward='l3'"),
     ("env.output_noise_var=-0.1", "env.output_noise_var=-0.1"),
+    ("env.move_penalty=-1", "env.move_penalty=-1"),
     ("agent.actor_hidden=[]", "agent.actor_hidden"),
     ("agent.exploration=pink", "agent.exploration='pink'"),
     ("agent.sigma_end=0.5", "agent.sigma_end=0.5"),

@@ -310,3 +310,23 @@ def test_reward_on_noise_free_output():
         env._last = _step(env, td, [40.0] * 4)
     assert torch.allclose(clean._last["reward"], torch.zeros(4, 1), atol=1e-6)
     assert (noisy._last["reward"] < -1e-3).all()
+
+
+def test_move_penalty_subtracts_the_input_move_in_fractions_of_its_range():
+    """reward = eq (1) - penalty * |u[t] - u[t-1]| / (u_high - u_low), the first move from
+    the input at rest (the paper machine: u_rest = y0 / 0.125, u in [0, 100])."""
+    kw = dict(batch_size=[3], reward="l1", settle_steps=0, seed=0)
+    plain = ProcessControlEnv(paper_machine(), **kw)
+    damped = ProcessControlEnv(paper_machine(), move_penalty=2.0, **kw)
+    y0, ys = torch.tensor([[0.0], [4.0], [8.0]]), torch.full((3, 1), 5.0)
+    u1, u2 = [30.0, 32.0, 150.0], [10.0, 32.0, 90.0]  # 150 is clipped to 100
+    moves = [
+        torch.tensor([[30.0], [0.0], [36.0]]) / 100,  # from u_rest = 0, 32, 64
+        torch.tensor([[20.0], [0.0], [10.0]]) / 100,
+    ]
+    td_p, td_d = plain.reset_to(y0, ys), damped.reset_to(y0, ys)
+    for u, move in zip((u1, u2), moves, strict=True):
+        nxt_p, nxt_d = _step(plain, td_p, u), _step(damped, td_d, u)
+        assert torch.allclose(nxt_d["reward"], nxt_p["reward"] - 2.0 * move, atol=1e-5)
+        assert torch.equal(nxt_d["y"], nxt_p["y"])  # the plant is not touched
+        td_p, td_d = nxt_p, nxt_d

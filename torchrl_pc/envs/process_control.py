@@ -117,6 +117,12 @@ class ProcessControlEnv(EnvBase):
     reward_on : {"measured", "noise_free"}
         Whether the reward sees the noisy measurement (as a real plant would)
         or the noise-free output.
+    move_penalty : float
+        Move suppression, an MPC's input-rate weight in reward form: subtracts
+        ``move_penalty * sum_j |u_j[t] - u_j[t-1]| / (u_high_j - u_low_j)`` from the
+        reward, ``u`` the input the plant receives (the clipped command, plus any
+        input noise; at a reset, the input holding the plant at rest). Default 0: the
+        reward alone.
     max_steps : int
         Episode truncation (default 200).
     settle_steps : int
@@ -178,6 +184,7 @@ class ProcessControlEnv(EnvBase):
         history_u: int = 0,
         output_noise_var: float = 0.0,
         input_noise_var: float = 0.0,
+        move_penalty: float = 0.0,
         disturbance=None,
         seed: int | None = None,
         device="cpu",
@@ -205,6 +212,7 @@ class ProcessControlEnv(EnvBase):
             ("epsilon", epsilon),
             ("output_noise_var", output_noise_var),
             ("input_noise_var", input_noise_var),
+            ("move_penalty", move_penalty),
         ):
             if not math.isfinite(val) or val < 0:
                 raise ValueError(f"{name} must be finite and >= 0, got {val}")
@@ -224,6 +232,7 @@ class ProcessControlEnv(EnvBase):
         self.reward_name, self.reward_c, self.epsilon = reward, float(reward_c), float(epsilon)
         self.reward_precision = float(reward_precision)
         self.reward_on = reward_on
+        self.move_penalty = float(move_penalty)
         self.max_steps, self.settle_steps = int(max_steps), int(settle_steps)
         self.include_setpoint, self.include_error = include_setpoint, include_error
         self.history_y, self.history_u = int(history_y), int(history_u)
@@ -277,6 +286,7 @@ class ProcessControlEnv(EnvBase):
         self._y_to_x = plant.steady_state(self._y_to_u)[0].to(dev)  # [n_y, n_x]
         self._y_to_u = self._y_to_u.to(dev)
         self._u_low, self._u_high = self.u_box.low.to(dev), self.u_box.high.to(dev)
+        self._u_span = self._u_high - self._u_low
         self._y_low, self._y_high = self.y_box.low.to(dev), self.y_box.high.to(dev)
         self._gen = torch.Generator(device=dev)
         self._gen.manual_seed(0 if seed is None else int(seed))
@@ -590,6 +600,7 @@ class ProcessControlEnv(EnvBase):
             y = y + u_p @ self._D_T
         for d in self._dist_out:
             y = y + d.value(st.t + 1, n_envs=n)
+        u_prev = st.u
         st.y, st.u = y, u_c
         st.y_meas = self._measure(y)
         err = (st.y_meas if self.reward_on == "measured" else y) - st.y_set
@@ -602,6 +613,9 @@ class ProcessControlEnv(EnvBase):
             precision=self.reward_precision,
             return_band=True,
         )
+        if self.move_penalty:
+            moves = ((u_c - u_prev).abs() / self._u_span).sum(-1, keepdim=True)
+            reward = reward - self.move_penalty * moves
         st.settle = (st.settle + 1) * band
         st.t = st.t + 1
         if self.settle_steps > 0:

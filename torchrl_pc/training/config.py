@@ -159,6 +159,9 @@ class EnvConfig:
     """Band half-width of eq (1) (the journal's); flat inside, so it sets the offset left."""
     reward_on: str = "measured"
     """Reward on the ``measured`` output or the ``noise_free`` one."""
+    move_penalty: float = 0.0
+    """Move suppression: minus this x the input's move per step, in fractions of its range
+    (an MPC's input-rate weight; 0: the reward alone)."""
     max_steps: int = 200
     """Episode truncation (paper)."""
     settle_steps: int = 5
@@ -194,6 +197,7 @@ class EnvConfig:
             )
         check_range("env.epsilon", self.epsilon, low=0.0)
         check_choice("env.reward_on", self.reward_on, ("measured", "noise_free"))
+        check_range("env.move_penalty", self.move_penalty, low=0.0)
         check_int("env.max_steps", self.max_steps, low=1)
         check_int("env.settle_steps", self.settle_steps)
         check_choice("env.observation", self.observation, ("auto", "manual"))
