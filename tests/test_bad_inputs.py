@@ -12,7 +12,7 @@ import torch
 
 from torchrl_pc.agents import AgentConfig, IntegralTrim, make_agent
 from torchrl_pc.baselines import MPCController, PIController
-from torchrl_pc.envs import ProcessControlEnv
+from torchrl_pc.envs import ProcessControlEnv, state_history
 from torchrl_pc.envs.setpoints import SetpointSchedule, make_sampler
 from torchrl_pc.evaluation import siso_criterion
 from torchrl_pc.plants import LTIPlant, distillation_column, paper_machine
@@ -53,6 +53,7 @@ CASES = [
     ("negative noise", lambda: ProcessControlEnv(P(), output_noise_var=-1.0), "output_noise_var"),
     ("nan noise", lambda: ProcessControlEnv(P(), input_noise_var=nan), "input_noise_var"),
     ("negative move penalty", lambda: ProcessControlEnv(P(), move_penalty=-0.5), "move_penalty"),
+    ("zero history windows", lambda: state_history(P(), windows=0), "windows=0: must be an int"),
     ("zero episode", lambda: ProcessControlEnv(P(), max_steps=0), "max_steps must be an int"),
     ("zero plants", lambda: ProcessControlEnv(P(), batch_size=[0]), "batch_size must be"),
     (

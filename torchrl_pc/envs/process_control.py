@@ -58,11 +58,18 @@ __all__ = ["ProcessControlEnv", "state_history"]
 _F64 = torch.float64
 
 
-def state_history(plant: LTIPlant) -> tuple[int, int]:
-    """``(history_y, history_u)`` that make ``[y, y_set, y_history, u_history]`` hold the
-    plant's state: ``k - 1`` past outputs and ``k - 1 + d`` past inputs, with ``k`` the
-    :attr:`~torchrl_pc.plants.LTIPlant.observability_index` and ``d`` the largest input
-    dead time (the inputs still in flight).
+def state_history(plant: LTIPlant, *, windows: int = 2) -> tuple[int, int]:
+    """``(history_y, history_u)`` of ``env.observation=auto``: ``windows`` times the
+    ``k - 1`` past outputs and ``k - 1`` past inputs that make ``[y, y_set, y_history,
+    u_history]`` hold the plant's state, plus ``d`` past inputs for the largest input dead
+    time (the inputs still in flight); ``k`` is the
+    :attr:`~torchrl_pc.plants.LTIPlant.observability_index`.
+
+    ``windows=1`` is that minimal window. The default repeats it once: measured on the
+    catalogue (README, "Any plant"), the doubled window learns better on the plants of
+    order 2 and more (``inverse_response``: 1.27x the MPC's nominal IAE instead of 1.59x,
+    and input loads below SIMC PI's; ``sopdt``: solved in 18 s instead of 35, the same
+    IAE) and leaves first-order plants, dead time or not, as they were.
 
     Examples
     --------
@@ -71,11 +78,13 @@ def state_history(plant: LTIPlant) -> tuple[int, int]:
     >>> state_history(paper_machine())  # first order: [y, y_set] is a state (the paper)
     (0, 0)
     >>> sopdt = LTIPlant.from_control(control.tf([1.0], [40.0, 14.0, 1.0]), dt=1.0)
-    >>> state_history(sopdt.with_input_delay(2))
-    (1, 3)
+    >>> state_history(sopdt.with_input_delay(2)), state_history(sopdt, windows=1)
+    ((2, 4), (1, 1))
     """
+    if isinstance(windows, bool) or not isinstance(windows, int) or windows < 1:
+        raise ValueError(f"windows={windows!r}: must be an integer >= 1")
     k = plant.observability_index
-    return k - 1, k - 1 + max(plant.input_delay)
+    return windows * (k - 1), windows * (k - 1) + max(plant.input_delay)
 
 
 def _default_sampler(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> SetpointSampler:

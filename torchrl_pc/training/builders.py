@@ -105,8 +105,8 @@ def make_environment(
     """The ``env`` section: a batched :class:`ProcessControlEnv` for training.
 
     ``num_envs`` overrides the section's number of plants (the random prefill uses its own).
-    With ``observation: auto`` the output and input histories are at least what the
-    plant's order and dead time need (:func:`~torchrl_pc.envs.state_history`).
+    With ``observation: auto`` the output and input histories are at least twice what the
+    plant's order needs for a state, plus its dead time (:func:`~torchrl_pc.envs.state_history`).
     """
     n = cfg.num_envs if num_envs is None else int(num_envs)
     kwargs = cfg.env_kwargs()

@@ -173,9 +173,9 @@ class EnvConfig:
     include_error: bool = False
     """Also observe ``y - y_set``."""
     observation: str = "auto"
-    """``auto``: at least the past outputs and inputs the plant's order and dead time need
-    for a state (``torchrl_pc.envs.state_history``; the paper machine keeps ``[y, y_set]``);
-    ``manual``: exactly ``history_y`` / ``history_u``."""
+    """``auto``: at least twice the past outputs and inputs the plant's order needs for a
+    state, plus its dead time (``torchrl_pc.envs.state_history``; the paper machine keeps
+    ``[y, y_set]``); ``manual``: exactly ``history_y`` / ``history_u``."""
     history_y: int = 0
     """Past outputs in the observation (``auto`` may raise it)."""
     history_u: int = 0
