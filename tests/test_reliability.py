@@ -152,6 +152,28 @@ def test_truncated_checkpoint_and_other_layout_are_named(tmp_path):
         )
 
 
+def test_a_checkpoint_pins_its_observation_and_an_older_one_is_named(tmp_path):
+    """The checkpoint's config records the histories its env was built with
+    (``env.observation=manual``), so a resume rebuilds that env whatever ``auto`` gives in
+    a later release; a checkpoint with other histories (the minimal window ``auto`` built
+    before it doubled) names them and the overrides that rebuild them, which resume it."""
+    sopdt, short = {"name": "sopdt"}, {"total_frames": 1024}
+    train(_cfg(plant=sopdt, collector=short), tmp_path / "run", progress=False)
+    env = load_checkpoint(tmp_path / "run")["config"]["env"]
+    assert (env["observation"], env["history_y"], env["history_u"]) == ("manual", 2, 4)
+    minimal = {"observation": "manual", "history_y": 1, "history_u": 3}
+    train(_cfg(plant=sopdt, env=minimal, collector=short), tmp_path / "old", progress=False)
+    named = r"1 past outputs and 3 past inputs, this run's 2 and 4.*env.history_y=1 env.history_u=3"
+    with pytest.raises(ValueError, match=named):
+        train(_cfg(plant=sopdt, resume=str(tmp_path / "old")), tmp_path / "x", progress=False)
+    longer = {"total_frames": 2048}
+    old = str(tmp_path / "old")
+    s = train(
+        _cfg(plant=sopdt, env=minimal, resume=old, collector=longer), tmp_path / "y", progress=False
+    )
+    assert s["total_frames"] == 2048 and s["eval_env"]["history_u"] == 3
+
+
 def _recipe(cwd, *overrides):
     return subprocess.Popen(
         [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), *overrides],

@@ -200,13 +200,13 @@ class TrainingRun:
             self.agent.critic_net.load_state_dict(ck["critic"])
             self.loss.load_state_dict(ck["loss"])
         except RuntimeError as err:
-            raise _misfit("init_from", source, err) from err
+            raise _misfit("init_from", source, err, self._history_hint(ck)) from err
 
     def _load_resumed(self, state: dict, source) -> None:
         try:
             self.load_state_dict(state)
         except (RuntimeError, KeyError, ValueError) as err:
-            raise _misfit("resume", source, err) from err
+            raise _misfit("resume", source, err, self._history_hint(state)) from err
         self.last_checkpoint = {
             "path": str(self.run_dir / "checkpoint.pt"),
             "frames": self.frames,
@@ -465,9 +465,35 @@ class TrainingRun:
             },
             "solve": self.solve.state_dict(),
             "best_actor": self.kept_actor,
-            "config": self.cfg.to_dict(),
+            "config": self._config_as_built(),
             "history_rows": self.history.rows_written,
         }
+
+    def _history_hint(self, state: dict) -> str:
+        """How to rebuild a checkpoint's observation when its histories differ from this run's
+        (a checkpoint of a release whose ``env.observation=auto`` sized it differently)."""
+        env = state.get("env") or {}
+        if "y_hist" not in env or "u_hist" not in env:
+            return ""
+        d_y, d_u = env["y_hist"].shape[1], env["u_hist"].shape[1]
+        if (d_y, d_u) == (self.env.history_y, self.env.history_u):
+            return ""
+        return (
+            f"; its env observed {d_y} past outputs and {d_u} past inputs, this run's "
+            f"{self.env.history_y} and {self.env.history_u} (checkpoints from before "
+            f"env.observation=auto doubled its window: add env.observation=manual "
+            f"env.history_y={d_y} env.history_u={d_u})"
+        )
+
+    def _config_as_built(self) -> dict:
+        """The run's config with its observation pinned to the histories the env was built
+        with (``env.observation=manual``), so that a resume rebuilds the same env even where a
+        later release's ``auto`` sizes the observation differently."""
+        cfg = self.cfg.to_dict()
+        cfg["env"].update(
+            observation="manual", history_y=self.env.history_y, history_u=self.env.history_u
+        )
+        return cfg
 
     def load_state_dict(self, state: dict) -> None:
         """Restore :meth:`state_dict` into a run built with the same config."""
@@ -606,11 +632,11 @@ class TrainingRun:
 _WATCHED = ("loss_value", "loss_actor", "pred_value_max", "target_value_max")
 
 
-def _misfit(key: str, source, err: Exception) -> ValueError:
+def _misfit(key: str, source, err: Exception, hint: str = "") -> ValueError:
     return ValueError(
         f"{key}={source}: its checkpoint does not fit this run's observation and action "
         f"layout, network sizes or replay settings (train with the same env, agent and replay "
-        f"sections): {type(err).__name__}: {str(err).splitlines()[0][:300]}"
+        f"sections){hint}: {type(err).__name__}: {str(err).splitlines()[0][:300]}"
     )
 
 
