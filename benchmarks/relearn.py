@@ -29,7 +29,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.training import compose_recipe, load_policy, make_plant_from_config, train
 from torchrl_pc.training.config import make_config

@@ -23,7 +23,6 @@ import sys
 import tempfile
 from pathlib import Path
 
-
 from torchrl_pc.training import compose_recipe, train
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"

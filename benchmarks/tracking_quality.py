@@ -25,7 +25,6 @@ import statistics
 import tempfile
 from pathlib import Path
 
-
 from torchrl_pc.evaluation.estimators import estimator_baselines
 from torchrl_pc.evaluation.report import (
     controllers_for,
