@@ -52,6 +52,7 @@ from torchrl_pc.envs.setpoints import (
     make_sampler,
 )
 from torchrl_pc.plants.lti import Box, LTIPlant
+from torchrl_pc.validation import check_int
 
 __all__ = ["ProcessControlEnv", "state_history"]
 
@@ -81,8 +82,7 @@ def state_history(plant: LTIPlant, *, windows: int = 2) -> tuple[int, int]:
     >>> state_history(sopdt.with_input_delay(2)), state_history(sopdt, windows=1)
     ((2, 4), (1, 1))
     """
-    if isinstance(windows, bool) or not isinstance(windows, int) or windows < 1:
-        raise ValueError(f"windows={windows!r}: must be an integer >= 1")
+    check_int("windows", windows, low=1)
     k = plant.observability_index
     return windows * (k - 1), windows * (k - 1) + max(plant.input_delay)
 

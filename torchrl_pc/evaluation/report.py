@@ -243,7 +243,7 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
             gate = (
                 f"once the setpoint held {c.hold} samples"
                 if c.hold is not None
-                else (f"while |e| <= {c.window:g}")
+                else f"while |e| <= {c.window:g}"
             )
             text = f"the learned policy inside a setpoint trim: gain {c.gain:g}, integrating {gate}"
         elif isinstance(c, DeadbeatController):
