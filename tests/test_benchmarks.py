@@ -122,3 +122,9 @@ def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames():
     assert set(rows) == {"fast/direct", "fast/torchrl"}, out.stdout
     # same numbers: same frames and updates (only the wall time may differ)
     assert rows["fast/direct"][4:6] == rows["fast/torchrl"][4:6]
+
+
+def test_family_step_benchmark_runs():
+    out = _bench("family_step.py", "--batches", "8", "--steps", "5", "--repeats", "1")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "x" in out.stdout.splitlines()[-1] and "family us/step" in out.stdout

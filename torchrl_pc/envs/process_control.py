@@ -36,6 +36,7 @@ entry from the bounds, for networks that normalise their input.
 from __future__ import annotations
 
 import math
+import warnings
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -51,6 +52,7 @@ from torchrl_pc.envs.setpoints import (
     UniformSetpoints,
     make_sampler,
 )
+from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import Box, LTIPlant
 from torchrl_pc.validation import check_int
 
@@ -154,6 +156,17 @@ class ProcessControlEnv(EnvBase):
     disturbance : LoadDisturbance or sequence of them, optional
         Unmeasured loads at the plant input or output
         (:class:`~torchrl_pc.envs.disturbances.LoadDisturbance`), timed from each reset.
+    family : PlantFamily, optional
+        Model error: each of the N copies is a member of this family of ``plant``
+        (:class:`~torchrl_pc.plants.family.PlantFamily`), drawn again at each of its
+        resets from the env's generator; the copies still step in one (batched matrix)
+        operation. The drawn parameters are the entries ``plant_gain [N, n_u]``,
+        ``plant_time [N, 1]`` and ``plant_delay [N, n_u]`` (never in the observation).
+        Default: every copy is ``plant``.
+    members : dict of tensors, optional
+        With ``family``: fixed members instead of draws, ``{"gain" [N, n_u], "time"
+        [N, 1], "delay" [N, n_u]}`` (copy ``i`` is always member ``i``; evaluation on
+        chosen plants of the family).
     seed : int, optional
         Seeds the env's own generator (initial outputs, setpoints, noise).
     device : str or torch.device
@@ -195,6 +208,8 @@ class ProcessControlEnv(EnvBase):
         input_noise_var: float = 0.0,
         move_penalty: float = 0.0,
         disturbance=None,
+        family: PlantFamily | None = None,
+        members: dict | None = None,
         seed: int | None = None,
         device="cpu",
     ):
@@ -302,7 +317,34 @@ class ProcessControlEnv(EnvBase):
 
         n = batch_size[0]
         self.n_envs = n
-        self._s = _PlantState(n, plant, self.history_y, self.history_u, dev)
+        if family is not None:
+            if not isinstance(family, PlantFamily):
+                raise TypeError(f"family must be a PlantFamily, got {type(family).__name__}")
+            nom = family.nominal
+            same = nom is plant or (
+                nom.input_delay == plant.input_delay
+                and all(
+                    torch.equal(getattr(nom, k), getattr(plant, k)) for k in ("A", "B", "C", "D")
+                )
+            )
+            if not same:
+                raise ValueError("family must be a PlantFamily of this env's plant (its nominal)")
+            if members is not None:
+                members = family.check_params(members["gain"], members["time"], members["delay"])
+                if members["gain"].shape[0] != n:
+                    raise ValueError(
+                        f"members gives {members['gain'].shape[0]} plants, the env has {n}"
+                    )
+            elif family.is_nominal:
+                family = None
+            else:
+                _check_family_reach(family, self.setpoint_sampler, self.u_box)
+        elif members is not None:
+            raise ValueError("members needs a family (the plants they are members of)")
+        self.family = family
+        n_x = plant.n_x if family is None else family.n_x
+        self._s = _PlantState(n, plant, self.history_y, self.history_u, dev, n_x=n_x)
+        self._m = None if family is None else _Members(family, n, dev, fixed=members)
         self._make_specs()
 
     # ------------------------------------------------------------------ specs
@@ -395,6 +437,12 @@ class ProcessControlEnv(EnvBase):
             shape=(n,),
             device=dev,
         )
+        if self.family is not None:
+            self.observation_spec["plant_gain"] = f64(n_u)
+            self.observation_spec["plant_time"] = f64(1)
+            self.observation_spec["plant_delay"] = Unbounded(
+                shape=(n, n_u), dtype=torch.int64, device=dev
+            )
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=dev)
         self.done_spec = Composite(
             done=Categorical(2, shape=(n, 1), dtype=torch.bool, device=dev),
@@ -420,12 +468,17 @@ class ProcessControlEnv(EnvBase):
     def state_tensors(self) -> dict[str, torch.Tensor]:
         """Everything that defines the env's current state (for exact resume)."""
         out = {k: getattr(self._s, k).clone() for k in _PlantState.__slots__}
+        if self._m is not None:
+            out.update({f"member_{k}": getattr(self._m, k).clone() for k in _Members.KEYS})
         out["rng"] = self._gen.get_state()
         return out
 
     def load_state_tensors(self, state: dict[str, torch.Tensor]) -> None:
         for k in _PlantState.__slots__:
             setattr(self._s, k, state[k].clone().to(self.device))
+        if self._m is not None:
+            for k in _Members.KEYS:
+                setattr(self._m, k, state[f"member_{k}"].clone().to(self.device))
         self._gen.set_state(state["rng"])
 
     # ------------------------------------------------------------------ helpers
@@ -459,6 +512,8 @@ class ProcessControlEnv(EnvBase):
             "u": self._s.u,
             "step_count": self._s.t,
         }
+        if self._m is not None:
+            src.update(plant_gain=self._m.gain, plant_time=self._m.time, plant_delay=self._m.delay)
         if reward is None:  # reset
             false = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
             src.update(
@@ -549,9 +604,17 @@ class ProcessControlEnv(EnvBase):
                 if y_set is None
                 else self._check_targets(y_set, "y_set0", check_box=True)[idx]
             )
-            u_rest = new_y0 @ self._y_to_u
-            x0 = new_y0 @ self._y_to_x
-            y_true = x0 @ self._C_T + u_rest @ self._D_T
+            if self._m is None:
+                u_rest = new_y0 @ self._y_to_u
+                x0 = new_y0 @ self._y_to_x
+                y_true = x0 @ self._C_T + u_rest @ self._D_T
+            else:  # new members for the rows reset, each at rest at its own y0
+                self._m.redraw(idx, self._gen)
+                u_rest = _rowmul(new_y0, self._m.y_to_u[idx])
+                x0 = _rowmul(new_y0, self._m.y_to_x[idx])
+                y_true = _rowmul(x0[:, : self._m.c], self._m.Cc_T[idx])
+                if self._m.has_d:  # at rest every register holds u_rest
+                    y_true = y_true + _rowmul(u_rest, self._m.Dc_T[idx])
             y_meas = self._measure(y_true)
             self._s.x[idx], self._s.y[idx], self._s.y_meas[idx], self._s.u[idx] = (
                 x0,
@@ -603,10 +666,13 @@ class ProcessControlEnv(EnvBase):
         u_p = u_c  # what the plant receives: the input plus any unmeasured input load
         for d in self._dist_in:
             u_p = u_p + d.value(st.t, n_envs=n)
-        st.x = torch.addmm(u_p @ self._B_T, st.x, self._A_T)
-        y = st.x @ self._C_T
-        if self._has_d:
-            y = y + u_p @ self._D_T
+        if self._m is None:
+            st.x = torch.addmm(u_p @ self._B_T, st.x, self._A_T)
+            y = st.x @ self._C_T
+            if self._has_d:
+                y = y + u_p @ self._D_T
+        else:  # one member per row
+            st.x, y = self._m.step(st.x, u_p)
         for d in self._dist_out:
             y = y + d.value(st.t + 1, n_envs=n)
         u_prev = st.u
@@ -647,11 +713,12 @@ class _PlantState:
 
     __slots__ = ("x", "y", "y_meas", "y_set", "u", "y_hist", "u_hist", "t", "settle")
 
-    def __init__(self, n=None, plant=None, d_y=0, d_a=0, device="cpu"):
+    def __init__(self, n=None, plant=None, d_y=0, d_a=0, device="cpu", n_x=None):
         if n is None:
             return
         z = lambda *s: torch.zeros(n, *s, dtype=_F64, device=device)  # noqa: E731
-        self.x, self.y, self.y_meas = z(plant.n_x), z(plant.n_y), z(plant.n_y)
+        n_x = plant.n_x if n_x is None else n_x
+        self.x, self.y, self.y_meas = z(n_x), z(plant.n_y), z(plant.n_y)
         self.y_set, self.u = z(plant.n_y), z(plant.n_u)
         self.y_hist, self.u_hist = z(d_y, plant.n_y), z(d_a, plant.n_u)
         self.t = torch.zeros(n, 1, dtype=torch.int64, device=device)
@@ -662,6 +729,117 @@ class _PlantState:
         for k in self.__slots__:
             setattr(out, k, getattr(self, k).clone())
         return out
+
+
+def _rowmul(v: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """Row ``i`` of ``v [N, a]`` times its own matrix ``m[i] [a, b]``: ``[N, b]``."""
+    return torch.bmm(v.unsqueeze(1), m).squeeze(1)
+
+
+class _Members:
+    """The N copies' own plants of a family env, one row each.
+
+    The state is the family's padded one: the plant's own states, then per input a
+    dead-time register as long as the family's largest delay. A step moves the
+    registers and reads each copy's input where its own delay ends (a gather), and
+    only the plant's own dynamics are per-copy matrices: ``Ac_T [N, c, c]``, ``Bc_T
+    [N, n_u, c]``, ``Cc_T [N, c, n_y]``, ``Dc_T [N, n_u, n_y]`` (transposed). The same
+    step as :meth:`~torchrl_pc.plants.family.PlantFamily.matrices` gives, in far fewer
+    operations. ``y_to_u [N, n_y, n_u]`` / ``y_to_x [N, n_y, n_x]`` are the rest maps
+    (row ``i``: the input and state holding the copy at ``y = e_i``).
+    """
+
+    #: The tensors a checkpoint keeps (``state_tensors``).
+    KEYS = ("gain", "time", "delay", "Ac_T", "Bc_T", "Cc_T", "Dc_T", "y_to_u", "y_to_x")
+    #: The ones the env's outputs alias (replaced, never written in place).
+    PARAMS = ("gain", "time", "delay")
+
+    def __init__(self, family: PlantFamily, n: int, device="cpu", fixed=None):
+        self.family, self.device, self.fixed = family, device, fixed
+        for k, v in self._build(family.nominal_params(n) if fixed is None else fixed).items():
+            setattr(self, k, v.contiguous())
+        self.has_d = bool(family._core[3].abs().sum() > 0)
+        self.c = family.n_core
+        self.blocks, base = [], self.c
+        for dmax in family.max_delay:
+            self.blocks.append((base, dmax))
+            base += dmax
+
+    def _build(self, params) -> dict[str, torch.Tensor]:
+        fam, dev = self.family, self.device
+        Ac, Bc, Cc, Dc = (t.to(dev) for t in fam._core_batch(params["gain"], params["time"]))
+        eye = torch.eye(Ac.shape[-1], dtype=_F64, device=dev)
+        xc_per_u = torch.linalg.solve(eye - Ac, Bc)  # [m, c, n_u]
+        u_per_y = torch.linalg.pinv(Cc @ xc_per_u + Dc)  # [m, n_u, n_y]: each member's G(1)^+
+        # At rest every dead-time register holds the rest input.
+        regs = [u_per_y[:, j : j + 1].expand(-1, dmax, -1) for j, dmax in enumerate(fam.max_delay)]
+        x_per_y = torch.cat([xc_per_u @ u_per_y, *regs], 1)  # [m, n_x, n_y]
+        return {
+            "gain": params["gain"].to(dev),
+            "time": params["time"].to(dev),
+            "delay": params["delay"].to(dev),
+            "Ac_T": Ac.transpose(1, 2),
+            "Bc_T": Bc.transpose(1, 2),
+            "Cc_T": Cc.transpose(1, 2),
+            "Dc_T": Dc.transpose(1, 2),
+            "y_to_u": u_per_y.transpose(1, 2),
+            "y_to_x": x_per_y.transpose(1, 2),
+        }
+
+    def redraw(self, idx: torch.Tensor, generator: torch.Generator) -> None:
+        """New members for rows ``idx`` (the parameters replaced, the matrices written)."""
+        if self.fixed is not None:
+            params = {k: v[idx.cpu()] for k, v in self.fixed.items()}
+        else:
+            params = self.family.sample(idx.numel(), generator)
+        new = self._build(params)
+        for k in self.KEYS:
+            t = getattr(self, k)
+            if k in self.PARAMS:
+                t = t.clone()
+                setattr(self, k, t)
+            t[idx] = new[k]
+
+    def step(self, x: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(x[t+1], y[t+1])`` of every copy under the input ``u [N, n_u]`` it receives
+        (``y[t+1] = C x[t+1] + D u[t]``, as the env reports it)."""
+        c, d = self.c, self.delay
+        xc, regs, now, nxt = x[:, :c], [], [], []
+        for j, (base, dmax) in enumerate(self.blocks):
+            full = torch.cat([u[:, j : j + 1], x[:, base : base + dmax]], 1)  # u(t), u(t-1)..
+            now.append(full.gather(1, d[:, j : j + 1]))  # u_j(t - d_j): enters the dynamics
+            regs.append(full[:, :dmax])
+        u_in = torch.cat(now, 1)
+        xc = _rowmul(xc, self.Ac_T) + _rowmul(u_in, self.Bc_T)
+        y = _rowmul(xc, self.Cc_T)
+        if self.has_d:  # the output's own feedthrough of u_j(t + 1 - d_j)
+            for j in range(len(self.blocks)):
+                full = torch.cat([u[:, j : j + 1], regs[j]], 1)
+                nxt.append(full.gather(1, d[:, j : j + 1]))
+            y = y + _rowmul(torch.cat(nxt, 1), self.Dc_T)
+        return torch.cat([xc, *regs], 1), y
+
+
+def _check_family_reach(family: PlantFamily, sampler: SetpointSampler, u_box: Box) -> None:
+    """Warn when the family's weakest members cannot hold some of the setpoints; refuse a
+    family whose weakest member holds none (nothing left to learn to track)."""
+    if not isinstance(sampler, FiniteSetpoints) or family.gain is None:
+        return
+    weakest = family.member(gain=[lo for lo, _ in family.gain])
+    bad = _unreachable(weakest, u_box, sampler.values)
+    if bad.all():
+        raise ValueError(
+            f"{family.where}.gain={[list(p) for p in family.gain]}: the members of the lowest "
+            f"gain hold none of the setpoints {sampler.values.flatten().tolist()} with the "
+            f"inputs in {u_box}; narrow the gain range or widen the input bounds"
+        )
+    if bad.any():
+        warnings.warn(
+            f"{family.where}.gain: members of gain x{[lo for lo, _ in family.gain]} cannot hold "
+            f"the setpoints {sampler.values[bad].flatten().tolist()} with the inputs in {u_box}; "
+            "their episodes train with the input at its bound",
+            stacklevel=3,
+        )
 
 
 def _resolve_box(given, default: Box | None, n: int, name: str) -> Box:

@@ -24,11 +24,13 @@ from torchrl.data import (
 
 from torchrl_pc.envs.process_control import ProcessControlEnv, state_history
 from torchrl_pc.plants.catalogue import make_plant
+from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.training.config import EnvConfig, PlantConfig, make_config
 
 __all__ = [
     "make_plant_from_config",
+    "make_family_from_config",
     "make_environment",
     "make_collector",
     "make_replay_buffer",
@@ -62,6 +64,41 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     if any(delay):
         plant = plant.with_input_delay(delay)
     return plant
+
+
+def make_family_from_config(plant: LTIPlant, cfg: PlantConfig | Mapping) -> PlantFamily | None:
+    """``plant.family`` around ``plant`` (the built nominal plant), or None when unset.
+
+    Examples
+    --------
+    >>> from torchrl_pc.plants import fopdt
+    >>> fam = make_family_from_config(fopdt(), {"name": "fopdt", "family": {"gain": [0.7, 1.4]}})
+    >>> fam.gain, fam.max_delay
+    ([(0.7, 1.4)], [3])
+    """
+    if not isinstance(cfg, PlantConfig):
+        cfg = make_config({"plant": dict(cfg)}).plant
+    f = cfg.family
+    if not f.is_set:
+        return None
+    as_list = lambda v: None if v is None else _plain(v)  # noqa: E731
+    return PlantFamily(
+        plant,
+        gain=as_list(f.gain),
+        time=as_list(f.time),
+        delay=as_list(f.delay),
+        where="plant.family",
+    )
+
+
+def _plain(v):
+    """Nested lists of a config value (hydra's ListConfig included); scalars as they are."""
+    if isinstance(v, str):
+        raise ValueError(f"expected a range [lo, hi], got the string {v!r}")
+    try:
+        return [_plain(x) for x in v]
+    except TypeError:
+        return v
 
 
 def _delay_samples(cfg: PlantConfig, plant: LTIPlant) -> list[int]:
@@ -100,21 +137,29 @@ def _plant_from_config(cfg: PlantConfig) -> LTIPlant:
 
 
 def make_environment(
-    plant: LTIPlant, cfg: EnvConfig, *, num_envs: int | None = None, seed: int | None = None
+    plant: LTIPlant,
+    cfg: EnvConfig,
+    *,
+    num_envs: int | None = None,
+    seed: int | None = None,
+    family: PlantFamily | None = None,
 ) -> ProcessControlEnv:
     """The ``env`` section: a batched :class:`ProcessControlEnv` for training.
 
     ``num_envs`` overrides the section's number of plants (the random prefill uses its own).
     With ``observation: auto`` the output and input histories are at least twice what the
-    plant's order needs for a state, plus its dead time (:func:`~torchrl_pc.envs.state_history`).
+    plant's order needs for a state, plus its dead time (:func:`~torchrl_pc.envs.state_history`;
+    with a ``family``, the largest dead time it draws).
     """
     n = cfg.num_envs if num_envs is None else int(num_envs)
     kwargs = cfg.env_kwargs()
     if cfg.observation == "auto":
         h_y, h_u = state_history(plant)
+        if family is not None:
+            h_u += max(family.max_delay) - max(plant.input_delay)
         kwargs["history_y"] = max(kwargs["history_y"], h_y)
         kwargs["history_u"] = max(kwargs["history_u"], h_u)
-    return ProcessControlEnv(plant, batch_size=[n], seed=seed, **kwargs)
+    return ProcessControlEnv(plant, batch_size=[n], seed=seed, family=family, **kwargs)
 
 
 def make_collector(env: ProcessControlEnv, policy, *, frames_per_batch: int) -> Collector:

@@ -39,6 +39,7 @@ from torchrl_pc.validation import check_choice, check_int, check_range
 
 __all__ = [
     "PlantConfig",
+    "FamilyConfig",
     "TransferFunctionConfig",
     "EnvConfig",
     "AgentConfig",
@@ -87,6 +88,23 @@ class TransferFunctionConfig:
 
 
 @dataclass
+class FamilyConfig:
+    """``plant.family``: the plants the controller may really meet (model error), each of
+    the training env's plants drawn anew at every reset (``torchrl_pc.plants.PlantFamily``)."""
+
+    gain: Any = None
+    """Gain scale range ``[lo, hi]`` (> 0, log-uniform), per input or ``[[lo, hi], ...]``."""
+    time: Any = None
+    """Time-constant scale range ``[lo, hi]`` (> 0, log-uniform; the dead time unchanged)."""
+    delay: Any = None
+    """Dead-time offset range in samples ``[lo, hi]`` (integers, uniform), as ``gain``."""
+
+    @property
+    def is_set(self) -> bool:
+        return any(getattr(self, f.name) is not None for f in fields(self))
+
+
+@dataclass
 class PlantConfig:
     """The ``plant`` section: a catalogue plant or your own transfer function."""
 
@@ -107,6 +125,8 @@ class PlantConfig:
     """Input dead time in samples (one integer, or one per input), simulated exactly ..."""
     dead_time: float | None = None
     """... or in the plant's time unit, rounded to samples (with a warning if not a multiple)."""
+    family: FamilyConfig = field(default_factory=FamilyConfig)
+    """Train on a family of plants around this one (model error); unset: the plant alone."""
 
     def __post_init__(self):
         if self.tf is not None and not isinstance(self.tf, TransferFunctionConfig):
@@ -537,7 +557,7 @@ def make_config(cfg: TrainConfig | DictConfig | Mapping | None = None) -> TrainC
 
 def _section_type(dotted: str):
     """The dataclass of a dotted section name (``plant.tf`` -> TransferFunctionConfig)."""
-    sections = {"plant.tf": TransferFunctionConfig}
+    sections = {"plant.tf": TransferFunctionConfig, "plant.family": FamilyConfig}
     sections.update({f.name: f.default_factory for f in fields(TrainConfig) if f.name in _SECTIONS})
     return sections.get(dotted)
 
