@@ -62,7 +62,7 @@ def evaluate(run_dir: Path) -> dict:
         # The deployed controller: the policy inside the run's trim (auto: load-rejecting).
         "ddpg": bare
         if trim is None
-        else IntegralTrim(bare, layout, **trim_settings(trim, plant.y_bounds)),
+        else IntegralTrim(bare, layout, **trim_settings(trim, plant.y_bounds, plant=plant)),
         "pi": PIController(plant, tuning="simc", decouple=decouple),
         "mpc": MPCController(plant, horizon=horizon),
     }

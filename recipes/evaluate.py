@@ -4,6 +4,9 @@ Writes <run_dir>/report/: one PNG per scenario, metrics.json, learning_curve.png
 and report.md (a table per scenario and the figures). Options:
     scenarios='[nominal,output_noise_0.1]'   a subset (default: all that fit the plant)
     mpc_horizon=10                           MPC prediction horizon (default: from the plant)
+    model_error=true                         add the "Model error" table and figure: every
+                                             controller on the true plants of
+                                             torchrl_pc.evaluation.model_error_grid
     logger.backend=wandb                     also log figures and tables to wandb (offline)
 """
 
@@ -28,15 +31,33 @@ def main(cfg: DictConfig) -> None:
         OmegaConf.to_container(cfg.logger), run_dir, wandb_id=existing_wandb_id(run_dir)
     )
     scenarios = list(cfg.scenarios) if cfg.scenarios else None
-    metrics = evaluate_run(run_dir, scenarios=scenarios, mpc_horizon=cfg.mpc_horizon, logger=logger)
+    metrics = evaluate_run(
+        run_dir,
+        scenarios=scenarios,
+        mpc_horizon=cfg.mpc_horizon,
+        model_error=bool(cfg.model_error),
+        logger=logger,
+        progress=lambda what: print(what, flush=True),
+    )
     if (
         logger is not None
         and hasattr(logger, "experiment")
         and hasattr(logger.experiment, "finish")
     ):
         logger.experiment.finish()
+    grid = metrics.pop("model_error", None)
     for name, per in metrics.items():
         print(f"{name}: " + ", ".join(f"{c} IAE {s['mean_iae']:.3g}" for c, s in per.items()))
+    if grid is not None:
+        names = list(next(iter(grid.values())))
+        for c in names:
+            worst = max(row[c]["worst_iae"] for row in grid.values())
+            settled = min(row[c]["frac_settled"] for row in grid.values())
+            cycles = sum(row[c]["limit_cycles"] for row in grid.values())
+            print(
+                f"model error, {c}: worst IAE {worst:.3g}, least settled {settled:.2f}, "
+                f"limit cycles {cycles}"
+            )
     print(f"report: {run_dir / 'report' / 'report.md'}")
 
 

@@ -420,7 +420,7 @@ def test_a_catalogue_plant_learns_with_the_recipe_defaults(make_cfg, tmp_path):
     policy = load_policy(tmp_path)
     bare = lambda o: policy(o.float())  # noqa: E731
     deployed = IntegralTrim(
-        bare, layout_from_summary(s), **trim_settings(s["trim"], plant.y_bounds)
+        bare, layout_from_summary(s), **trim_settings(s["trim"], plant.y_bounds, plant=plant)
     )
     load = scenarios_for(plant)["disturbance_step_input"]
     iae = {

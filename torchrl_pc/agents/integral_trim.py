@@ -13,8 +13,12 @@ the setpoint handed to the inner controller until the measured error is gone:
     z_{t+1} = z_t + k \\, e_t \\, [\\,|e_t| \\le w\\,], \\qquad e_t = y_{set,t} - y_t
 
 per output, with conditional integration (only while ``|e| <= w``, so the
-transients of a setpoint change do not wind the trim up) and the shifted
-setpoint kept in the output box (the policy never saw targets outside it). The
+transients of a setpoint change do not wind the trim up) and anti-windup at the
+input bounds: given them, an increment that would push an input already at its
+bound further out is not integrated (its direction read through ``G(1)^+``, how the
+inputs follow the setpoint at rest), and the shifted setpoint may leave the output
+box by up to one range, so a plant weaker than its model still gets the input it
+needs. Without input bounds the shifted setpoint stays in the output box. The
 policy is used as trained, and in steady state the error is zero whenever the
 closed loop of policy and plant settles. The MPC it is compared with gets its
 offset-free tracking the same way, from an integrating disturbance model.
@@ -58,13 +62,27 @@ __all__ = ["IntegralTrim", "TrimmedActor", "trim_settings", "auto_trim"]
 AUTO_GAIN_CAP = 0.1
 
 
-def trim_settings(trim: dict, y_box=None) -> dict:
+def trim_settings(trim: dict, y_box=None, *, plant=None) -> dict:
     """Keyword arguments of :class:`IntegralTrim` from a recorded ``{"gain", "window",
     "hold"}`` (``summary.json``'s ``trim``; ``hold`` may be absent) and an output box
-    (anything with ``low``/``high``)."""
+    (anything with ``low``/``high``).
+
+    With ``plant`` (the model, with input bounds) the anti-windup is at the input bounds:
+    ``u_low``/``u_high`` and the direction ``G(1)^+`` from the model, and the shifted
+    setpoint's box widened by one output range on each side.
+    """
     out = {"gain": trim["gain"], "window": trim["window"], "hold": trim.get("hold")}
     if y_box is not None:
-        out.update(y_low=y_box.low, y_high=y_box.high)
+        lo, hi = torch.as_tensor(y_box.low), torch.as_tensor(y_box.high)
+        if plant is not None:
+            lo, hi = lo - (hi - lo), hi + (hi - lo)
+        out.update(y_low=lo, y_high=hi)
+    if plant is not None:
+        out.update(
+            u_low=plant.u_bounds.low,
+            u_high=plant.u_bounds.high,
+            direction=torch.linalg.pinv(plant.dc_gain),
+        )
     return out
 
 
@@ -112,7 +130,13 @@ class IntegralTrim:
         has been constant for ``hold`` samples; an episode start more than ``window``
         from the setpoint counts as a setpoint step (one at rest integrates at once).
     y_low, y_high : tensor ``[n_y]``, optional
-        Output box the shifted setpoint is clamped to.
+        Box the shifted setpoint is clamped to.
+    u_low, u_high : tensor ``[n_u]``, optional
+        Input bounds: anti-windup there (needs ``direction``). An input counts as at
+        its bound within 0.1 % of its range.
+    direction : tensor ``[n_u, n_y]``, optional
+        How the inputs move with the setpoint at rest, ``G(1)^+`` of the model: an
+        increment ``dz`` of the trim moves them by about ``direction @ dz``.
 
     Call :meth:`reset` (``run_episodes`` does) before each batch of episodes.
 
@@ -139,6 +163,9 @@ class IntegralTrim:
         y_low: torch.Tensor | None = None,
         y_high: torch.Tensor | None = None,
         hold: int | None = None,
+        u_low: torch.Tensor | None = None,
+        u_high: torch.Tensor | None = None,
+        direction: torch.Tensor | None = None,
     ):
         for block in ("y", "y_set"):
             if block not in layout:
@@ -156,6 +183,13 @@ class IntegralTrim:
         self.y, self.y_set = layout["y"], layout["y_set"]
         self.error = layout.get("error")
         self.y_low, self.y_high = y_low, y_high
+        if (u_low is None) != (u_high is None) or (u_low is not None) != (direction is not None):
+            raise ValueError("anti-windup at the input needs u_low, u_high and direction")
+        self.u_low = None if u_low is None else torch.as_tensor(u_low, dtype=torch.float64)
+        self.u_high = None if u_high is None else torch.as_tensor(u_high, dtype=torch.float64)
+        self.direction = (
+            None if direction is None else torch.as_tensor(direction, dtype=torch.float64)
+        )
         self.z: torch.Tensor | None = None
         self.prev: torch.Tensor | None = None  # last setpoint seen (hold only)
         self.age: torch.Tensor | None = None  # samples since the last setpoint step, [E, 1]
@@ -168,32 +202,50 @@ class IntegralTrim:
         """The policy's action on ``obs`` with the shifted setpoint; ``start`` (``[E, 1]``
         bool, optional) marks copies beginning a new episode (the first call after
         :meth:`reset` starts all)."""
-        y, y_set = obs[:, self.y], obs[:, self.y_set]
+        y_set = obs[:, self.y_set]
         if self.z is None:
             self.z = torch.zeros_like(y_set)
             self.prev, self.age = y_set.clone(), torch.zeros_like(y_set[:, :1])
             start = torch.ones_like(y_set[:, :1], dtype=torch.bool)
+        action, self.z, self.prev, self.age = self.step(
+            self.policy, obs, self.z, self.prev, self.age, start
+        )
+        return action
+
+    def step(self, policy, obs, z, prev, age, start=None):
+        """One step as a function of the state: ``(action, z, prev, age)`` after ``obs``
+        (the trim ``z``, the last setpoint ``prev`` and its age ``age [E, 1]``; ``start``
+        as in :meth:`__call__`). :meth:`__call__` keeps the state; the exported controller
+        (:class:`~torchrl_pc.agents.deployed.DeployedController`) passes it in and out."""
+        y, y_set = obs[:, self.y], obs[:, self.y_set]
         if start is not None:
-            self.z = torch.where(start, torch.zeros_like(self.z), self.z)
+            z = torch.where(start, torch.zeros_like(z), z)
+            prev = torch.where(start, y_set, prev)
         e = y_set - y
         if self.hold is not None:
-            stepped = (y_set != self.prev).any(-1, keepdim=True)
-            age = torch.where(stepped, torch.zeros_like(self.age), self.age + 1)
+            stepped = (y_set != prev).any(-1, keepdim=True)
+            age = torch.where(stepped, torch.zeros_like(age), age + 1)
             if start is not None:
                 away = (e.abs() > self.window).any(-1, keepdim=True)
                 age = torch.where(start, torch.where(away, 0.0, float(self.hold)), age)
-            self.age, self.prev = age.clamp(max=float(self.hold)), y_set.clone()
-        fed = self._clamp(y_set + self.z)
+            age, prev = age.clamp(max=float(self.hold)), y_set
+        fed = self._clamp(y_set + z)
         obs = obs.clone()
         obs[:, self.y_set] = fed
         if self.error is not None:
             obs[:, self.error] = y - fed
-        action = self.policy(obs)
-        on = e.abs() <= self.window if self.hold is None else self.age >= self.hold
-        z = self.z + self.gain * torch.where(on, e, torch.zeros_like(e))
-        # Anti-windup: the shifted setpoint stays in the box.
-        self.z = self._clamp(y_set + z) - y_set
-        return action
+        action = policy(obs)
+        on = e.abs() <= self.window if self.hold is None else age >= self.hold
+        inc = self.gain * torch.where(on, e, torch.zeros_like(e))
+        if self.direction is not None:  # anti-windup: no push on an input at its bound
+            u = action.to(torch.float64).reshape(inc.shape[0], -1)
+            du = inc.to(torch.float64) @ self.direction.T
+            tol = 1e-3 * (self.u_high - self.u_low)
+            pushed = ((u >= self.u_high - tol) & (du > 0)) | ((u <= self.u_low + tol) & (du < 0))
+            inc = torch.where(pushed.any(-1, keepdim=True), torch.zeros_like(inc), inc)
+        # The shifted setpoint stays in its box.
+        z = self._clamp(y_set + z + inc) - y_set
+        return action, z, prev, age
 
     def _clamp(self, v: torch.Tensor) -> torch.Tensor:
         if self.y_low is None and self.y_high is None:

@@ -30,6 +30,12 @@ from torchrl_pc.baselines import (
 )
 from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
 from torchrl_pc.evaluation.estimators import describe_tuning, estimator_baselines
+from torchrl_pc.evaluation.model_error import (
+    MODEL_ERROR_METRICS,
+    model_error_grid,
+    on_true_plant,
+    run_model_error,
+)
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
@@ -43,6 +49,8 @@ __all__ = [
     "resolve_mpc_horizon",
     "best_baseline",
     "describe_controllers",
+    "model_error_controllers",
+    "model_error_section",
     "REPORT_METRICS",
 ]
 
@@ -128,7 +136,9 @@ def controllers_for(
     if trim is not None:
         if layout is None:
             raise ValueError("a trimmed policy needs the observation layout")
-        ctrls["ddpg + trim"] = IntegralTrim(policy, layout, **trim_settings(trim, plant.y_bounds))
+        ctrls["ddpg + trim"] = IntegralTrim(
+            policy, layout, **trim_settings(trim, plant.y_bounds, plant=plant)
+        )
     ctrls.update(
         {
             f"PI (IMC, lambda={lam:g})": PIController(plant, lam),
@@ -141,6 +151,71 @@ def controllers_for(
     if (plant.n_x, plant.n_u, plant.n_y) == (1, 1, 1):
         ctrls["deadbeat"] = DeadbeatController(plant)
     return ctrls
+
+
+def model_error_controllers(ctrls: dict, plant: LTIPlant, *, mpc_horizon: int) -> dict:
+    """The columns of the model-error table, from :func:`controllers_for`'s controllers:
+    the deployed learned controller (inside its trim where the run has one), SIMC PI and
+    the MPC with its Kalman filter designed on the model, and the oracle, an MPC given
+    each true plant."""
+    deployed = "ddpg + trim" if "ddpg + trim" in ctrls else "ddpg"
+    keep = [deployed, "PI (SIMC)", f"MPC (N={mpc_horizon})"]
+    out = {name: ctrls[name] for name in keep}
+    out["MPC, true plant (oracle)"] = on_true_plant(
+        lambda truth: MPCController(truth, horizon=mpc_horizon)
+    )
+    return out
+
+
+def model_error_section(results: dict, out: Path, *, title: str) -> list[str]:
+    """The report's "Model error" markdown (a table per metric: variant x controller)
+    and its figure ``model_error.png`` (median and worst IAE per variant)."""
+    variants = list(results)
+    names = list(results[variants[0]])
+    md = [
+        "## Model error",
+        "",
+        "Every controller designed on the model (the learned one trained as the run was) "
+        "runs on the true plant of each variant, the nominal episodes (those a bounded "
+        "input cannot hold on a variant are left out and counted). The oracle MPC is "
+        "given each true plant. Limit cycles: episodes whose error sustains an "
+        "oscillation over the last 100 steps (`torchrl_pc.evaluation.model_error."
+        "limit_cycle`).",
+        "",
+    ]
+    for key, header in MODEL_ERROR_METRICS:
+        md += [
+            f"**{header}**",
+            "",
+            "| variant | " + " | ".join(names) + " | left out |",
+            "|---" * (len(names) + 2) + "|",
+        ]
+        for v in variants:
+            row = results[v]
+            cells = [f"{row[c][key]:.3g}" for c in names]
+            md.append(f"| {v} | " + " | ".join(cells) + f" | {row[names[0]]['n_unreachable']} |")
+        md.append("")
+    worst = {c: max(results[v][c]["worst_iae"] for v in variants) for c in names}
+    md += ["Worst IAE over the whole grid: " + ", ".join(
+        f"`{c}` {w:.3g}" for c, w in worst.items()) + ".", ""]  # fmt: skip
+    fig, ax = new_figure(1, 1, figsize=(11, 4.2))
+    ax = ax[0, 0]
+    x = torch.arange(len(variants), dtype=torch.float64)
+    width = 0.8 / len(names)
+    for i, c in enumerate(names):
+        med = [results[v][c]["median_iae"] for v in variants]
+        wst = [results[v][c]["worst_iae"] for v in variants]
+        pos = (x - 0.4 + (i + 0.5) * width).tolist()
+        ax.bar(pos, med, width, color=f"C{i}", label=f"{c}: median")
+        ax.plot(pos, wst, "v", color=f"C{i}", markeredgecolor="k", label=f"{c}: worst")
+    ax.set_xticks(x.tolist(), variants, rotation=30, ha="right")
+    ax.set(ylabel="IAE per episode", yscale="log", title=title)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=7, ncols=2, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.tight_layout()
+    fig.savefig(out / "model_error.png", dpi=90)
+    md += ["![model error](model_error.png)", ""]
+    return md
 
 
 def _learning_curve(run_dir: Path, out: Path) -> bool:
@@ -259,9 +334,18 @@ def evaluate_run(
     *,
     scenarios: list[str] | None = None,
     mpc_horizon: int | None = None,
+    model_error: bool = False,
     logger=None,
+    progress=None,
 ) -> dict:
-    """Evaluate a run directory and write its ``report/``; returns the metrics."""
+    """Evaluate a run directory and write its ``report/``; returns the metrics.
+
+    With ``model_error`` the report gains the "Model error" section
+    (:func:`~torchrl_pc.evaluation.model_error.run_model_error` on
+    :func:`~torchrl_pc.evaluation.model_error.model_error_grid`) and ``metrics.json``
+    its results under ``"model_error"``. ``progress`` (``str -> None``) hears of each
+    scenario and variant as it starts.
+    """
     run_dir = Path(run_dir)
     summary = json.loads((run_dir / "summary.json").read_text())
     plant = plant_from_summary(summary)
@@ -305,6 +389,8 @@ def evaluate_run(
         md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
     horizon = resolve_mpc_horizon(plant, mpc_horizon)
     for name in names:
+        if progress is not None:
+            progress(f"scenario {name}")
         sc = all_sc[name]
         tuned = estimator_baselines(plant, sc, horizon=horizon)
         sc_ctrls = {**ctrls, **tuned}
@@ -355,6 +441,16 @@ def evaluate_run(
             if c.startswith("ddpg")
         ]
         md += ["", f"![{name}]({name}.png)", ""]
+    if model_error:
+        grid = run_model_error(
+            model_error_controllers(ctrls, plant, mpc_horizon=horizon),
+            plant,
+            variants=model_error_grid(plant),
+            progress=None if progress is None else (lambda s: progress(f"model error, {s}")),
+            **env_kwargs,
+        )
+        metrics["model_error"] = grid
+        md += model_error_section(grid, out, title=f"{plant.name}: model error")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     (out / "report.md").write_text("\n".join(md) + "\n")
     if logger is not None and hasattr(logger, "experiment"):
@@ -362,6 +458,8 @@ def evaluate_run(
             import wandb
 
             for name, per in metrics.items():
+                if name == "model_error":  # variant x controller: its own table below
+                    continue
                 cols = ["controller"] + [h for _, h in REPORT_METRICS]
                 rows = [[c] + [s[k] for k, _ in REPORT_METRICS] for c, s in per.items()]
                 logger.experiment.log(
