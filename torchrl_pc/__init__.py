@@ -1,23 +1,32 @@
 """torchrl-pc: deep reinforcement learning for process control, on TorchRL.
 
 ``import torchrl_pc`` registers the gymnasium ids ``torchrl_pc/PaperMachine-v0``
-and ``torchrl_pc/DistillationColumn-v0``.
+and ``torchrl_pc/DistillationColumn-v0``. The names below load on first use, so
+``import torchrl_pc.deploy`` (the plant-side controller) imports no torch.
 """
 
-from torchrl_pc.envs import ProcessControlEnv, ProcessControlGymEnv, register_gym_envs
-from torchrl_pc.plants import LTIPlant, distillation_column, make_plant, paper_machine
+from importlib import import_module
+
+from torchrl_pc.gym_registry import register_gym_envs
 
 __version__ = "0.1.0"
 
 register_gym_envs()
 
-__all__ = [
-    "LTIPlant",
-    "paper_machine",
-    "distillation_column",
-    "make_plant",
-    "ProcessControlEnv",
-    "ProcessControlGymEnv",
-    "register_gym_envs",
-    "__version__",
-]
+#: Public name -> the module that defines it (loaded on first access).
+_LAZY = {
+    "LTIPlant": "torchrl_pc.plants",
+    "paper_machine": "torchrl_pc.plants",
+    "distillation_column": "torchrl_pc.plants",
+    "make_plant": "torchrl_pc.plants",
+    "ProcessControlEnv": "torchrl_pc.envs",
+    "ProcessControlGymEnv": "torchrl_pc.envs",
+}
+
+__all__ = [*_LAZY, "register_gym_envs", "__version__"]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'torchrl_pc' has no attribute {name!r}")

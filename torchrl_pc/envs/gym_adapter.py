@@ -14,16 +14,11 @@ import torch
 from tensordict import TensorDict
 
 from torchrl_pc.envs.process_control import ProcessControlEnv
+from torchrl_pc.gym_registry import GYM_IDS, register_gym_envs
 from torchrl_pc.plants.catalogue import make_plant
 from torchrl_pc.plants.lti import LTIPlant
 
 __all__ = ["ProcessControlGymEnv", "register_gym_envs", "GYM_IDS"]
-
-#: gymnasium ids registered by ``import torchrl_pc`` -> catalogue plant.
-GYM_IDS = {
-    "torchrl_pc/PaperMachine-v0": "paper_machine",
-    "torchrl_pc/DistillationColumn-v0": "distillation_column",
-}
 
 
 class ProcessControlGymEnv(gym.Env):
@@ -100,15 +95,3 @@ class ProcessControlGymEnv(gym.Env):
             bool(nxt["truncated"][0, 0]),
             self._info(nxt),
         )
-
-
-def register_gym_envs() -> None:
-    """Register :data:`GYM_IDS` with gymnasium (idempotent)."""
-    for env_id, plant in GYM_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(
-                id=env_id,
-                entry_point="torchrl_pc.envs.gym_adapter:ProcessControlGymEnv",
-                kwargs={"plant": plant},
-                disable_env_checker=False,
-            )

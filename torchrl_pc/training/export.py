@@ -5,7 +5,13 @@
 
 - ``policy.pt2``: a ``torch.export`` program, loaded with ``torch.export.load``;
 - ``policy.onnx``: the same graph in ONNX, run by onnxruntime with numpy alone
-  (input ``"observation"`` ``float32 [B, obs_dim]``, output ``"action"`` ``[B, n_u]``).
+  (input ``"observation"`` ``float32 [B, obs_dim]``, output ``"action"`` ``[B, n_u]``);
+- with ``controller=``, ``controller.onnx``: the whole deployed controller, the
+  observation's histories and the trim included, its state as explicit inputs and
+  outputs (:class:`~torchrl_pc.agents.deployed.DeployedController`), which
+  :class:`torchrl_pc.deploy.Controller` runs without torch.
+
+Every ONNX file holds its weights itself (no external data file beside it).
 
 Both take any batch size. :func:`load_policy` loads either, or a run directory's
 ``policy.pt2``, as a callable ``obs -> action``.
@@ -20,21 +26,35 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from torchrl_pc.agents.deployed import DeployedController
 from torchrl_pc.agents.networks import ActorNet, ExportedPolicy
 from torchrl_pc.training.checkpoint import atomic_save
 
-__all__ = ["export_policy", "load_policy", "OnnxPolicy", "POLICY_FILE", "ONNX_FILE"]
+__all__ = [
+    "export_policy",
+    "export_controller",
+    "load_policy",
+    "OnnxPolicy",
+    "POLICY_FILE",
+    "ONNX_FILE",
+    "CONTROLLER_FILE",
+]
 
 #: The exported program a run directory holds ...
 POLICY_FILE = "policy.pt2"
-#: ... and the same policy in ONNX.
+#: ... and the same policy in ONNX ...
 ONNX_FILE = "policy.onnx"
+#: ... and the deployed controller, its state in and out.
+CONTROLLER_FILE = "controller.onnx"
 
 
-def export_policy(actor: ActorNet, directory: str | Path) -> dict[str, Path]:
-    """Write ``policy.pt2`` and ``policy.onnx`` for ``actor`` into ``directory``.
+def export_policy(
+    actor: ActorNet, directory: str | Path, *, controller: dict | None = None
+) -> dict[str, Path]:
+    """Write ``policy.pt2`` and ``policy.onnx`` for ``actor`` into ``directory``, and with
+    ``controller`` (:func:`export_controller`'s keywords) ``controller.onnx``.
 
-    Returns the two paths. Each file is written to a temporary name and renamed, so
+    Returns the paths. Each file is written to a temporary name and renamed, so
     a reader never sees half a policy.
     """
     if not isinstance(actor, ActorNet):
@@ -62,11 +82,76 @@ def export_policy(actor: ActorNet, directory: str | Path) -> dict[str, Path]:
                 input_names=["observation"],
                 output_names=["action"],
                 verbose=False,
+                external_data=False,
             ),
         )
     finally:
         onnx_logger.setLevel(level)
+    if controller is not None:
+        paths["controller"] = export_controller(actor, directory, **controller)
     return paths
+
+
+def export_controller(
+    actor: ActorNet, directory: str | Path, *, layout: dict, u_low, u_high, trim_kwargs=None
+) -> Path:
+    """Write ``controller.onnx``: the deployed controller of ``actor`` (see the module).
+
+    ``layout`` is the observation layout, ``u_low``/``u_high`` the input bounds and
+    ``trim_kwargs`` the trim's (:func:`~torchrl_pc.agents.integral_trim.trim_settings`)
+    or None. Inputs ``y``, ``y_set`` and the state (``y_hist``, ``u_hist``, ``z``,
+    ``prev``, ``age``, ``start`` as the layout and the trim have them); outputs ``u``
+    and the next state, each ``<name>_next``.
+    """
+    module = DeployedController(
+        ExportedPolicy(copy.deepcopy(actor)).eval(),
+        layout,
+        u_low=u_low,
+        u_high=u_high,
+        trim_kwargs=trim_kwargs,
+    ).eval()
+    b = 2
+    shapes = {
+        "y_hist": (b, module.d_y, module.n_y),
+        "u_hist": (b, module.d_u, module.n_u),
+        "z": (b, module.n_y),
+        "prev": (b, module.n_y),
+        "age": (b, 1),
+    }
+    args = [torch.zeros(b, module.n_y), torch.zeros(b, module.n_y)]
+    for name in module.names:
+        if name == "start":
+            args.append(torch.ones(b, 1, dtype=torch.bool))
+        else:
+            args.append(torch.zeros(shapes[name]))
+    batch = torch.export.Dim("batch", min=1, max=2**31 - 2)
+    dyn = ({0: batch}, {0: batch})
+    if module.names:  # the *state of forward
+        dyn += (tuple({0: batch} for _ in module.names),)
+    program = torch.export.export(module, tuple(args), dynamic_shapes=dyn)
+    path = Path(directory) / CONTROLLER_FILE
+    outputs = ["u"] + [f"{n}_next" for n in module.names if n != "start"]
+    onnx_logger = logging.getLogger("torch.onnx")
+    level = onnx_logger.level
+    onnx_logger.setLevel(logging.ERROR)
+    try:
+        atomic_save(
+            program,
+            path,
+            saver=lambda prog, tmp: torch.onnx.export(
+                prog,
+                tuple(args),
+                tmp,
+                dynamo=True,
+                input_names=["y", "y_set", *module.names],
+                output_names=outputs,
+                verbose=False,
+                external_data=False,
+            ),
+        )
+    finally:
+        onnx_logger.setLevel(level)
+    return path
 
 
 def load_policy(path: str | Path):

@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 from torchrl_pc.training.checkpoint import load_checkpoint
 from torchrl_pc.training.config import TrainConfig, make_config
-from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE
+from torchrl_pc.training.export import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE
 from torchrl_pc.training.loop import train
 
 __all__ = ["compose_recipe", "run_recipe", "resumed_config"]
@@ -88,6 +88,8 @@ def run_recipe(cfg) -> dict:
     print(f"run directory: {run_dir}")
     print(f"summary:       {run_dir / 'summary.json'}")
     print(f"policy:        {run_dir / POLICY_FILE} (and {ONNX_FILE})")
+    if (run_dir / CONTROLLER_FILE).is_file():
+        print(f"controller:    {run_dir / CONTROLLER_FILE} (torchrl_pc.deploy.Controller)")
     if summary["stop_reason"] == "interrupted":
         name = summary["signal"]
         print(

@@ -37,10 +37,12 @@ from torchrl_pc.agents.ddpg import (
 from torchrl_pc.agents.networks import ActorNet
 from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor, trim_settings
 from torchrl_pc.evaluation.criterion import criterion_for
+from torchrl_pc.evaluation.family_criterion import FamilyCriterion
 from torchrl_pc.evaluation.plots import plot_responses
 from torchrl_pc.training.builders import (
     make_collector,
     make_environment,
+    make_family_from_config,
     make_optimizers,
     make_plant_from_config,
     make_replay_buffer,
@@ -48,7 +50,7 @@ from torchrl_pc.training.builders import (
 from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint, save_checkpoint
 from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.history import History
-from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE, export_policy
+from torchrl_pc.training.export import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE, export_policy
 from torchrl_pc.training.logging import log_figure, make_logger
 from torchrl_pc.training.solve import SolveTracker
 from torchrl_pc.training.torchrl_state import (
@@ -106,7 +108,8 @@ class TrainingRun:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         torch.manual_seed(cfg.seed)
         self.plant = make_plant_from_config(cfg.plant)
-        self.env = make_environment(self.plant, cfg.env, seed=cfg.seed)
+        self.family = make_family_from_config(self.plant, cfg.plant)
+        self.env = make_environment(self.plant, cfg.env, seed=cfg.seed, family=self.family)
         self.agent = make_agent(self.env, cfg.agent)
         self.loss = make_loss(
             self.agent,
@@ -137,7 +140,9 @@ class TrainingRun:
             seed=cfg.seed,
         )
         self.noise_schedule = NoiseSchedule(self.agent.noise, cfg.agent)
-        self.criterion = criterion_for(self.plant)
+        self.criterion = (
+            criterion_for(self.plant) if self.family is None else FamilyCriterion(self.family)
+        )
         self.eval_env = self.criterion.make_env(self.plant, **self.env.observation_options)
         self.trim = cfg.eval.trim_for(self.plant, band_from=self.criterion.band_from)
         if cfg.collector.trim and self.trim is None:
@@ -187,7 +192,7 @@ class TrainingRun:
         trimmed = TrimmedActor(
             self.agent.actor_net,
             self.env.observation_layout,
-            **trim_settings(self.trim, self.env.y_box),
+            **trim_settings(self.trim, self.env.y_box, plant=self.plant),
         )
         module = TensorDictModule(trimmed, in_keys=["observation", "is_init"], out_keys=["action"])
         return trimmed, TensorDictSequential(module, self.agent.noise)
@@ -213,6 +218,19 @@ class TrainingRun:
             "updates": self.updates,
         }
 
+    def _controller_spec(self) -> dict:
+        """What ``controller.onnx`` holds besides the actor: the observation layout, the
+        input bounds and the trim (:func:`~torchrl_pc.training.export.export_controller`)."""
+        env = self.eval_env
+        return {
+            "layout": env.observation_layout,
+            "u_low": env.u_box.low,
+            "u_high": env.u_box.high,
+            "trim_kwargs": None
+            if self.trim is None
+            else trim_settings(self.trim, env.y_box, plant=self.plant),
+        }
+
     def deployed(self, action_fn):
         """The controller the criterion judges: the actor, inside the trim when configured."""
         if self.trim is None:
@@ -220,7 +238,7 @@ class TrainingRun:
         return IntegralTrim(
             action_fn,
             self.eval_env.observation_layout,
-            **trim_settings(self.trim, self.eval_env.y_box),
+            **trim_settings(self.trim, self.eval_env.y_box, plant=self.plant),
         )
 
     # ------------------------------------------------------------------ phases
@@ -233,7 +251,9 @@ class TrainingRun:
         n = self.cfg.collector.init_random_frames
         if n <= 0:
             return
-        env = make_environment(self.plant, self.cfg.env, seed=self.cfg.seed + 10_000)
+        env = make_environment(
+            self.plant, self.cfg.env, seed=self.cfg.seed + 10_000, family=self.family
+        )
         with torch.no_grad():
             data = env.rollout(
                 math.ceil(n / env.n_envs),
@@ -390,8 +410,13 @@ class TrainingRun:
             "policy": None,
         }
         if self.kept_actor is not None:  # finite: checked when kept
-            export_policy(self._kept_actor(), self.run_dir)
-            summary["policy"] = {"path": POLICY_FILE, "onnx": ONNX_FILE, **self.solve.kept}
+            export_policy(self._kept_actor(), self.run_dir, controller=self._controller_spec())
+            summary["policy"] = {
+                "path": POLICY_FILE,
+                "onnx": ONNX_FILE,
+                "controller": CONTROLLER_FILE,
+                **self.solve.kept,
+            }
         _write_json(self.run_dir / "summary.json", summary)
         return summary
 
@@ -412,7 +437,8 @@ class TrainingRun:
             }
             self._keep_policy()
         actor = self._kept_actor()
-        export_policy(actor, self.run_dir)  # policy.pt2 and policy.onnx
+        # policy.pt2, policy.onnx and controller.onnx (the deployed controller)
+        export_policy(actor, self.run_dir, controller=self._controller_spec())
         policy_eval = self.criterion.evaluate(
             self.deployed(actor.action), self.plant, env=self.eval_env
         )
@@ -606,6 +632,7 @@ class TrainingRun:
             "policy": {
                 "path": POLICY_FILE,
                 "onnx": ONNX_FILE,
+                "controller": CONTROLLER_FILE,
                 **(s.kept or {}),
                 "metrics": policy_metrics,
             },
@@ -622,6 +649,7 @@ class TrainingRun:
                 "y_bounds": [env.y_box.low.tolist(), env.y_box.high.tolist()],
             },
             "observation_layout": {k: [v.start, v.stop] for k, v in env.observation_layout.items()},
+            "family": None if self.family is None else self.family.describe(),
             "criterion": self.criterion.name,
             "eval_env": env.observation_options,
             "trim": self.trim,

@@ -1,0 +1,110 @@
+"""The deployed controller without torch: ``controller.onnx`` run by
+``torchrl_pc.deploy.Controller`` equals the env evaluation of the same controller."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from torchrl_pc.agents import IntegralTrim
+from torchrl_pc.agents.integral_trim import trim_settings
+from torchrl_pc.deploy import Controller
+from torchrl_pc.evaluation.metrics import tracking_error
+from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
+from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
+from torchrl_pc.training import train
+from torchrl_pc.training.export import ONNX_FILE, OnnxPolicy
+
+from conftest import ROOT
+
+
+def test_importing_the_deploy_module_imports_no_torch():
+    code = (
+        "import sys, torchrl_pc.deploy as d; "
+        "bad = [m for m in ('torch', 'torchrl', 'tensordict') if m in sys.modules]; "
+        "assert not bad, bad; print(d.Controller.__name__)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode == 0 and out.stdout.strip() == "Controller", out.stderr[-2000:]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Two short runs (their controllers need not be good, only the same everywhere): fopdt
+    with its load-rejecting trim and a 3-sample input history, and the column with a trim
+    and output and input histories (MIMO)."""
+    from torchrl_pc.training import compose_recipe
+
+    from conftest import CONFIG_DIR
+
+    out = {}
+    for name, recipe, overrides in [
+        ("siso", "ddpg_siso", ["plant=fopdt"]),
+        (
+            "mimo",
+            "ddpg_mimo",
+            ["eval.trim_gain=0.2", "env.observation=manual", "env.history_y=2", "env.history_u=2"],
+        ),
+    ]:
+        base = ["logger.backend=none", "collector.total_frames=2048", "eval.every_frames=1024"]
+        cfg = compose_recipe(recipe, base + overrides, config_dir=CONFIG_DIR)
+        d = tmp_path_factory.mktemp(name)
+        train(cfg, d, progress=False)
+        out[name] = d
+    return out
+
+
+def _deployed_iae(ctrl: Controller, scenario, plant, env_kwargs):
+    """Per-episode IAE of the numpy controller closing the loop on the scenario's env."""
+    env = scenario.make_env(plant, scenario.noise_seeds[0], **env_kwargs)
+    td = env.reset_to(scenario.y0, scenario.y_set)
+    ctrl.reset(td["y_measured"].numpy(), u0=td["u"].numpy())
+    ys, sps = [td["y"]], [td["y_set"]]
+    for _ in range(scenario.steps):
+        u = ctrl.step(td["y_measured"].numpy(), td["y_set"].numpy())
+        assert (u >= env.u_box.low.numpy()).all() and (u <= env.u_box.high.numpy()).all()
+        td = env.step(td.empty().set("action", torch.from_numpy(u).float()))["next"]
+        ys.append(td["y"]), sps.append(td["y_set"])
+    e = tracking_error(torch.stack(ys, 1), torch.stack(sps, 1)).abs()
+    return e[:, 1:].sum((1, 2))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["siso", "mimo"])
+@pytest.mark.parametrize("scenario", ["nominal", "disturbance_step_input"])
+def test_deployed_controller_equals_the_env_evaluation(runs, kind, scenario):
+    run = runs[kind]
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["policy"]["controller"] == "controller.onnx" and summary["trim"] is not None
+    plant = plant_from_summary(summary)
+    onnx = OnnxPolicy(run / ONNX_FILE)
+    bare = lambda o: onnx(o.float())  # noqa: E731
+    evaluated = IntegralTrim(
+        bare,
+        layout_from_summary(summary),
+        **trim_settings(summary["trim"], plant.y_bounds, plant=plant),  # fmt: skip
+    )
+    sc = scenarios_for(plant)[scenario]
+    ref = run_scenario(sc, evaluated, plant, **summary["eval_env"])["episodes"]["iae"]
+    got = _deployed_iae(Controller.load(run), sc, plant, summary["eval_env"])
+    assert torch.allclose(got, ref, rtol=0, atol=1e-6), (got - ref).abs().max()
+    leftovers = [p.name for p in run.iterdir() if p.name.startswith(".")]
+    assert not leftovers, leftovers  # every ONNX file holds its weights itself
+
+
+@pytest.mark.slow
+def test_controller_bad_input_names_what_is_wrong(runs, tmp_path):
+    with pytest.raises(ValueError, match=r"controller.onnx: no such file"):
+        Controller.load(tmp_path)
+    ctrl = Controller.load(runs["siso"])
+    with pytest.raises(RuntimeError, match=r"call reset"):
+        ctrl.step([1.0], [2.0])
+    with pytest.raises(ValueError, match=r"y0 must be finite, one row of 1"):
+        ctrl.reset([1.0, 2.0, float("nan")])
+    ctrl.reset(np.array([[1.0], [2.0]]))  # two loops
+    assert ctrl.step([[1.0], [2.0]], [3.0]).shape == (2, 1)  # one setpoint for both
+    with pytest.raises(ValueError, match=r"runs 2 loops, got 3"):
+        ctrl.step([[1.0], [2.0], [3.0]], [3.0])

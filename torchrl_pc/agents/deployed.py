@@ -1,0 +1,94 @@
+"""The deployed controller as one step with its state in and out, for export.
+
+A plant PC runs what the report evaluated: the actor, the observation's histories as
+the env keeps them, and the trim (:class:`~torchrl_pc.agents.IntegralTrim`) where the
+run has one. :class:`DeployedController` is that step as a ``torch.nn.Module`` whose
+state is explicit, so ``torch.export`` and ONNX hold all of it:
+
+``forward(y, y_set, [y_hist], [u_hist], [z, prev, age, start]) -> (u, [y_hist],
+[u_hist], [z, prev, age])``
+
+``y``/``y_set [B, n_y]`` the measured output and the setpoint; ``y_hist [B, d_y, n_y]``
+and ``u_hist [B, d_u, n_u]`` the past outputs and commanded inputs (present when the
+observation has them); ``z``, ``prev [B, n_y]`` and ``age [B, 1]`` the trim's state and
+``start [B, 1]`` (bool) a new episode (present with a trim). ``u`` is the input, clipped to
+the bounds as the env clips it, and the histories come back shifted by one sample. The
+numpy side is :class:`torchrl_pc.deploy.Controller`.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from torchrl_pc.agents.integral_trim import IntegralTrim
+
+__all__ = ["DeployedController", "state_names"]
+
+
+def state_names(history_y: int, history_u: int, trim: bool) -> list[str]:
+    """The state inputs of :class:`DeployedController`, in order (the outputs drop ``start``)."""
+    names = (["y_hist"] if history_y else []) + (["u_hist"] if history_u else [])
+    return names + (["z", "prev", "age", "start"] if trim else [])
+
+
+class DeployedController(nn.Module):
+    """The controller of a run as a step function (see the module docstring).
+
+    Parameters
+    ----------
+    policy : nn.Module
+        The exported actor (:class:`~torchrl_pc.agents.networks.ExportedPolicy`).
+    layout : dict of str to slice
+        The observation layout.
+    u_low, u_high : tensor ``[n_u]``
+        The input bounds.
+    trim_kwargs : dict, optional
+        :class:`~torchrl_pc.agents.IntegralTrim`'s keyword arguments
+        (:func:`~torchrl_pc.agents.integral_trim.trim_settings`), or None.
+    """
+
+    def __init__(self, policy: nn.Module, layout: dict, *, u_low, u_high, trim_kwargs=None):
+        super().__init__()
+        self.policy = policy
+        self.layout = dict(layout)
+        self.n_y = layout["y"].stop - layout["y"].start
+        self.n_u = int(torch.as_tensor(u_low).numel())
+        self.d_y = 0 if "y_history" not in layout else _width(layout["y_history"]) // self.n_y
+        self.d_u = 0 if "u_history" not in layout else _width(layout["u_history"]) // self.n_u
+        self.register_buffer("u_low", torch.as_tensor(u_low, dtype=torch.float32).clone())
+        self.register_buffer("u_high", torch.as_tensor(u_high, dtype=torch.float32).clone())
+        self.trim = None if trim_kwargs is None else IntegralTrim(policy, layout, **trim_kwargs)
+        self.names = state_names(self.d_y, self.d_u, self.trim is not None)
+
+    def forward(self, y: torch.Tensor, y_set: torch.Tensor, *state: torch.Tensor):
+        s = dict(zip(self.names, state, strict=True))
+        parts = [y]
+        if "y_set" in self.layout:
+            parts.append(y_set)
+        if "error" in self.layout:
+            parts.append(y - y_set)
+        if self.d_y:
+            parts.append(s["y_hist"].flatten(1))
+        if self.d_u:
+            parts.append(s["u_hist"].flatten(1))
+        obs = torch.cat(parts, -1)
+        out = []
+        if self.trim is None:
+            action = self.policy(obs)
+        else:
+            action, z, prev, age = self.trim.step(
+                self.policy, obs, s["z"], s["prev"], s["age"], s["start"]
+            )
+        u = torch.clamp(action, self.u_low, self.u_high)
+        if self.d_y:
+            out.append(torch.cat([y.unsqueeze(1), s["y_hist"][:, :-1]], 1))
+        if self.d_u:
+            out.append(torch.cat([u.unsqueeze(1), s["u_hist"][:, :-1]], 1))
+        if self.trim is not None:
+            out += [z, prev, age]
+        return (u, *out)
+
+
+def _width(s: slice) -> int:
+    return s.stop - s.start
