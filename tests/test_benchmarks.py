@@ -128,3 +128,14 @@ def test_family_step_benchmark_runs():
     out = _bench("family_step.py", "--batches", "8", "--steps", "5", "--repeats", "1")
     assert out.returncode == 0, out.stderr[-3000:]
     assert "x" in out.stdout.splitlines()[-1] and "family us/step" in out.stdout
+
+
+@pytest.mark.slow
+def test_model_error_benchmark_runs(tmp_path):
+    out = _bench(
+        "model_error.py", "--plant", "paper_machine", "--seeds", "0", "--frames", "1024",
+        "--variants", "nominal", "delay +2", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "| delay +2 | " in out.stdout and "family-trained: worst IAE" in out.stdout
+    assert (tmp_path / "paper_machine_robust_s0" / "controller.onnx").is_file()

@@ -108,3 +108,23 @@ def test_controller_bad_input_names_what_is_wrong(runs, tmp_path):
     assert ctrl.step([[1.0], [2.0]], [3.0]).shape == (2, 1)  # one setpoint for both
     with pytest.raises(ValueError, match=r"runs 2 loops, got 3"):
         ctrl.step([[1.0], [2.0], [3.0]], [3.0])
+
+
+@pytest.mark.slow
+def test_evaluate_recipe_adds_the_model_error_section(runs):
+    """`recipes/evaluate.py run=<dir> model_error=true`: the table of every variant and
+    controller in report.md, its figure, and the results in metrics.json."""
+    run = runs["siso"]
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={run}",
+         "scenarios=[nominal]", "model_error=true"],
+        capture_output=True, text=True, cwd=ROOT, timeout=900,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "model error, gain x1.4, delay +2: MPC, true plant (oracle)" in out.stdout
+    assert "model error, ddpg + trim: worst IAE" in out.stdout
+    report = (run / "report" / "report.md").read_text()
+    assert "## Model error" in report and "| gain x0.7, delay -1 |" in report
+    assert (run / "report" / "model_error.png").is_file()
+    grid = json.loads((run / "report" / "metrics.json").read_text())["model_error"]
+    assert len(grid) == 11 and grid["nominal"]["MPC, true plant (oracle)"]["frac_settled"] == 1

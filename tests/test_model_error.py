@@ -284,3 +284,42 @@ def test_a_family_whose_weakest_member_holds_no_setpoint_is_refused():
     fam = PlantFamily(plant, gain=(0.01, 1.0))  # its weakest: y <= 0.2 with u in [0, 10]
     with pytest.raises(ValueError, match=r"family.gain=.*hold none of the setpoints"):
         ProcessControlEnv(plant, family=fam)
+
+
+@pytest.mark.slow
+def test_a_family_trained_fopdt_controller_settles_off_its_model(make_cfg, tmp_path):
+    """preset=robust on fopdt, a CI budget: the deployed controller settles every episode
+    of a plant with 0.7 times the gain and of one with two more samples of dead time,
+    offset-free and without a limit cycle (the nominal-trained one limit-cycles at +2)."""
+    from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
+    from torchrl_pc.training import load_policy, train
+
+    s = train(
+        make_cfg(
+            "plant=fopdt",
+            "preset=robust",
+            "logger.backend=none",
+            "seed=0",
+            "collector.total_frames=60000",
+        ),  # fmt: skip
+        tmp_path,
+        progress=False,
+    )
+    assert s["family"]["delay"] == [[-1, 2]] and s["criterion"] == "siso_scaled_family"
+    plant = plant_from_summary(s)
+    policy = load_policy(tmp_path)
+    deployed = IntegralTrim(
+        lambda o: policy(o.float()),
+        layout_from_summary(s),
+        **trim_settings(s["trim"], plant.y_bounds, plant=plant),
+    )
+    out = run_model_error(
+        {"deployed": deployed},
+        plant,
+        variants=[ModelVariant("gain x0.7", gain=0.7), ModelVariant("delay +2", delay=2)],
+        **s["eval_env"],
+    )
+    for name, row in out.items():
+        r = row["deployed"]
+        assert r["frac_settled"] == 1.0 and r["limit_cycles"] == 0, (name, r)
+        assert r["max_offset"] < 0.02, (name, r)

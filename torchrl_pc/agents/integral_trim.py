@@ -51,6 +51,7 @@ dominates.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import torch
@@ -86,7 +87,7 @@ def trim_settings(trim: dict, y_box=None, *, plant=None) -> dict:
     return out
 
 
-def auto_trim(plant, *, band_from: int) -> dict:
+def auto_trim(plant, *, band_from: int, family=None) -> dict:
     """The load-rejecting trim of ``plant``: ``{"gain", "hold"}`` (the window, the start
     test, is the config's ``eval.trim_window``).
 
@@ -94,17 +95,36 @@ def auto_trim(plant, *, band_from: int) -> dict:
     the plant's FOPDT fits (at least ``dt``), ``hold = band_from`` (the solved
     criterion's band start).
 
+    With a ``family`` (:class:`~torchrl_pc.plants.family.PlantFamily`, a controller for
+    the plant as it may really be) the integrator is tuned for the family's worst member
+    and starts sooner, so that the offsets a gain error leaves go early: ``theta`` grows by
+    the largest dead-time offset, the gain is divided by the largest gain scale, and
+    ``hold = ceil(band_from / 4)``: the nominal rule's later, stronger trim leaves a gain
+    error's offset standing for the whole hold and cycles on the family's corners (the
+    measurements are in the README, "Model error").
+
     Examples
     --------
-    >>> from torchrl_pc.plants import delay_dominant
+    >>> from torchrl_pc.plants import delay_dominant, fopdt
+    >>> from torchrl_pc.plants.family import PlantFamily
     >>> auto_trim(delay_dominant(), band_from=22)
     {'gain': 0.0619, 'hold': 22}
+    >>> fam = PlantFamily(fopdt(), gain=(0.7, 1.4), delay=(-1, 2))
+    >>> auto_trim(fopdt(), band_from=60, family=fam)  # theta 3 + 2 samples, gain x1.4
+    {'gain': 0.0713, 'hold': 15}
     """
     from torchrl_pc.baselines.pi import fopdt_fit
 
     theta = max(max(m["theta"] for m in fopdt_fit(plant)), plant.dt)
-    gain = min(AUTO_GAIN_CAP, plant.dt / (2.0 * theta))
-    return {"gain": round(gain, 4), "hold": int(band_from)}
+    scale, hold = 1.0, int(band_from)
+    if family is not None:
+        if family.delay is not None:
+            theta += plant.dt * max(0, max(hi for _, hi in family.delay))
+        if family.gain is not None:
+            scale = max(hi for _, hi in family.gain)
+        hold = math.ceil(band_from / 4)
+    gain = min(AUTO_GAIN_CAP, plant.dt / (2.0 * theta * scale))
+    return {"gain": round(gain, 4), "hold": hold}
 
 
 class IntegralTrim:

@@ -392,16 +392,17 @@ class EvalConfig:
                 )
             check_int("eval.trim_hold", self.trim_hold)
 
-    def trim_for(self, plant, *, band_from: int) -> dict | None:
+    def trim_for(self, plant, *, band_from: int, family=None) -> dict | None:
         """``{"gain", "window", "hold"}`` on ``plant`` as ``summary.json`` records it, or None
-        without a trim; ``auto`` resolved (:func:`~torchrl_pc.agents.auto_trim`), with
-        ``band_from`` the plant's criterion band start."""
+        without a trim; ``auto`` resolved (:func:`~torchrl_pc.agents.auto_trim`, for the
+        ``family`` a run trains on if any), with ``band_from`` the plant's criterion band
+        start."""
         from torchrl_pc.agents.integral_trim import auto_trim
         from torchrl_pc.evaluation.criterion import PAPER_PLANTS
 
         auto = {"gain": None, "hold": None}  # off on the paper's plants
         if plant.name not in PAPER_PLANTS:
-            auto = auto_trim(plant, band_from=band_from)
+            auto = auto_trim(plant, band_from=band_from, family=family)
         gain = auto["gain"] if self.trim_gain == "auto" else self.trim_gain
         if gain is None:
             return None

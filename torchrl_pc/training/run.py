@@ -144,7 +144,9 @@ class TrainingRun:
             criterion_for(self.plant) if self.family is None else FamilyCriterion(self.family)
         )
         self.eval_env = self.criterion.make_env(self.plant, **self.env.observation_options)
-        self.trim = cfg.eval.trim_for(self.plant, band_from=self.criterion.band_from)
+        self.trim = cfg.eval.trim_for(
+            self.plant, band_from=self.criterion.band_from, family=self.family
+        )
         if cfg.collector.trim and self.trim is None:
             raise ValueError(
                 "collector.trim needs eval.trim_gain (the trim to collect with), and "

@@ -1,0 +1,171 @@
+"""Model error: nominal-trained and family-trained controllers against SIMC PI, MPC + KF
+and the true-plant MPC oracle on the model-error grid, over seeds.
+
+Run:  python benchmarks/model_error.py --plant fopdt --seeds 0 1 2 [--out runs/model_error]
+
+For each seed it trains (or reuses, where ``<out>/<plant>_<kind>_s<seed>/summary.json``
+exists) a run on the nominal plant (``plant=<plant>``) and one on its family
+(``plant=<plant> preset=robust``), then runs every deployed controller, and once the
+model-based baselines designed on the model, on the true plants of
+``torchrl_pc.evaluation.model_error.model_error_grid`` (the nominal episodes). It prints,
+per variant, the median over seeds of each controller's median IAE, its worst IAE, the
+least settled fraction and the limit-cycling episodes (summed over seeds), then the
+worst IAE over the grid, the nominal price of robustness and the training times.
+``--jobs 2`` trains two runs at once (one torch thread each).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+KINDS = {"nominal": [], "robust": ["preset=robust"]}
+
+
+def train_missing(plant: str, seeds: list[int], out: Path, jobs: int, frames=None) -> None:
+    """Train every run of the study that has no ``summary.json`` yet, ``jobs`` at a time
+    (``frames``: a smaller budget than the recipe's, for a smoke run)."""
+    budget = [] if frames is None else [f"collector.total_frames={frames}"]
+    todo = []
+    for seed in seeds:
+        for kind, extra in KINDS.items():
+            run = out / f"{plant}_{kind}_s{seed}"
+            if not (run / "summary.json").is_file():
+                todo.append(
+                    [
+                        sys.executable,
+                        str(ROOT / "recipes" / "ddpg_siso.py"),
+                        f"plant={plant}",
+                        *extra,
+                        f"seed={seed}",
+                        "logger.backend=none",
+                        f"run_dir={run}",
+                        *budget,
+                    ]
+                )
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
+    while todo:
+        batch, todo = todo[:jobs], todo[jobs:]
+        quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+        procs = [subprocess.Popen(c, env=env, **quiet) for c in batch]
+        for p, c in zip(procs, batch, strict=True):
+            if p.wait() != 0:
+                raise SystemExit(f"training failed (run it alone to see why): {' '.join(c)}")
+
+
+def evaluate(plant_name: str, seeds: list[int], out: Path, names=None) -> dict:
+    import torch
+
+    from torchrl_pc.evaluation.model_error import model_error_grid, run_model_error
+    from torchrl_pc.evaluation.report import (
+        controllers_for,
+        layout_from_summary,
+        model_error_controllers,
+        plant_from_summary,
+        resolve_mpc_horizon,
+    )
+    from torchrl_pc.training import load_policy
+
+    torch.set_num_threads(1)
+    results: dict = {"runs": {}, "baselines": None}
+    for seed in seeds:
+        for kind in KINDS:
+            run = out / f"{plant_name}_{kind}_s{seed}"
+            s = json.loads((run / "summary.json").read_text())
+            plant = plant_from_summary(s)
+            policy = load_policy(run)
+            horizon = resolve_mpc_horizon(plant, None)
+            ctrls = controllers_for(
+                plant,
+                lambda o, p=policy: p(o.float()),
+                mpc_horizon=horizon,
+                trim=s.get("trim"),
+                layout=layout_from_summary(s),
+            )
+            cols = model_error_controllers(ctrls, plant, mpc_horizon=horizon)
+            learned = next(iter(cols))
+            if results["baselines"] is not None:
+                cols = {learned: cols[learned]}
+            variants = [v for v in model_error_grid(plant) if names is None or v.name in names]
+            grid = run_model_error(cols, plant, variants=variants, **s["eval_env"])
+            if results["baselines"] is None:
+                results["baselines"] = {
+                    v: {c: r for c, r in row.items() if c != learned} for v, row in grid.items()
+                }
+            results["runs"][(kind, seed)] = {
+                "grid": {v: row[learned] for v, row in grid.items()},
+                "solved": s["solved"],
+                "wall_s": s["wall_time_s"] if s["solved"] else s["total_wall_time_s"],
+            }
+    return results
+
+
+def table(results: dict, seeds: list[int]) -> list[str]:
+    base = results["baselines"]
+    variants = list(base)
+    cols = [("nominal-trained", "nominal"), ("family-trained", "robust")]
+    names = [c for c, _ in cols] + list(next(iter(base.values())))
+
+    def cell(rows: list[dict]) -> str:
+        med = statistics.median(r["median_iae"] for r in rows)
+        worst = statistics.median(r["worst_iae"] for r in rows)
+        settled = min(r["frac_settled"] for r in rows)
+        cycles = sum(r["limit_cycles"] for r in rows)
+        return f"{med:.3g} / {worst:.3g} / {settled:.2f} / {cycles}"
+
+    lines = [
+        "| variant | " + " | ".join(names) + " |",
+        "|---" * (len(names) + 1) + "|",
+    ]
+    for v in variants:
+        cells = [cell([results["runs"][(k, s)]["grid"][v] for s in seeds]) for _, k in cols]
+        cells += [cell([base[v][c]]) for c in base[v]]
+        lines.append(f"| {v} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for label, kind in cols:
+        worst = [max(r["grid"][v]["worst_iae"] for v in variants) for (k, _), r in
+                 results["runs"].items() if k == kind]  # fmt: skip
+        settled = [min(r["grid"][v]["frac_settled"] for v in variants) for (k, _), r in
+                   results["runs"].items() if k == kind]  # fmt: skip
+        nominal = [r["grid"]["nominal"]["median_iae"] for (k, _), r in results["runs"].items()
+                   if k == kind]  # fmt: skip
+        times = [r["wall_s"] for (k, _), r in results["runs"].items() if k == kind]
+        solved = sum(r["solved"] for (k, _), r in results["runs"].items() if k == kind)
+        lines.append(
+            f"{label}: worst IAE over the grid {statistics.median(worst):.3g} (median of seeds), "
+            f"least settled {min(settled):.2f}, nominal median IAE "
+            f"{statistics.median(nominal):.3g}, trained {statistics.median(times):.0f} s "
+            f"(median; solved {solved}/{len(times)})"
+        )
+    for c in base["nominal"]:
+        worst = max(base[v][c]["worst_iae"] for v in variants)
+        settled = min(base[v][c]["frac_settled"] for v in variants)
+        lines.append(f"{c}: worst IAE over the grid {worst:.3g}, least settled {settled:.2f}")
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--plant", default="fopdt")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--out", type=Path, default=Path("runs/model_error"))
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--frames", type=int, help="training budget (default: the recipe's)")
+    parser.add_argument("--variants", nargs="+", help="a subset of the grid, by name")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    train_missing(args.plant, args.seeds, args.out, args.jobs, args.frames)
+    results = evaluate(args.plant, args.seeds, args.out, args.variants)
+    print(f"{args.plant}, seeds {args.seeds}: median IAE / worst IAE / least settled / "
+          "limit-cycling episodes (the learned: medians over seeds, least, sum)")  # fmt: skip
+    print("\n".join(table(results, args.seeds)))
+
+
+if __name__ == "__main__":
+    main()
