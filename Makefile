@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 TORCH_SPEC := torch==2.14.1
 ARGS ?=
 
-.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations mutation
+.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations mutation model-error
 
 venv: $(STAMP)
 
@@ -50,6 +50,11 @@ bench: $(STAMP)
 # Every catalogue plant with the recipe defaults beside SIMC PI and MPC (3 seeds, 10 min each).
 catalogue: $(STAMP)
 	$(PY) benchmarks/catalogue.py $(ARGS)
+
+# Nominal- and family-trained controllers on the model-error grid, 3 seeds per plant
+# (README "Model error"; about 10 min a plant).
+model-error: $(STAMP)
+	for p in fopdt sopdt paper_machine; do $(PY) benchmarks/model_error.py --plant $$p $(ARGS) || exit 1; done
 
 # 30 minutes of MIMO training with periodic checkpoints; memory and checkpoints watched.
 soak: $(STAMP)

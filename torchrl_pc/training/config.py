@@ -360,7 +360,8 @@ class EvalConfig:
     trim_gain: Any = "auto"
     """Judge (and deploy) the actor inside an integrating setpoint trim with this gain per
     sample (null: no trim; ``auto``: off on the paper's plants, ``dt / (2 theta)`` capped at
-    0.1 on any other, from its FOPDT fit) ..."""
+    0.1 on any other, from its FOPDT fit; on a ``plant.family`` tuned for its worst member,
+    the paper's plants included) ..."""
     trim_window: float = 0.1
     """... integrating only while ``|e| <= trim_window`` (without a hold) ..."""
     trim_hold: Any = "auto"
@@ -400,8 +401,8 @@ class EvalConfig:
         from torchrl_pc.agents.integral_trim import auto_trim
         from torchrl_pc.evaluation.criterion import PAPER_PLANTS
 
-        auto = {"gain": None, "hold": None}  # off on the paper's plants
-        if plant.name not in PAPER_PLANTS:
+        auto = {"gain": None, "hold": None}  # off on the paper's plants ...
+        if plant.name not in PAPER_PLANTS or family is not None:  # ... unless off the model
             auto = auto_trim(plant, band_from=band_from, family=family)
         gain = auto["gain"] if self.trim_gain == "auto" else self.trim_gain
         if gain is None:
