@@ -67,26 +67,7 @@ def export_policy(
     program = torch.export.export(policy, (example,), dynamic_shapes={"obs": {0: batch}})
     paths = {"pt2": directory / POLICY_FILE, "onnx": directory / ONNX_FILE}
     atomic_save(program, paths["pt2"], saver=torch.export.save)
-    onnx_logger = logging.getLogger("torch.onnx")
-    level = onnx_logger.level
-    onnx_logger.setLevel(logging.ERROR)  # it reports every optional operator set it skips
-    try:
-        atomic_save(
-            program,
-            paths["onnx"],
-            saver=lambda prog, tmp: torch.onnx.export(
-                prog,
-                (example,),
-                tmp,
-                dynamo=True,
-                input_names=["observation"],
-                output_names=["action"],
-                verbose=False,
-                external_data=False,
-            ),
-        )
-    finally:
-        onnx_logger.setLevel(level)
+    _save_onnx(program, (example,), paths["onnx"], inputs=["observation"], outputs=["action"])
     if controller is not None:
         paths["controller"] = export_controller(actor, directory, **controller)
     return paths
@@ -130,20 +111,31 @@ def export_controller(
         dyn += (tuple({0: batch} for _ in module.names),)
     program = torch.export.export(module, tuple(args), dynamic_shapes=dyn)
     path = Path(directory) / CONTROLLER_FILE
-    outputs = ["u"] + [f"{n}_next" for n in module.names if n != "start"]
+    _save_onnx(
+        program,
+        tuple(args),
+        path,
+        inputs=["y", "y_set", *module.names],
+        outputs=["u"] + [f"{n}_next" for n in module.names if n != "start"],
+    )
+    return path
+
+
+def _save_onnx(program, args: tuple, path: Path, *, inputs: list, outputs: list) -> None:
+    """``program`` as ONNX at ``path``, atomically, its weights inside the file."""
     onnx_logger = logging.getLogger("torch.onnx")
     level = onnx_logger.level
-    onnx_logger.setLevel(logging.ERROR)
+    onnx_logger.setLevel(logging.ERROR)  # it reports every optional operator set it skips
     try:
         atomic_save(
             program,
             path,
             saver=lambda prog, tmp: torch.onnx.export(
                 prog,
-                tuple(args),
+                args,
                 tmp,
                 dynamo=True,
-                input_names=["y", "y_set", *module.names],
+                input_names=inputs,
                 output_names=outputs,
                 verbose=False,
                 external_data=False,
@@ -151,7 +143,6 @@ def export_controller(
         )
     finally:
         onnx_logger.setLevel(level)
-    return path
 
 
 def load_policy(path: str | Path):

@@ -153,6 +153,12 @@ class TrainingRun:
                 f"eval.trim_gain={cfg.eval.trim_gain} gives none on plant {self.plant.name!r}: "
                 "set it to a number"
             )
+        # The trim's keyword arguments, once (the eval and the training env share the boxes).
+        self.trim_kwargs = (
+            None
+            if self.trim is None
+            else trim_settings(self.trim, self.eval_env.y_box, plant=self.plant)
+        )
         self.deployed(self.agent.actor_net.action)  # a bad trim fails here, not at an evaluation
         self.trimmed_actor, collect_policy = self._collection_policy()
         self.solve = SolveTracker(keep=cfg.eval.keep)
@@ -194,7 +200,7 @@ class TrainingRun:
         trimmed = TrimmedActor(
             self.agent.actor_net,
             self.env.observation_layout,
-            **trim_settings(self.trim, self.env.y_box, plant=self.plant),
+            **self.trim_kwargs,
         )
         module = TensorDictModule(trimmed, in_keys=["observation", "is_init"], out_keys=["action"])
         return trimmed, TensorDictSequential(module, self.agent.noise)
@@ -228,9 +234,7 @@ class TrainingRun:
             "layout": env.observation_layout,
             "u_low": env.u_box.low,
             "u_high": env.u_box.high,
-            "trim_kwargs": None
-            if self.trim is None
-            else trim_settings(self.trim, env.y_box, plant=self.plant),
+            "trim_kwargs": self.trim_kwargs,
         }
 
     def deployed(self, action_fn):
@@ -240,7 +244,7 @@ class TrainingRun:
         return IntegralTrim(
             action_fn,
             self.eval_env.observation_layout,
-            **trim_settings(self.trim, self.eval_env.y_box, plant=self.plant),
+            **self.trim_kwargs,
         )
 
     # ------------------------------------------------------------------ phases
