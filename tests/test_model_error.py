@@ -165,7 +165,7 @@ def test_the_observation_does_not_contain_the_drawn_parameters():
         ({"time": [-1.0, 2.0]}, r"plant.family.time=.*scale must be > 0"),
         ({"delay": [-1, 1.5]}, r"plant.family.delay=.*whole samples"),
         ({"delay": [[0, 1], [0, 2]]}, r"plant.family.delay=.*give \[lo, hi\]"),
-        ({"gain": "0.7"}, r"expected a range"),
+        ({"gain": "0.7"}, r"plant.family.gain='0.7': give \[lo, hi\]"),
         ({"gain": [[0.7, 1.4], [0.7, 1.4]]}, r"plant.family.gain=.*give \[lo, hi\]"),
     ],
 )

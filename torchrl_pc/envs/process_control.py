@@ -758,7 +758,7 @@ class _Members:
         self.family, self.device, self.fixed = family, device, fixed
         for k, v in self._build(family.nominal_params(n) if fixed is None else fixed).items():
             setattr(self, k, v.contiguous())
-        self.has_d = bool(family._core[3].abs().sum() > 0)
+        self.has_d = family.has_feedthrough
         self.c = family.n_core
         self.blocks, base = [], self.c
         for dmax in family.max_delay:
@@ -767,7 +767,7 @@ class _Members:
 
     def _build(self, params) -> dict[str, torch.Tensor]:
         fam, dev = self.family, self.device
-        Ac, Bc, Cc, Dc = (t.to(dev) for t in fam._core_batch(params["gain"], params["time"]))
+        Ac, Bc, Cc, Dc = (t.to(dev) for t in fam.core_matrices(params["gain"], params["time"]))
         eye = torch.eye(Ac.shape[-1], dtype=_F64, device=dev)
         xc_per_u = torch.linalg.solve(eye - Ac, Bc)  # [m, c, n_u]
         u_per_y = torch.linalg.pinv(Cc @ xc_per_u + Dc)  # [m, n_u, n_y]: each member's G(1)^+

@@ -208,8 +208,6 @@ class PlantFamily:
             raise ValueError(f"gain scales must be finite and > 0, got {g.tolist()}")
         if not (torch.isfinite(k).all() and (k > 0).all()):
             raise ValueError(f"time scales must be finite and > 0, got {k.tolist()}")
-        if (k != 1).any() and self._log is None:
-            self._log = _zoh_log(*self._core[:2], self.nominal.dt, where=f"{self.where}.time")
         cap = torch.tensor(self.max_delay)
         if (d < 0).any() or (padded and (d > cap).any()):
             raise ValueError(
@@ -228,7 +226,7 @@ class PlantFamily:
         g = [1.0] * self.n_u if gain is None else gain
         d = self.nominal_delay if delay is None else delay
         p = self.check_params(g, time, d, padded=False)
-        A, B, C, D = (m[0].numpy() for m in self._core_batch(p["gain"], p["time"]))
+        A, B, C, D = (m[0].numpy() for m in self.core_matrices(p["gain"], p["time"]))
         base = self.nominal
         box = lambda b: None if b is None else (b.low.tolist(), b.high.tolist())  # noqa: E731
         plant = LTIPlant(
@@ -245,12 +243,20 @@ class PlantFamily:
         delays = [int(v) for v in p["delay"][0]]
         return plant.with_input_delay(delays) if any(delays) else plant
 
-    def _core_batch(self, gain: torch.Tensor, time: torch.Tensor):
+    @property
+    def has_feedthrough(self) -> bool:
+        """Whether the plant's own dynamics pass the input straight to the output (``D``)."""
+        return bool((self._core[3] != 0).any())
+
+    def core_matrices(self, gain: torch.Tensor, time: torch.Tensor):
         """The members' own dynamics (no dead time): ``A [n, c, c]``, ``B [n, c, n_u]``,
-        ``C [n, n_y, c]``, ``D [n, n_y, n_u]``."""
+        ``C [n, n_y, c]``, ``D [n, n_y, n_u]``, for gain scales ``[n, n_u]`` and time
+        scales ``[n, 1]``."""
         A, B, C, D = self._core
         n, c = gain.shape[0], self.n_core
-        if self._log is not None and (time != 1).any():
+        if (time != 1).any():
+            if self._log is None:  # a member off the time range (member(), true_plant)
+                self._log = _zoh_log(A, B, self.nominal.dt, where=f"{self.where}.time")
             m = torch.linalg.matrix_exp(self._log.unsqueeze(0) / time.reshape(n, 1, 1))
             A_n, B_n = m[:, :c, :c], m[:, :c, c:]
         else:
@@ -263,7 +269,7 @@ class PlantFamily:
         of members ``params`` (from :meth:`sample`), on the family's padded state."""
         gain, time, delay = params["gain"], params["time"], params["delay"]
         n, c, n_u, n_y, n_x = gain.shape[0], self.n_core, self.n_u, self.n_y, self.n_x
-        Ac, Bc, Cc, Dc = self._core_batch(gain, time)
+        Ac, Bc, Cc, Dc = self.core_matrices(gain, time)
         A = torch.zeros(n, n_x, n_x, dtype=_F64)
         B = torch.zeros(n, n_x, n_u, dtype=_F64)
         C = torch.zeros(n, n_y, n_x, dtype=_F64)

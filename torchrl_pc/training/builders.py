@@ -81,24 +81,7 @@ def make_family_from_config(plant: LTIPlant, cfg: PlantConfig | Mapping) -> Plan
     f = cfg.family
     if not f.is_set:
         return None
-    as_list = lambda v: None if v is None else _plain(v)  # noqa: E731
-    return PlantFamily(
-        plant,
-        gain=as_list(f.gain),
-        time=as_list(f.time),
-        delay=as_list(f.delay),
-        where="plant.family",
-    )
-
-
-def _plain(v):
-    """Nested lists of a config value (hydra's ListConfig included); scalars as they are."""
-    if isinstance(v, str):
-        raise ValueError(f"expected a range [lo, hi], got the string {v!r}")
-    try:
-        return [_plain(x) for x in v]
-    except TypeError:
-        return v
+    return PlantFamily(plant, gain=f.gain, time=f.time, delay=f.delay, where="plant.family")
 
 
 def _delay_samples(cfg: PlantConfig, plant: LTIPlant) -> list[int]:
