@@ -25,6 +25,8 @@ from torchrl_pc.training.logging import existing_wandb_id, make_logger
 def main(cfg: DictConfig) -> None:
     if not cfg.run:
         raise SystemExit("usage: python recipes/evaluate.py run=<run_dir>")
+    if not isinstance(cfg.model_error, bool):
+        raise SystemExit(f"model_error={cfg.model_error!r}: must be true or false")
     run_dir = Path(cfg.run)
     # With wandb, figures and tables join the training run's own wandb run (same id).
     logger = make_logger(

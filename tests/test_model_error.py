@@ -340,3 +340,17 @@ def test_a_family_run_trims_every_plant_for_its_worst_member():
     }
     fam = PlantFamily(fopdt(), gain=(0.7, 1.4), delay=(-1, 2))
     assert auto.trim_for(fopdt(), band_from=60, family=fam)["hold"] == 15
+
+
+def test_evaluate_refuses_a_model_error_value_that_is_not_a_boolean(tmp_path):
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={tmp_path}",
+         "model_error=yes"],
+        capture_output=True, text=True, cwd=ROOT, timeout=300,
+    )  # fmt: skip
+    assert out.returncode != 0 and "model_error='yes': must be true or false" in out.stderr

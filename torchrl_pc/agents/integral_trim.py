@@ -101,7 +101,7 @@ def auto_trim(plant, *, band_from: int, family=None) -> dict:
     the largest dead-time offset, the gain is divided by the largest gain scale, and
     ``hold = ceil(band_from / 4)``: the nominal rule's later, stronger trim leaves a gain
     error's offset standing for the whole hold and cycles on the family's corners (the
-    measurements are in the README, "Model error").
+    measurements are in docs/model_error.md).
 
     Examples
     --------

@@ -5,7 +5,7 @@
 # recipes/evaluate.py model_error=true), judged by the family criterion (the nominal plant,
 # the gain x dead-time corners and the time ends must all settle), with move suppression in
 # the reward (an MPC's input-rate weight), which made the learned loop hold the corners
-# better in the measurements of the README's "Model error" section.
+# better in the measurements of docs/model_error.md.
 defaults:
   - fast
   - _self_
