@@ -2,7 +2,8 @@
 
 Writes <run_dir>/report/: one PNG per scenario, metrics.json, learning_curve.png
 and report.md (a table per scenario and the figures). Options:
-    scenarios='[nominal,output_noise_0.1]'   a subset (default: all that fit the plant)
+    scenarios='[nominal,output_noise_0.1]'   a subset, or one: scenarios=nominal (default: all
+                                             that fit the plant)
     mpc_horizon=10                           MPC prediction horizon (default: from the plant)
     model_error=true                         add the "Model error" table and figure: every
                                              controller on the true plants of
@@ -17,7 +18,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from torchrl_pc.evaluation.report import evaluate_run
+from torchrl_pc.evaluation.report import evaluate_run, read_run_summary
 from torchrl_pc.training.logging import existing_wandb_id, make_logger
 
 
@@ -28,11 +29,13 @@ def main(cfg: DictConfig) -> None:
     if not isinstance(cfg.model_error, bool):
         raise SystemExit(f"model_error={cfg.model_error!r}: must be true or false")
     run_dir = Path(cfg.run)
+    read_run_summary(run_dir, key="run")  # a missing run, or a file, named before any work
     # With wandb, figures and tables join the training run's own wandb run (same id).
     logger = make_logger(
         OmegaConf.to_container(cfg.logger), run_dir, wandb_id=existing_wandb_id(run_dir)
     )
-    scenarios = list(cfg.scenarios) if cfg.scenarios else None
+    given = cfg.scenarios  # one name (scenarios=nominal) or a list of them
+    scenarios = None if not given else [given] if isinstance(given, str) else list(given)
     metrics = evaluate_run(
         run_dir,
         scenarios=scenarios,

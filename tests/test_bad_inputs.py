@@ -146,3 +146,13 @@ def test_evaluate_rejects_a_policy_of_another_plant(tmp_path):
     assert out.returncode != 0
     assert "exported for another plant" in out.stderr, out.stderr[-2000:]
     np.testing.assert_equal((siso / "report" / "metrics.json").exists(), False)
+    missing = tmp_path / "missing"  # named, and nothing created on the way
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={missing}"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
+    assert out.returncode != 0 and f"run={missing}: no such directory" in out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["column", "siso"]

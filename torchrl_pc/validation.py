@@ -16,13 +16,24 @@ ValueError: loss.gamma=1.0: must be in [0.0, 1.0)
 Traceback (most recent call last):
 ...
 ValueError: loss.target_update='sof': choose one of ('soft', 'hard')
+>>> check_bounds("plant.u_bounds", [5, 1])
+Traceback (most recent call last):
+...
+ValueError: plant.u_bounds=[5, 1]: low must be below high in every channel
 """
 
 from __future__ import annotations
 
 import math
 
-__all__ = ["check_range", "check_int", "check_choice", "check_hidden"]
+__all__ = [
+    "check_range",
+    "check_int",
+    "check_choice",
+    "check_hidden",
+    "check_bounds",
+    "check_coefficients",
+]
 
 
 def check_range(
@@ -68,3 +79,53 @@ def check_hidden(key: str, value) -> None:
     """A list of hidden layer widths: at least one, each an integer >= 1."""
     if not value or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in value):
         raise ValueError(f"{key}={value!r}: must be a non-empty list of integers >= 1")
+
+
+def _is_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float))
+
+
+def check_bounds(key: str, value) -> None:
+    """A box ``[low, high]``: two finite numbers, or two equally long lists of them (one per
+    channel; a number is broadcast), with ``low < high`` in every channel."""
+    form = "must be [low, high]: two numbers, or two lists with one number per channel"
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ValueError(f"{key}={value!r}: {form}")
+    sides = []
+    for side in value:
+        entries = list(side) if isinstance(side, (list, tuple)) else [side]
+        if not entries:
+            raise ValueError(f"{key}={value!r}: {form}")
+        for v in entries:
+            if not _is_number(v) or not math.isfinite(v):
+                raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; {form}")
+        sides.append(entries)
+    low, high = sides
+    if len(low) != len(high) and 1 not in (len(low), len(high)):
+        raise ValueError(f"{key}={value!r}: low and high have {len(low)} and {len(high)} entries")
+    n = max(len(low), len(high))
+    low, high = (s * n if len(s) == 1 else s for s in (low, high))
+    if any(lo >= hi for lo, hi in zip(low, high, strict=True)):
+        raise ValueError(f"{key}={value!r}: low must be below high in every channel")
+
+
+def check_coefficients(key: str, value, *, denominator: bool = False) -> None:
+    """Transfer function coefficients: a non-empty list of finite numbers, highest power
+    first, or nested lists of them (MIMO ``[n_y][n_u][coeffs]``); a denominator must not
+    be all zeros."""
+    form = "coefficients, highest power first (MIMO: nested [n_y][n_u][coeffs])"
+    if _is_number(value):
+        value_list = [value]
+    elif isinstance(value, (list, tuple)) and value:
+        value_list = list(value)
+    else:
+        raise ValueError(f"{key}={value!r}: must be a non-empty list of {form}")
+    if all(isinstance(v, (list, tuple)) for v in value_list):
+        for v in value_list:
+            check_coefficients(key, v, denominator=denominator)
+        return
+    for v in value_list:
+        if not _is_number(v) or not math.isfinite(v):
+            raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; must be {form}")
+    if denominator and not any(value_list):
+        raise ValueError(f"{key}={value!r}: a denominator cannot be all zeros")

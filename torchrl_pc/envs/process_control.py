@@ -47,6 +47,7 @@ from torchrl_pc.envs.disturbances import LoadDisturbance
 from torchrl_pc.envs.rewards import REWARDS, compute_reward
 from torchrl_pc.envs.setpoints import (
     FiniteSetpoints,
+    SetpointError,
     SetpointSampler,
     SetpointSchedule,
     UniformSetpoints,
@@ -262,20 +263,18 @@ class ProcessControlEnv(EnvBase):
         self.history_y, self.history_u = int(history_y), int(history_u)
         self.output_noise_std = math.sqrt(output_noise_var)
         self.input_noise_std = math.sqrt(input_noise_var)
-        self.setpoint_sampler = (
-            _default_sampler(plant, self.u_box, self.y_box)
-            if setpoints is None
-            else make_sampler(setpoints, plant, self.u_box, self.y_box)
-        )
+        if setpoints is None:
+            self.setpoint_sampler = _default_sampler(plant, self.u_box, self.y_box)
+        else:
+            self.setpoint_sampler = _setpoint_sampler(setpoints, plant, self.u_box, self.y_box)
         if initial_outputs is None:
             initial_outputs = "range" if plant.n_y == 1 else "reachable"
         self.initial_sampler = make_sampler(initial_outputs, plant, self.u_box, self.y_box)
-        for nm, s in (
-            ("setpoints", self.setpoint_sampler),
-            ("initial_outputs", self.initial_sampler),
-        ):
-            if s.n_y != plant.n_y:
-                raise ValueError(f"{nm} sampler gives {s.n_y} outputs, the plant has {plant.n_y}")
+        if self.initial_sampler.n_y != plant.n_y:
+            raise ValueError(
+                f"initial_outputs sampler gives {self.initial_sampler.n_y} outputs, the plant "
+                f"has {plant.n_y}"
+            )
         if schedule is not None and schedule.n_y != plant.n_y:
             raise ValueError(f"schedule has {schedule.n_y} outputs, the plant has {plant.n_y}")
         self.schedule = schedule
@@ -295,7 +294,6 @@ class ProcessControlEnv(EnvBase):
                 )
         self._dist_in = [d for d in disturbance if d.where == "input"]
         self._dist_out = [d for d in disturbance if d.where == "output"]
-        _check_sampler_in_box(self.setpoint_sampler, self.y_box, plant, self.u_box)
 
         dev = self.device
         self._A_T = plant.A.T.contiguous().to(dev)
@@ -855,6 +853,21 @@ def _unreachable(plant: LTIPlant, u_box: Box, values: torch.Tensor) -> torch.Ten
     u = plant.input_for_output(values)  # [K, n_u], least squares for a non-square plant
     held = (u @ plant.dc_gain.T - values).abs().max(-1).values <= 1e-6 * (1 + values.abs().max())
     return ~(held & u_box.contains(u, atol=1e-6 * float(u_box.range.max())))
+
+
+def _setpoint_sampler(spec, plant: LTIPlant, u_box: Box, y_box: Box) -> SetpointSampler:
+    """The sampler of a user's setpoint spec, checked against the plant; any fault is a
+    :class:`~torchrl_pc.envs.setpoints.SetpointError` naming the spec."""
+    try:
+        sampler = make_sampler(spec, plant, u_box, y_box)
+        if sampler.n_y != plant.n_y:
+            raise ValueError(f"the sampler gives {sampler.n_y} outputs, the plant has {plant.n_y}")
+        _check_sampler_in_box(sampler, y_box, plant, u_box)
+    except SetpointError:
+        raise
+    except (ValueError, TypeError, RuntimeError, KeyError) as err:
+        raise SetpointError(spec, str(err)) from None
+    return sampler
 
 
 def _check_sampler_in_box(sampler: SetpointSampler, box: Box, plant=None, u_box=None) -> None:

@@ -22,7 +22,16 @@ __all__ = [
     "ReachableSetpoints",
     "SetpointSchedule",
     "make_sampler",
+    "SetpointError",
 ]
+
+
+class SetpointError(ValueError):
+    """A setpoint spec that cannot be used: ``spec`` as given, ``reason`` why."""
+
+    def __init__(self, spec, reason: str):
+        super().__init__(f"setpoints={spec!r}: {reason}")
+        self.spec, self.reason = spec, reason
 
 
 class SetpointSampler:
@@ -51,6 +60,8 @@ class FiniteSetpoints(SetpointSampler):
 
     def __init__(self, values):
         v = torch.as_tensor(values, dtype=torch.float64)
+        if v.ndim == 0:  # one setpoint of a one-output plant
+            v = v.reshape(1, 1)
         if v.ndim == 1:
             v = v.unsqueeze(-1)
         if v.ndim != 2 or v.shape[0] == 0:
@@ -158,6 +169,8 @@ class SetpointSchedule:
     def __init__(self, steps, values):
         st = torch.as_tensor(steps, dtype=torch.int64).reshape(-1)
         v = torch.as_tensor(values, dtype=torch.float64)
+        if v.ndim == 0:  # one setpoint of a one-output plant
+            v = v.reshape(1, 1)
         if v.ndim == 1:
             v = v.unsqueeze(-1)
         if st.numel() == 0 or v.shape[0] != st.numel():

@@ -45,6 +45,7 @@ __all__ = [
     "plant_from_summary",
     "layout_from_summary",
     "evaluate_run",
+    "read_run_summary",
     "controllers_for",
     "resolve_mpc_horizon",
     "best_baseline",
@@ -329,6 +330,29 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
     return rows
 
 
+def read_run_summary(run_dir: str | Path, *, key: str = "run_dir") -> dict:
+    """The ``summary.json`` of a training run's directory, or a ``ValueError`` naming
+    ``key`` and what the path is instead (missing, a file, a run not finished)."""
+    p = Path(run_dir)
+    what = "give the directory of a training run (it holds summary.json and policy.pt2)"
+    if not p.exists():
+        raise ValueError(f"{key}={p}: no such directory; {what}")
+    if not p.is_dir():
+        raise ValueError(f"{key}={p}: is a file, not a run directory; {what}")
+    try:
+        summary = json.loads((p / "summary.json").read_text())
+    except FileNotFoundError:
+        raise ValueError(
+            f"{key}={p}: has no summary.json, so no finished run (a run writes it when it "
+            f"stops; resume a killed one with resume={p}); {what}"
+        ) from None
+    except ValueError as err:
+        raise ValueError(f"{key}={p}: summary.json cannot be read ({err})") from None
+    if not (p / POLICY_FILE).is_file():
+        raise ValueError(f"{key}={p}: has no {POLICY_FILE}; {what}")
+    return summary
+
+
 def evaluate_run(
     run_dir: str | Path,
     *,
@@ -347,7 +371,9 @@ def evaluate_run(
     scenario and variant as it starts.
     """
     run_dir = Path(run_dir)
-    summary = json.loads((run_dir / "summary.json").read_text())
+    summary = read_run_summary(run_dir)
+    if isinstance(scenarios, str):
+        scenarios = [scenarios]
     plant = plant_from_summary(summary)
     env_kwargs = summary.get("eval_env", {})
     policy = load_policy(run_dir / POLICY_FILE)
@@ -364,13 +390,16 @@ def evaluate_run(
         raise ValueError(
             "the baselines read [y, y_set] from the observation: the run must include the setpoint"
         )
-    out = run_dir / "report"
-    out.mkdir(exist_ok=True)
     all_sc = scenarios_for(plant)
     names = scenarios or list(all_sc)
-    unknown = set(names) - set(all_sc)
+    unknown = [n for n in names if n not in all_sc]
     if unknown:
-        raise ValueError(f"unknown scenarios {sorted(unknown)} for this plant; have {list(all_sc)}")
+        raise ValueError(
+            f"scenarios={names}: {unknown} are not scenarios of this plant; choose from "
+            f"{list(all_sc)}"
+        )
+    out = run_dir / "report"
+    out.mkdir(exist_ok=True)
     metrics, md = (
         {},
         [

@@ -9,6 +9,7 @@ validated; the builders add only the checks that need the plant.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 from collections.abc import Mapping
@@ -23,6 +24,7 @@ from torchrl.data import (
 )
 
 from torchrl_pc.envs.process_control import ProcessControlEnv, state_history
+from torchrl_pc.envs.setpoints import SetpointError
 from torchrl_pc.plants.catalogue import make_plant
 from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import LTIPlant
@@ -107,16 +109,34 @@ def _delay_samples(cfg: PlantConfig, plant: LTIPlant) -> list[int]:
 def _plant_from_config(cfg: PlantConfig) -> LTIPlant:
     ub, yb, tf = cfg.u_bounds, cfg.y_bounds, cfg.tf
     if tf is not None:
-        if tf.dt is not None:
-            sys = control.tf(tf.num, tf.den, dt=float(tf.dt))
-            return LTIPlant.from_control(sys, u_bounds=ub, y_bounds=yb, name="custom")
-        sys = control.tf(tf.num, tf.den)
-        return LTIPlant.from_control(
-            sys, dt=float(tf.sample_time), u_bounds=ub, y_bounds=yb, name="custom"
-        )
-    plant = make_plant(cfg.name, **cfg.kwargs)
-    given = {k: v for k, v in (("u_bounds", ub), ("y_bounds", yb)) if v is not None}
-    return plant.replace(**given) if given else plant
+        given = {"num": tf.num, "den": tf.den, "dt": tf.dt, "sample_time": tf.sample_time}
+        shown = {k: v for k, v in given.items() if v is not None}
+        with _named("plant.tf", shown):
+            if tf.dt is not None:
+                sys = control.tf(tf.num, tf.den, dt=float(tf.dt))
+                plant = LTIPlant.from_control(sys, name="custom")
+            else:
+                sys = control.tf(tf.num, tf.den)
+                plant = LTIPlant.from_control(sys, dt=float(tf.sample_time), name="custom")
+    else:
+        with _named("plant.kwargs", cfg.kwargs):
+            plant = make_plant(cfg.name, **cfg.kwargs)
+    for key, value in (("u_bounds", ub), ("y_bounds", yb)):
+        if value is not None:
+            with _named(f"plant.{key}", value):
+                plant = plant.replace(**{key: value})
+    return plant
+
+
+@contextlib.contextmanager
+def _named(key: str, value):
+    """Re-raise a ``ValueError`` or ``TypeError`` from building ``key`` as a ``ValueError``
+    that names it and its value."""
+    try:
+        yield
+    except (ValueError, TypeError) as err:
+        msg = " ".join(str(err).split())
+        raise ValueError(f"{key}={value!r}: {msg}") from None
 
 
 def make_environment(
@@ -142,7 +162,13 @@ def make_environment(
             h_u += max(family.max_delay) - max(plant.input_delay)
         kwargs["history_y"] = max(kwargs["history_y"], h_y)
         kwargs["history_u"] = max(kwargs["history_u"], h_u)
-    return ProcessControlEnv(plant, batch_size=[n], seed=seed, family=family, **kwargs)
+    try:
+        return ProcessControlEnv(plant, batch_size=[n], seed=seed, family=family, **kwargs)
+    except SetpointError as err:
+        raise ValueError(
+            f"env.setpoints={cfg.setpoints!r}: {err.reason} (give setpoint values inside "
+            f"plant.y_bounds that the bounded inputs hold, or range / reachable)"
+        ) from None
 
 
 def make_collector(env: ProcessControlEnv, policy, *, frames_per_batch: int) -> Collector:

@@ -35,7 +35,13 @@ from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 from torchrl_pc.agents.ddpg import LOSS_IMPLEMENTATIONS, AgentConfig
 from torchrl_pc.envs.rewards import REWARDS
 from torchrl_pc.plants.catalogue import PLANTS
-from torchrl_pc.validation import check_choice, check_int, check_range
+from torchrl_pc.validation import (
+    check_bounds,
+    check_choice,
+    check_coefficients,
+    check_int,
+    check_range,
+)
 
 __all__ = [
     "PlantConfig",
@@ -85,6 +91,12 @@ class TransferFunctionConfig:
             v = getattr(self, k)
             if v is not None:
                 check_range(f"plant.tf.{k}", v, low=0.0, low_open=True)
+        check_coefficients("plant.tf.num", self.num)
+        check_coefficients("plant.tf.den", self.den, denominator=True)
+        if not any(_leaves(self.num)):
+            raise ValueError(
+                f"plant.tf.num={self.num!r}: all zeros, the inputs do not move the outputs"
+            )
 
 
 @dataclass
@@ -146,6 +158,9 @@ class PlantConfig:
                 "a plant given by plant.tf needs plant.u_bounds and plant.y_bounds "
                 "(the boxes the controller and the setpoints live in)"
             )
+        for key in ("u_bounds", "y_bounds"):
+            if getattr(self, key) is not None:
+                check_bounds(f"plant.{key}", getattr(self, key))
         check_range("plant.gain_scale", self.gain_scale)
         if self.gain_scale == 0:
             raise ValueError("plant.gain_scale=0: must be finite and non-zero")
@@ -326,7 +341,8 @@ class CollectorConfig:
     init_random_frames: int = 1024
     """Random-policy transitions before learning (Algorithm 1, line 2)."""
     total_frames: int = 200_000
-    """Training budget in transitions."""
+    """Training budget in transitions (collected in whole batches: the last one ends at or
+    past it)."""
     trim: bool = False
     """Collect with the actor inside the evaluation trim (needs ``eval.trim_gain``)."""
 
@@ -555,6 +571,13 @@ def make_config(cfg: TrainConfig | DictConfig | Mapping | None = None) -> TrainC
     except OmegaConfBaseException as err:
         msg = str(err).split("\n")[0]
         raise ValueError(f"{err.full_key}: {msg}") from None
+
+
+def _leaves(value) -> list:
+    """The numbers of a nested list of coefficients."""
+    if isinstance(value, (list, tuple)):
+        return [x for v in value for x in _leaves(v)]
+    return [value]
 
 
 def _section_type(dotted: str):
