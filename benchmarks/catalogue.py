@@ -92,6 +92,17 @@ def main() -> None:
         "--evaluate-only", action="store_true", help="re-evaluate the runs under --out"
     )
     args = parser.parse_args()
+    taken = [
+        d
+        for name in args.plants
+        for seed in args.seeds
+        if (d := Path(args.out) / f"{name}_s{seed}" / "summary.json").exists()
+    ]
+    if taken and not args.evaluate_only:  # a run directory is never overwritten
+        raise SystemExit(
+            f"--out {args.out} holds runs already ({taken[0].parent}, ...): give a new --out, "
+            "or --evaluate-only to re-evaluate them"
+        )
     rows = []
     for name in args.plants:
         per_seed = []

@@ -41,6 +41,8 @@ def main() -> None:
     parser.add_argument("--replay-size", type=int, default=100_000)
     args = parser.parse_args()
     out = Path(args.out)
+    if (out / "checkpoint.pt").exists():  # a run directory is never overwritten
+        raise SystemExit(f"--out {out} holds a run already: give a new --out")
     budget = args.minutes * 60
     cmd = [
         sys.executable,

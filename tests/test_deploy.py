@@ -17,6 +17,7 @@ from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.training import train
 from torchrl_pc.training.export import ONNX_FILE, OnnxPolicy
+from torchrl_pc.training.run_dir import LOCK_FILE
 
 from conftest import ROOT
 
@@ -91,7 +92,7 @@ def test_deployed_controller_equals_the_env_evaluation(runs, kind, scenario):
     ref = run_scenario(sc, evaluated, plant, **summary["eval_env"])["episodes"]["iae"]
     got = _deployed_iae(Controller.load(run), sc, plant, summary["eval_env"])
     assert torch.allclose(got, ref, rtol=0, atol=1e-6), (got - ref).abs().max()
-    leftovers = [p.name for p in run.iterdir() if p.name.startswith(".")]
+    leftovers = [p.name for p in run.iterdir() if p.name.startswith(".") and p.name != LOCK_FILE]
     assert not leftovers, leftovers  # every ONNX file holds its weights itself
 
 

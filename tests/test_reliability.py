@@ -3,6 +3,7 @@ bit for bit under a seed."""
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -14,6 +15,7 @@ import torch
 from torchrl_pc.training import TrainingRun, load_checkpoint, load_policy, make_config, train
 from torchrl_pc.training.history import read_history
 from torchrl_pc.training.run import TrainingDiverged
+from torchrl_pc.training.run_dir import OWNER_FILE, RunDirectoryBusy
 
 from conftest import ROOT
 
@@ -143,35 +145,35 @@ def test_truncated_checkpoint_and_other_layout_are_named(tmp_path):
     trunc.mkdir()
     (trunc / "checkpoint.pt").write_bytes(ck[: len(ck) // 2])
     with pytest.raises(ValueError, match="resume=.*cannot be read"):
-        train(_cfg(resume=str(trunc)), tmp_path / "x", progress=False)
-    with pytest.raises(ValueError, match="resume=.*does not fit"):
-        train(
-            _cfg(resume=str(tmp_path / "run"), env={"history_u": 2}),
-            tmp_path / "y",
-            progress=False,
-        )
+        train(_cfg(resume=str(trunc)), trunc, progress=False)
+    other = {"observation": "manual", "history_u": 2}
+    with pytest.raises(ValueError, match="init_from=.*does not fit"):
+        train(_cfg(init_from=str(tmp_path / "run"), env=other), tmp_path / "y", progress=False)
+    assert not (tmp_path / "y").exists()  # a failed start leaves no directory behind
 
 
-def test_a_checkpoint_pins_its_observation_and_an_older_one_is_named(tmp_path):
+def test_a_checkpoint_pins_its_observation_and_an_older_one_resumes(tmp_path):
     """The checkpoint's config records the histories its env was built with
     (``env.observation=manual``), so a resume rebuilds that env whatever ``auto`` gives in
-    a later release; a checkpoint with other histories (the minimal window ``auto`` built
-    before it doubled) names them and the overrides that rebuild them, which resume it."""
+    a later release; a checkpoint from before that (its config says ``auto``) resumes with
+    the histories its env state holds, and ``init_from`` such a run names them and the
+    overrides that rebuild them."""
     sopdt, short = {"name": "sopdt"}, {"total_frames": 1024}
     train(_cfg(plant=sopdt, collector=short), tmp_path / "run", progress=False)
     env = load_checkpoint(tmp_path / "run")["config"]["env"]
     assert (env["observation"], env["history_y"], env["history_u"]) == ("manual", 2, 4)
     minimal = {"observation": "manual", "history_y": 1, "history_u": 3}
-    train(_cfg(plant=sopdt, env=minimal, collector=short), tmp_path / "old", progress=False)
+    old = tmp_path / "old"
+    train(_cfg(plant=sopdt, env=minimal, collector=short), old, progress=False)
+    ck = load_checkpoint(old)  # as an older release wrote it: `auto`, the minimal window
+    ck["config"]["env"].update(observation="auto", history_y=0, history_u=0)
+    torch.save(ck, old / "checkpoint.pt")
+    s = train(_cfg(plant=sopdt, resume=str(old), collector={"total_frames": 2048}), old,
+              progress=False)  # fmt: skip
+    assert s["total_frames"] == 2048 and s["eval_env"]["history_u"] == 3
     named = r"1 past outputs and 3 past inputs, this run's 2 and 4.*env.history_y=1 env.history_u=3"
     with pytest.raises(ValueError, match=named):
-        train(_cfg(plant=sopdt, resume=str(tmp_path / "old")), tmp_path / "x", progress=False)
-    longer = {"total_frames": 2048}
-    old = str(tmp_path / "old")
-    s = train(
-        _cfg(plant=sopdt, env=minimal, resume=old, collector=longer), tmp_path / "y", progress=False
-    )
-    assert s["total_frames"] == 2048 and s["eval_env"]["history_u"] == 3
+        train(_cfg(plant=sopdt, init_from=str(old)), tmp_path / "x", progress=False)
 
 
 def _recipe(cwd, *overrides):
@@ -227,3 +229,241 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     obs = torch.rand(256, 2) * 10
     pa, pb = load_policy(killed), load_policy(tmp_path / "full")
     assert torch.equal(pa(obs), pb(obs))
+
+
+# ---------------------------------------------------------------- the run directory
+def _files(path):
+    return {p.name: p.read_bytes() for p in path.iterdir() if p.is_file()}
+
+
+def test_a_run_directory_belongs_to_one_run(tmp_path):
+    """A second run into a held directory is refused naming the holder; a new run never
+    overwrites a finished one; released, the directory is free again."""
+    holder = TrainingRun(make_config(_cfg()), tmp_path / "d")
+    busy = rf"run_dir=.*another run holds it \(pid {os.getpid()}"
+    with pytest.raises(RunDirectoryBusy, match=busy):
+        train(_cfg(), tmp_path / "d", progress=False)
+    holder.close()
+    assert not (tmp_path / "d" / OWNER_FILE).exists()
+    train(_cfg(collector={"total_frames": 1024}), tmp_path / "d", progress=False)
+    before = _files(tmp_path / "d")
+    with pytest.raises(ValueError, match=r"holds a run already \(checkpoint.pt, summary.json\)"):
+        train(_cfg(), tmp_path / "d", progress=False)
+    assert _files(tmp_path / "d") == before
+
+
+def test_a_copied_run_resumes_where_it_now_is(tmp_path):
+    """``resume=<copy>`` continues the copy, in the copy (the recipe's run directory is the
+    resumed one, whatever run_dir its checkpoint recorded); the original is untouched."""
+    import shutil
+
+    from torchrl_pc.training.resume import resumed_config
+
+    train(_cfg(collector={"total_frames": 1024}), tmp_path / "a", progress=False)
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    original = _files(tmp_path / "a")
+    assert resumed_config(str(tmp_path / "b")).run_dir == str(tmp_path / "b")
+    s = train(_cfg(resume=str(tmp_path / "b")), tmp_path / "b", progress=False)
+    assert s["total_frames"] == 3072
+    assert load_checkpoint(tmp_path / "b")["counters"]["frames"] == 3072
+    assert _files(tmp_path / "a") == original
+    with pytest.raises(ValueError, match="run_dir=.*a resume continues the run in its own dir"):
+        train(_cfg(resume=str(tmp_path / "a")), tmp_path / "c", progress=False)
+    assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize(
+    "change,named",
+    [
+        ({"plant": {"gain_scale": 2.0}}, "plant.gain_scale=2.0 (the run's: 1.0)"),
+        ({"plant": {"name": "fopdt"}}, "plant.name='fopdt' (the run's: 'paper_machine')"),
+        ({"optim": {"actor_lr": 1e6}}, "optim.actor_lr=1000000.0"),
+        ({"seed": 3}, "seed=3 (the run's: 0)"),
+    ],
+    ids=["gain_scale", "plant", "actor_lr", "seed"],
+)
+def test_a_resume_refuses_what_it_may_not_change(tmp_path, change, named):
+    train(_cfg(collector={"total_frames": 1024}), tmp_path, progress=False)
+    before = _files(tmp_path)
+    refused = re.escape(named) + ".*cannot change on a resume.*init_from="
+    with pytest.raises(ValueError, match=refused):
+        train(_cfg(resume=str(tmp_path), **change), tmp_path, progress=False)
+    assert _files(tmp_path) == before
+
+
+def test_the_recipe_resumes_with_only_the_keys_it_states(make_cfg, tmp_path):
+    """The recipe's command line on a resume: group choices and other keys are refused by
+    name; the frame budget and the logger may change; the run stays in its directory."""
+    from torchrl_pc.training.recipe import resume_changes
+    from torchrl_pc.training.resume import resumed_config
+
+    train(_cfg(collector={"total_frames": 1024}), tmp_path / "r", progress=False)
+    r = f"resume={tmp_path / 'r'}"
+    for bad in ("plant=fopdt", "preset=robust", "~eval.trim_gain"):
+        with pytest.raises(ValueError, match=re.escape(bad) + ": a resume keeps the run's config"):
+            resume_changes(make_cfg(r), [r, bad])
+    ok = [r, "collector.total_frames=4096", "logger.backend=csv"]
+    cfg = resumed_config(tmp_path / "r", resume_changes(make_cfg(*ok), ok))
+    assert (cfg.collector.total_frames, cfg.logger.backend) == (4096, "csv")
+    assert cfg.run_dir == str(tmp_path / "r") and cfg.collector.init_random_frames == 512
+    bad = [r, "plant.tf={num: [0.1], den: [1, -0.9], dt: 1.0}", "plant.u_bounds=[0, 10]",
+           "plant.y_bounds=[0, 10]"]  # fmt: skip
+    with pytest.raises(ValueError, match=r"plant.tf=\{'num'.*cannot change on a resume"):
+        resumed_config(tmp_path / "r", resume_changes(make_cfg(*bad), bad))
+
+
+def test_a_total_already_reached_says_so_and_returns_the_summary(tmp_path):
+    train(_cfg(collector={"total_frames": 1024}), tmp_path, progress=False)
+    before = _files(tmp_path)
+    with pytest.warns(UserWarning, match="total_frames=512: .*collected 1024 frames already"):
+        s = train(_cfg(resume=str(tmp_path), collector={"total_frames": 512}), tmp_path,
+                  progress=False)  # fmt: skip
+    assert s == json.loads(before["summary.json"]) and _files(tmp_path) == before
+
+
+def test_a_total_below_one_batch_is_named(tmp_path):
+    with pytest.warns(UserWarning, match="total_frames=100 is less than one batch of .*=256"):
+        s = train(_cfg(collector={"total_frames": 100}), tmp_path, progress=False)
+    assert s["total_frames"] == 256
+
+
+def test_no_temporary_file_outlives_a_run_or_its_resume(tmp_path):
+    train(_cfg(collector={"total_frames": 1024}), tmp_path, progress=False)
+    train(_cfg(resume=str(tmp_path), collector={"total_frames": 2048}), tmp_path, progress=False)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == sorted([".lock", "checkpoint.pt", "config.yaml", "controller.onnx",
+                           "history.csv", "policy.onnx", "policy.pt2", "response.png",
+                           "summary.json"]), left  # fmt: skip
+
+
+def test_bad_run_directories_are_named(tmp_path):
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ValueError, match="run_dir=.*file: is a file, not a directory"):
+        train(_cfg(), tmp_path / "file", progress=False)
+    with pytest.raises(ValueError, match="run_dir=.*file/run: cannot be created"):
+        train(_cfg(), tmp_path / "file" / "run", progress=False)
+    if os.geteuid() != 0:  # root writes anywhere
+        ro = tmp_path / "ro"
+        ro.mkdir(mode=0o555)
+        with pytest.raises(ValueError, match="run_dir=.*ro: is not writable"):
+            train(_cfg(), ro, progress=False)
+
+
+def test_a_failed_start_leaves_no_directory(tmp_path):
+    """A bad plant (setpoints outside its box) and a checkpoint that does not fit are named;
+    neither leaves the run directory it would have created."""
+    with pytest.raises(ValueError, match=r"env.setpoints=\[20\]"):
+        train(_cfg(env={"setpoints": [20]}), tmp_path / "a", progress=False)
+    train(_cfg(collector={"total_frames": 1024}), tmp_path / "src", progress=False)
+    misfit = {"observation": "manual", "history_u": 2}
+    with pytest.raises(ValueError, match="init_from=.*does not fit"):
+        train(_cfg(init_from=str(tmp_path / "src"), env=misfit), tmp_path / "b", progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["src"]
+
+
+_SLOW_WRITE = """
+import sys, time
+import torch
+from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint
+
+path = sys.argv[1]
+state = load_checkpoint(path)
+state["counters"]["frames"] = -1  # a checkpoint that must never land
+
+def slow(obj, tmp):  # half a checkpoint on disk, then the kill
+    torch.save(obj, tmp)
+    with open(tmp, "r+b") as f:
+        f.truncate(f.seek(0, 2) // 2)
+    print("writing", flush=True)
+    time.sleep(120)
+
+atomic_save(state, path, saver=slow)
+"""
+
+
+def test_sigkill_mid_checkpoint_loses_nothing(tmp_path):
+    """A process killed (SIGKILL) while writing checkpoint.pt leaves the last checkpoint
+    whole; the resume takes the directory over and removes the unfinished write."""
+    train(_cfg(collector={"total_frames": 1024}), tmp_path, progress=False)
+    ck = tmp_path / "checkpoint.pt"
+    before = ck.read_bytes()
+    p = subprocess.Popen([sys.executable, "-c", _SLOW_WRITE, str(ck)], stdout=subprocess.PIPE,
+                         text=True)  # fmt: skip
+    assert p.stdout.readline().strip() == "writing"
+    p.kill()
+    p.wait(timeout=30)
+    assert ck.read_bytes() == before
+    assert [q.name for q in tmp_path.glob(".checkpoint.pt.*.tmp.pt")], "the unfinished write"
+    s = train(_cfg(resume=str(tmp_path), collector={"total_frames": 2048}), tmp_path,
+              progress=False)  # fmt: skip
+    assert s["total_frames"] == 2048 and not list(tmp_path.glob(".*.tmp*"))
+
+
+@pytest.mark.slow
+def test_two_recipes_at_once_and_a_killed_one_taken_over(tmp_path):
+    """Two real recipe processes into one run_dir: the second is refused naming the first's
+    pid; SIGKILL the first, and a resume takes its directory over, saying whose it was."""
+    d = tmp_path / "run"
+    args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1")
+    first = _recipe(tmp_path, *args, "collector.total_frames=400000", f"run_dir={d}")
+    deadline = time.time() + 120
+    while not (d / "checkpoint.pt").exists():
+        assert first.poll() is None and time.time() < deadline, first.communicate()[1][-3000:]
+        time.sleep(0.05)
+    second = _recipe(tmp_path, *args, "collector.total_frames=2048", f"run_dir={d}")
+    _, err = second.communicate(timeout=120)
+    assert second.returncode != 0 and f"another run holds it (pid {first.pid}" in err, err[-2000:]
+    first.send_signal(signal.SIGKILL)
+    first.communicate(timeout=30)
+    done = load_checkpoint(d)["counters"]["frames"]
+    third = _recipe(tmp_path, f"resume={d}", f"collector.total_frames={done + 1024}")
+    _, err = third.communicate(timeout=300)
+    assert third.returncode == 0, err[-3000:]
+    assert f"taking over from a run that ended without releasing it (pid {first.pid}" in err
+    assert json.loads((d / "summary.json").read_text())["total_frames"] == done + 1024
+    assert not (d / OWNER_FILE).exists()
+
+
+@pytest.mark.slow
+def test_sigint_ends_with_a_checkpoint_and_resumes(tmp_path):
+    """Ctrl-C (SIGINT) to a real recipe: it saves, exits 130, says how to resume; the resume
+    (the run directory alone) finishes the budget."""
+    d = tmp_path / "run"
+    args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1")
+    p = _recipe(tmp_path, *args, "collector.total_frames=12288", f"run_dir={d}")
+    deadline = time.time() + 120
+    while not (d / "checkpoint.pt").exists():
+        assert p.poll() is None and time.time() < deadline, p.communicate()[1][-3000:]
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 128 + signal.SIGINT, err[-3000:]
+    s = json.loads((d / "summary.json").read_text())
+    assert s["stop_reason"] == "interrupted" and s["signal"] == "SIGINT"
+    assert f"resume={d}" in err and s["total_frames"] < 12288
+    resumed = _recipe(tmp_path, f"resume={d}")
+    _, err = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, err[-3000:]
+    assert json.loads((d / "summary.json").read_text())["total_frames"] == 12288
+    assert not list(tmp_path.glob("outputs")), "hydra writes nothing of its own"
+
+
+def test_evaluate_names_a_bad_run_and_takes_one_scenario(tmp_path):
+    from torchrl_pc.evaluation.report import evaluate_run
+
+    (tmp_path / "file").write_text("")
+    (tmp_path / "empty").mkdir()
+    for path, named in [
+        ("missing", "missing: no such directory"),
+        ("file", "file: is a file, not a run directory"),
+        ("empty", "empty: has no summary.json"),
+    ]:
+        with pytest.raises(ValueError, match=f"run_dir=.*{named}"):
+            evaluate_run(tmp_path / path)
+    assert not (tmp_path / "missing").exists()
+    run = tmp_path / "run"
+    train(_cfg(collector={"total_frames": 1024}), run, progress=False)
+    with pytest.raises(ValueError, match=r"scenarios=\['nomnal'\]: \['nomnal'\] are not"):
+        evaluate_run(run, scenarios=["nomnal"])
+    assert not (run / "report").exists()
+    assert set(evaluate_run(run, scenarios="nominal")) == {"nominal"}  # one name, not letters

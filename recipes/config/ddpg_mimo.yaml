@@ -5,6 +5,7 @@ defaults:
   - train_schema
   - plant: distillation_column   # plant/distillation_column.yaml: tau 75 min, dt 10 min
   - preset: fast
+  - override hydra/job_logging: stdout
   - _self_
 
 env:
@@ -42,8 +43,11 @@ eval:
                          # trim (torchrl_pc.agents.integral_trim): it removes the weak-direction
                          # droop the bare actor leaves (seed 0 IAE 9.2 -> 3.1); null: the bare actor
 
+# hydra writes nothing: the recipe picks the run directory (run_dir, the resumed run's, or a
+# new outputs/<date>/<time>) after the config is validated, and the run writes config.yaml there.
 hydra:
   run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: .
+  output_subdir: null
   job:
     chdir: false

@@ -8,13 +8,17 @@ defaults:
   - train_schema
   - plant: paper_machine   # plant=<name>: any file in plant/ (the catalogue); or plant.tf=...
   - preset: fast
+  - override hydra/job_logging: stdout
   - _self_
 
 logger:
   exp_name: ddpg_siso
 
+# hydra writes nothing: the recipe picks the run directory (run_dir, the resumed run's, or a
+# new outputs/<date>/<time>) after the config is validated, and the run writes config.yaml there.
 hydra:
   run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: .
+  output_subdir: null
   job:
     chdir: false

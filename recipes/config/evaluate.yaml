@@ -1,3 +1,6 @@
+defaults:
+  - override hydra/job_logging: stdout
+  - _self_
 run: null            # the run directory to evaluate (holds policy.pt and summary.json)
 scenarios: null      # list of scenario names; null: every scenario that fits the plant
 model_error: false   # true: add the "Model error" table (torchrl_pc.evaluation.model_error)
@@ -8,9 +11,10 @@ logger:
   mode: offline
   project: torchrl-pc
   exp_name: evaluate
+# hydra writes nothing: the report goes to <run>/report/ once the run is found.
 hydra:
   run:
-    dir: ${oc.select:run,outputs}/report/.hydra_run
+    dir: .
   output_subdir: null
   job:
     chdir: false

@@ -53,22 +53,19 @@ def read_history(path: str | Path) -> list[dict]:
 class History:
     """Append-only ``history.csv`` with one pending row (see the module docstring)."""
 
-    def __init__(
-        self, path: str | Path, *, resume_rows: int | None = None, source: Path | None = None
-    ):
-        """A new history, or (``resume_rows``) the first rows of ``source`` (default
-        ``path``), the history of the run being resumed."""
+    def __init__(self, path: str | Path, *, resume_rows: int | None = None):
+        """A new history, or (``resume_rows``) the first rows of the one at ``path``, the
+        history of the run being resumed."""
         self.path = Path(path)
         self.pending: dict | None = None
         if resume_rows is None:
             self._rewrite([])
             self.rows_written = 0
         else:
-            source = self.path if source is None else Path(source)
-            rows = read_history(source)[:resume_rows] if source.exists() else []
+            rows = read_history(self.path)[:resume_rows] if self.path.exists() else []
             if len(rows) != resume_rows:
                 raise ValueError(
-                    f"{source} holds {len(rows)} rows, its checkpoint {resume_rows}: "
+                    f"{self.path} holds {len(rows)} rows, its checkpoint {resume_rows}: "
                     "the run directory was changed after its checkpoint"
                 )
             self._rewrite(rows)

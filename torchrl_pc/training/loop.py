@@ -17,13 +17,17 @@ checkpoint and a ``summary.json`` naming the error.
 
 from __future__ import annotations
 
+import json
+import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
+from omegaconf import DictConfig, OmegaConf
 from torchrl.checkpoint import StopOnSignal
 from tqdm.auto import tqdm
 
 from torchrl_pc.training.config import TrainConfig, make_config
+from torchrl_pc.training.resume import frames_done, resume_dir, resumed_config
 from torchrl_pc.training.run import TrainingDiverged, TrainingRun
 
 __all__ = ["train"]
@@ -67,8 +71,21 @@ def train(
     TrainingDiverged
         A loss, Q-value or network became non-finite.
     """
-    cfg = make_config(cfg)
+    cfg = _config(cfg, run_dir)
+    start = frames_done(cfg.resume) if cfg.resume else 0
+    _say_total(cfg, start)
+    if start >= cfg.collector.total_frames and (summary := _summary_at(cfg, start)) is not None:
+        return summary  # a resume with nothing left to train
     run = TrainingRun(cfg, run_dir)
+    try:
+        return _loop(run, progress=progress, on_eval=on_eval)
+    finally:
+        run.close()
+
+
+def _loop(run: TrainingRun, *, progress: bool, on_eval) -> dict:
+    """Algorithm 1 on a built run, until a stop; then its summary (or the error raised)."""
+    cfg = run.cfg
     total = cfg.collector.total_frames
     bar = tqdm(total=total, initial=run.frames, disable=not progress, unit="frame", desc="ddpg")
     stop_reason = "total_frames"
@@ -103,9 +120,50 @@ def train(
             raise
         finally:
             bar.close()
-            run.close()
         interrupted = stop_reason == "interrupted"
         return run.finish(stop_reason, signal=signals.signal_name if interrupted else None)
+
+
+def _config(cfg, run_dir) -> TrainConfig:
+    """The validated config: with ``resume``, the checkpoint's own with the given keys on
+    top (only :data:`~torchrl_pc.training.resume.RESUMABLE` ones may change)."""
+    if isinstance(cfg, DictConfig):
+        cfg = OmegaConf.to_container(cfg, resolve=True)
+    checked = make_config(cfg)  # the given values, before any checkpoint is read
+    if not checked.resume:
+        return checked
+    given = cfg.to_dict() if isinstance(cfg, TrainConfig) else dict(cfg)
+    return resumed_config(checked.resume, {**given, "run_dir": str(run_dir)})
+
+
+def _say_total(cfg: TrainConfig, start: int) -> None:
+    """Warn where ``collector.total_frames`` is far from what the run collects: less than
+    the one whole batch it collects, or (a resume) no more than the frames already done."""
+    c = cfg.collector
+    if c.total_frames <= start:
+        warnings.warn(
+            f"collector.total_frames={c.total_frames}: the run at resume={cfg.resume} has "
+            f"collected {start} frames already, nothing to train (give a larger total to "
+            "extend it)",
+            stacklevel=3,
+        )
+    elif c.total_frames - start < c.frames_per_batch:
+        warnings.warn(
+            f"collector.total_frames={c.total_frames} is less than one batch of "
+            f"collector.frames_per_batch={c.frames_per_batch}: the run collects "
+            f"{start + c.frames_per_batch} frames",
+            stacklevel=3,
+        )
+
+
+def _summary_at(cfg: TrainConfig, frames: int) -> dict | None:
+    """The resumed run's ``summary.json`` if it was written at ``frames`` (else None)."""
+    try:
+        summary = json.loads((resume_dir(cfg.resume) / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    same = summary.get("total_frames") == frames and summary.get("stop_reason") != "interrupted"
+    return summary if same else None
 
 
 def _show(bar, result: dict, run: TrainingRun) -> None:

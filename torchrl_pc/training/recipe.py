@@ -6,17 +6,21 @@ from __future__ import annotations
 import json
 import signal
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from torchrl_pc.training.checkpoint import load_checkpoint
-from torchrl_pc.training.config import TrainConfig, make_config
+from torchrl_pc.training.config import make_config
 from torchrl_pc.training.export import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE
 from torchrl_pc.training.loop import train
+from torchrl_pc.training.resume import resumable_keys, resumed_config
 
-__all__ = ["compose_recipe", "run_recipe", "resumed_config"]
+__all__ = ["compose_recipe", "run_recipe", "resume_changes", "default_run_dir"]
+
+#: The recipes' config groups (a choice of one is not a key a resume may change).
+_GROUPS = ("plant", "preset")
 
 
 def compose_recipe(name: str, overrides: Sequence[str] = (), *, config_dir: str | Path):
@@ -44,39 +48,55 @@ def compose_recipe(name: str, overrides: Sequence[str] = (), *, config_dir: str 
         return compose(config_name=name, overrides=list(overrides))
 
 
-def resumed_config(cfg, overrides: list[str]) -> TrainConfig:
-    """The config of a resumed run: the checkpoint's own, with ``overrides`` on top.
+def resume_changes(cfg, overrides: Sequence[str]) -> dict:
+    """The keys this command line sets for a resume, with the values hydra composed.
 
-    ``resume=<run_dir>`` alone therefore continues the run as it was configured;
-    ``resume=<run_dir> collector.total_frames=400000`` extends it. Only ``key=value``
-    overrides apply (a ``preset=`` choice is already in the saved values).
+    A config group choice (``preset=``, ``plant=``) or a deletion (``~key``) is refused
+    naming it: a resume keeps the run's config, and only
+    :data:`~torchrl_pc.training.resume.RESUMABLE` keys may change.
     """
-    saved = load_checkpoint(cfg.resume, key="resume")["config"]
-    dotlist = [o.lstrip("+") for o in overrides if "=" in o and not o.startswith(("~", "preset="))]
-    merged = OmegaConf.merge(OmegaConf.create(saved), OmegaConf.from_dotlist(dotlist))
-    return make_config(OmegaConf.to_container(merged))
+    changes = OmegaConf.create({})
+    for override in overrides:
+        key, sep, value = override.lstrip("+").partition("=")
+        if override.startswith("~") or not sep or "." not in key and key in _GROUPS:
+            raise ValueError(
+                f"{override}: a resume keeps the run's config (a resume may change "
+                f"{resumable_keys()}); to train a new run from its networks with it: "
+                f"init_from={cfg.resume} {override}"
+            )
+        node = OmegaConf.select(cfg, key)
+        OmegaConf.update(changes, key, node, force_add=True)
+    return OmegaConf.to_container(changes, resolve=True)
+
+
+def default_run_dir(root: str | Path = "outputs") -> Path:
+    """A new ``<root>/<date>/<time>`` directory name (``-1``, ``-2`` ... if taken)."""
+    base = Path(root) / time.strftime("%Y-%m-%d") / time.strftime("%H-%M-%S")
+    path, k = base, 0
+    while path.exists():
+        k += 1
+        path = base.with_name(f"{base.name}-{k}")
+    return path
 
 
 def run_recipe(cfg) -> dict:
     """Train from a composed recipe config and print where the run's files are.
 
-    The config is validated before anything is built; with ``resume`` it is the
-    checkpoint's own, with this command line's overrides on top. The run directory
-    is ``run_dir`` if set, else the resumed run's directory, else hydra's output
-    directory. A run stopped by SIGINT or SIGTERM exits with 128 + the signal's
-    number after saving, and prints the command that resumes it.
+    The config is validated before anything is written; with ``resume`` it is the
+    checkpoint's own, with this command line's resumable keys on top
+    (:func:`resume_changes`), and the run continues in the resumed directory. Else the
+    run directory is ``run_dir`` if set, or a new ``outputs/<date>/<time>``. A run
+    stopped by SIGINT or SIGTERM exits with 128 + the signal's number after saving, and
+    prints the command that resumes it.
     """
     from hydra.core.hydra_config import HydraConfig
 
-    hydra_cfg = HydraConfig.get()
-    cfg = resumed_config(cfg, list(hydra_cfg.overrides.task)) if cfg.resume else make_config(cfg)
-    if cfg.run_dir:
+    if cfg.resume:  # the run's own config and directory, with the resumable keys given
+        cfg = resumed_config(cfg.resume, resume_changes(cfg, HydraConfig.get().overrides.task))
         run_dir = Path(cfg.run_dir)
-    elif cfg.resume:
-        r = Path(cfg.resume)
-        run_dir = r.parent if r.is_file() else r
     else:
-        run_dir = Path(hydra_cfg.runtime.output_dir)
+        cfg = make_config(cfg)
+        run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir()
     if cfg.relearn.model_based:  # online re-learning on an identified model
         from torchrl_pc.training.relearn import relearn
 

@@ -36,10 +36,12 @@ import torch
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.plants.identification import fit_arx
 from torchrl_pc.training.builders import make_plant_from_config
+from torchrl_pc.training.checkpoint import atomic_save
 from torchrl_pc.training.config import TrainConfig, make_config
 from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE, load_policy
 from torchrl_pc.training.loop import train
 from torchrl_pc.training.run import TrainingRun
+from torchrl_pc.training.run_dir import RunDirectory
 
 __all__ = ["relearn"]
 
@@ -67,7 +69,15 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
             "init_from without relearn.model_based)"
         )
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    claim = RunDirectory(run_dir).claim(new_run=True)  # the rounds' runs are inside it
+    try:
+        return _relearn(cfg, plant, run_dir)
+    finally:
+        claim.release()
+
+
+def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
+    """The rounds of :func:`relearn` in a claimed ``run_dir``."""
     criterion = criterion_for(plant)
     t0 = time.perf_counter()
     source, probes, rounds, check_env = str(cfg.init_from), [], [], None
@@ -106,7 +116,7 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
         if check["solved"]:
             break
     for name in (POLICY_FILE, ONNX_FILE):
-        shutil.copyfile(Path(source) / name, run_dir / name)
+        atomic_save(Path(source) / name, run_dir / name, saver=shutil.copyfile)
     last = rounds[-1]
     result = {
         "solved": last["solved"],
@@ -119,10 +129,9 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
         "stop_reason": "solved" if last["solved"] else "max_rounds",
         "policy": {"path": POLICY_FILE, "onnx": ONNX_FILE, "from": source},
     }
+    text = json.dumps(result, indent=1)
     for name in ("relearn.json", "summary.json"):
-        tmp = run_dir / f".{name}.tmp"
-        tmp.write_text(json.dumps(result, indent=1))
-        tmp.replace(run_dir / name)
+        atomic_save(text, run_dir / name, saver=lambda t, p: Path(p).write_text(t))
     return result
 
 

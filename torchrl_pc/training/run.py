@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import torch
+from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -52,6 +53,8 @@ from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.history import History
 from torchrl_pc.training.export import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE, export_policy
 from torchrl_pc.training.logging import log_figure, make_logger
+from torchrl_pc.training.resume import check_resume_dir
+from torchrl_pc.training.run_dir import RunDirectory
 from torchrl_pc.training.solve import SolveTracker
 from torchrl_pc.training.torchrl_state import (
     collector_carrier,
@@ -60,7 +63,10 @@ from torchrl_pc.training.torchrl_state import (
     set_collector_carrier,
 )
 
-__all__ = ["TrainingRun", "TrainingDiverged", "REPLAY_KEYS"]
+__all__ = ["TrainingRun", "TrainingDiverged", "REPLAY_KEYS", "CONFIG_FILE"]
+
+#: The run's config as built (YAML), written beside its checkpoint.
+CONFIG_FILE = "config.yaml"
 
 #: What a transition keeps in the replay memory.
 REPLAY_KEYS = (
@@ -87,8 +93,11 @@ class TrainingRun:
         run continues from that checkpoint; with ``cfg.init_from`` it starts from a
         trained run's networks.
     run_dir : path
-        Where ``checkpoint.pt``, ``history.csv``, ``policy.pt2`` / ``policy.onnx`` (the kept
-        actor, exported by :meth:`finish`) and ``summary.json`` go.
+        Where ``checkpoint.pt``, ``history.csv``, ``config.yaml``, ``policy.pt2`` /
+        ``policy.onnx`` (the kept actor, exported by :meth:`finish`) and ``summary.json``
+        go. Claimed (:class:`~torchrl_pc.training.run_dir.RunDirectory`) from before the
+        first write to :meth:`close`: a directory another run holds, or (a new run) one that
+        holds a run already, is refused; with ``resume`` it must be the resumed run's.
 
     Examples
     --------
@@ -105,7 +114,21 @@ class TrainingRun:
     def __init__(self, cfg: TrainConfig, run_dir: str | Path):
         self.cfg = cfg
         self.run_dir = Path(run_dir)
-        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if cfg.resume:
+            check_resume_dir(cfg.resume, self.run_dir)
+        # The directory is this run's from the first write to close(); a failed start
+        # leaves nothing (the plant, env and agent are built before it is claimed).
+        self._claim = RunDirectory(self.run_dir, key="resume" if cfg.resume else "run_dir")
+        self.collector = None
+        try:
+            self._build(cfg)
+        except BaseException:
+            if self.collector is not None:
+                self.collector.shutdown()
+            self._claim.release(failed_start=True)
+            raise
+
+    def _build(self, cfg: TrainConfig) -> None:
         torch.manual_seed(cfg.seed)
         self.plant = make_plant_from_config(cfg.plant)
         self.family = make_family_from_config(self.plant, cfg.plant)
@@ -164,13 +187,13 @@ class TrainingRun:
         self.solve = SolveTracker(keep=cfg.eval.keep)
         self.frames = self.updates = self.evals = 0
         self.next_eval = cfg.eval.every_frames
+        self._claim.claim(new_run=not cfg.resume)  # nothing is written before this
         state = load_checkpoint(cfg.resume, key="resume") if cfg.resume else None
         if state is not None and "history_rows" not in state:
             raise _misfit("resume", cfg.resume, KeyError("history_rows (an older layout)"))
         self.history = History(
             self.run_dir / "history.csv",
             resume_rows=None if state is None else int(state["history_rows"]),
-            source=None if state is None else _run_dir_of(cfg.resume) / "history.csv",
         )
         self.kept_actor: dict | None = None  # the weights finish() exports as policy.pt2
         self.last_metrics: dict | None = None
@@ -191,6 +214,7 @@ class TrainingRun:
         self._checkpointed_at = (self.evals, time.perf_counter())
         self._batches = None
         self.logger = make_logger(cfg.logger, self.run_dir, cfg.to_dict())
+        _write_text(self.run_dir / CONFIG_FILE, OmegaConf.to_yaml(self._config_as_built()))
 
     # ------------------------------------------------------------------ building
     def _collection_policy(self):
@@ -467,7 +491,11 @@ class TrainingRun:
         return summary
 
     def close(self) -> None:
-        self.collector.shutdown()
+        """Stop the collector and release the run directory."""
+        try:
+            self.collector.shutdown()
+        finally:
+            self._claim.release()
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
@@ -675,20 +703,14 @@ def _misfit(key: str, source, err: Exception, hint: str = "") -> ValueError:
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    atomic_save(
-        obj,
-        path,
-        saver=lambda o, p: Path(p).write_text(json.dumps(o, indent=2, default=_json)),
-    )
+    _write_text(path, json.dumps(obj, indent=2, default=_json))
+
+
+def _write_text(path: Path, text: str) -> None:
+    atomic_save(text, path, saver=lambda t, p: Path(p).write_text(t))
 
 
 def _json(o):
     if isinstance(o, torch.Tensor):
         return o.tolist()
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _run_dir_of(path) -> Path:
-    """The run directory of a ``resume`` path (the directory, or a checkpoint's parent)."""
-    path = Path(path)
-    return path if path.is_dir() else path.parent
