@@ -148,6 +148,59 @@ def test_atomic_save_never_leaves_half_files(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["ck.pt"]
 
 
+@pytest.mark.parametrize(
+    "ss,tf",
+    [
+        ("{A: [[0.9]], B: [[1.0]], C: [[0.2]], dt: 1.0}", "{num: [0.2], den: [1, -0.9], dt: 1.0}"),
+        (  # continuous, discretised by zero-order hold: 1 / (10 s + 1) at 2 s
+            "{A: [[-0.1]], B: [[0.1]], C: [[1.0]], D: [[0.0]], sample_time: 2.0}",
+            "{num: [1.0], den: [10.0, 1.0], sample_time: 2.0}",
+        ),
+    ],
+    ids=["discrete", "continuous"],
+)
+def test_a_state_space_plant_is_the_same_model_as_its_transfer_function(make_cfg, ss, tf):
+    from torchrl_pc.training import make_config, make_plant_from_config
+
+    box = ("plant.u_bounds=[0, 10]", "plant.y_bounds=[0, 10]")
+    a = make_plant_from_config(make_config(make_cfg(f"plant.ss={ss}", *box)).plant)
+    b = make_plant_from_config(make_config(make_cfg(f"plant.tf={tf}", *box)).plant)
+    u = torch.rand(40, 1, dtype=torch.float64) * 10
+    ya = a.simulate(u, torch.zeros(a.n_x, dtype=torch.float64))[1]
+    yb = b.simulate(u, torch.zeros(b.n_x, dtype=torch.float64))[1]
+    assert a.dt == b.dt and torch.allclose(ya, yb, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "plant,named",
+    [
+        ({"ss": {"A": [[1, 2]], "B": [[1]], "C": [[1]], "dt": 1.0}}, "plant.ss=.*A must be square"),
+        ({"ss": {"A": [[0.5]], "B": [[1], [2]], "C": [[1]], "dt": 1.0}}, "plant.ss=.*B must have"),
+        ({"ss": {"A": [[0.5]], "B": [["x"]], "C": [[1]], "dt": 1}}, "plant.ss.B=.*'x' is not a"),
+        (
+            {"ss": {"A": [[0.5]], "B": [[0]], "C": [[1]], "dt": 1}},
+            r"plant.ss.B=\[\[0\]\]: all zeros",
+        ),
+        ({"ss": {"A": [[0.5]], "C": [[1]], "dt": 1}}, r"plant.ss needs A, B and C.*\['B'\]"),
+        ({"ss": {"A": [[0.5]], "B": [[1]], "C": [[1]]}}, "plant.ss: give dt .* or sample_time"),
+        (
+            {"ss": {"A": 0.5, "B": 1, "C": 1, "dt": 1}, "tf": {"num": [1], "den": [1, 0], "dt": 1}},
+            "give plant.tf .* or plant.ss, not both",
+        ),
+        ({"tf": {"num": [1, -1], "den": [1, -0.5], "dt": 1.0}}, "steady-state gain is zero"),
+        ({"name": "paper_machine", "gain_scale": -1.0}, "no two setpoints in the output box"),
+        ({"tf": {"num": [1e-3], "den": [1, -0.9], "dt": 1.0}}, "keeps 1 reachable setpoint"),
+    ],
+    ids=["A", "B rows", "entry", "zero B", "missing", "no dt", "both", "zero gain", "sign", "tiny"],
+)
+def test_a_plant_that_cannot_be_tracked_is_refused_by_name(tmp_path, plant, named):
+    box = {"u_bounds": [0, 10], "y_bounds": [0, 10]} if "name" not in plant else {}
+    with pytest.raises(ValueError, match=named):
+        train({"plant": {**plant, **box}, "logger": {"backend": "none"}}, tmp_path / "r",
+              progress=False)  # fmt: skip
+    assert not (tmp_path / "r").exists()
+
+
 def test_custom_plant_from_config(make_cfg, tmp_path):
     cfg = make_cfg(
         *SMALL,

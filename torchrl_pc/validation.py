@@ -33,6 +33,7 @@ __all__ = [
     "check_hidden",
     "check_bounds",
     "check_coefficients",
+    "check_matrix",
 ]
 
 
@@ -129,3 +130,23 @@ def check_coefficients(key: str, value, *, denominator: bool = False) -> None:
             raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; must be {form}")
     if denominator and not any(value_list):
         raise ValueError(f"{key}={value!r}: a denominator cannot be all zeros")
+
+
+def check_matrix(key: str, value) -> list[list[float]]:
+    """A matrix as rows: a non-empty list of equally long, non-empty lists of finite
+    numbers (one number is a 1 x 1 matrix, a flat list one row); returns it as rows."""
+    form = "must be a matrix: a list of rows, each a list of finite numbers"
+    rows = [[value]] if _is_number(value) else value
+    if not isinstance(rows, (list, tuple)) or not rows:
+        raise ValueError(f"{key}={value!r}: {form}")
+    if all(_is_number(v) for v in rows):
+        rows = [list(rows)]
+    if not all(isinstance(r, (list, tuple)) and r for r in rows):
+        raise ValueError(f"{key}={value!r}: {form}")
+    for r in rows:
+        for v in r:
+            if not _is_number(v) or not math.isfinite(v):
+                raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; {form}")
+    if len({len(r) for r in rows}) != 1:
+        raise ValueError(f"{key}={value!r}: its rows have {[len(r) for r in rows]} entries")
+    return [list(r) for r in rows]

@@ -97,10 +97,32 @@ def _default_sampler(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> SetpointS
         lo, hi = math.ceil(float(y_bounds.low[0])), math.floor(float(y_bounds.high[0]))
         values = torch.arange(lo, hi + 1, dtype=_F64).unsqueeze(-1)
         values = values[~_unreachable(plant, u_bounds, values)] if len(values) else values
-        if len(values):  # the integers in the box that a bounded input holds
+        if len(values) >= 2:  # the integers in the box that a bounded input holds
             return FiniteSetpoints(values)
-        return make_sampler("range", plant, u_bounds, y_bounds)
+        low, high = _reachable_outputs(plant, u_bounds, y_bounds)
+        return make_sampler({"kind": "range", "low": low, "high": high}, plant, u_bounds, y_bounds)
     return make_sampler("reachable", plant, u_bounds, y_bounds)
+
+
+def _reachable_outputs(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> tuple[float, float]:
+    """The outputs of a one-output plant that a constant input in the box holds, inside the
+    output box; a ``ValueError`` naming the plant where that is one point or none."""
+    ends = (u_bounds.low @ plant.dc_gain.T, u_bounds.high @ plant.dc_gain.T)
+    if plant.n_u == 1:
+        reach = sorted(float(e[0]) for e in ends)
+    else:  # several inputs: each at whichever end raises or lowers the output
+        g = plant.dc_gain[0]
+        reach = [float(torch.where(g > 0, b, a) @ g) for a, b in ((u_bounds.high, u_bounds.low),
+                 (u_bounds.low, u_bounds.high))]  # fmt: skip
+    low, high = max(reach[0], float(y_bounds.low[0])), min(reach[1], float(y_bounds.high[0]))
+    if high - low <= 1e-9 * (1.0 + abs(high)):
+        raise ValueError(
+            f"plant {plant.name!r}: no two setpoints in the output box {y_bounds} can be held: a "
+            f"constant input in {u_bounds} holds outputs in [{reach[0]:.4g}, {reach[1]:.4g}] "
+            f"(dc gain {plant.dc_gain.tolist()}); check the gain's sign (plant.gain_scale, "
+            "plant.tf) and the boxes (plant.u_bounds, plant.y_bounds)"
+        )
+    return low, high
 
 
 class ProcessControlEnv(EnvBase):

@@ -41,14 +41,17 @@ __all__ = [
 
 
 def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
-    """The ``plant`` section: a catalogue ``name`` (with ``kwargs``), or a transfer function.
+    """The ``plant`` section: a catalogue ``name`` (with ``kwargs``), a transfer function or
+    a state-space model.
 
     ``tf: {num, den, dt}`` gives a discrete transfer function (``dt`` its sample
     time), ``tf: {num, den, sample_time}`` a continuous one discretised by
-    zero-order hold at ``sample_time``. ``u_bounds`` / ``y_bounds`` override or
-    supply the bounds. MIMO: ``num``/``den`` as nested lists ``[n_y][n_u][coeffs]``.
-    ``gain_scale`` multiplies the plant's gain (its ``B`` and ``D``): the journal's
-    plant change for online re-learning is ``gain_scale=2``.
+    zero-order hold at ``sample_time``; ``ss: {A, B, C, D, dt}`` and ``ss: {A, B, C, D,
+    sample_time}`` the same in state space (``D`` zeros when left out). ``u_bounds`` /
+    ``y_bounds`` override or supply the bounds. MIMO: ``num``/``den`` as nested lists
+    ``[n_y][n_u][coeffs]``. ``gain_scale`` multiplies the plant's gain (its ``B`` and
+    ``D``): the journal's plant change for online re-learning is ``gain_scale=2``. A plant
+    with a zero steady-state gain in some loop is refused.
 
     Examples
     --------
@@ -62,10 +65,27 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     if cfg.gain_scale != 1.0:
         s = cfg.gain_scale
         plant = plant.replace(B=plant.B * s, D=plant.D * s, name=f"{plant.name} (gain x{s:g})")
+    _check_gain(plant, "plant.tf" if cfg.tf else "plant.ss" if cfg.ss else "plant.name")
     delay = _delay_samples(cfg, plant)
     if any(delay):
         plant = plant.with_input_delay(delay)
     return plant
+
+
+def _check_gain(plant: LTIPlant, key: str) -> None:
+    """Refuse a plant with an output no input moves at steady state, or an input that moves
+    no output: a setpoint tracker has nothing to learn in that loop."""
+    g = plant.dc_gain
+    scale = float(g.abs().max())
+    dead_y = [i for i in range(plant.n_y) if float(g[i].abs().max()) <= 1e-9 * max(scale, 1.0)]
+    dead_u = [j for j in range(plant.n_u) if float(g[:, j].abs().max()) <= 1e-9 * max(scale, 1.0)]
+    if dead_y or dead_u:
+        what = f"outputs {dead_y}" if dead_y else f"inputs {dead_u}"
+        raise ValueError(
+            f"plant {plant.name!r} ({key}): its steady-state gain is zero for {what} "
+            f"(dc gain {g.tolist()}): no constant input holds a setpoint there; a setpoint "
+            "tracker needs a non-zero gain in every loop"
+        )
 
 
 def make_family_from_config(plant: LTIPlant, cfg: PlantConfig | Mapping) -> PlantFamily | None:
@@ -107,8 +127,19 @@ def _delay_samples(cfg: PlantConfig, plant: LTIPlant) -> list[int]:
 
 
 def _plant_from_config(cfg: PlantConfig) -> LTIPlant:
-    ub, yb, tf = cfg.u_bounds, cfg.y_bounds, cfg.tf
-    if tf is not None:
+    ub, yb, tf, ss = cfg.u_bounds, cfg.y_bounds, cfg.tf, cfg.ss
+    if ss is not None:
+        given = {"A": ss.A, "B": ss.B, "C": ss.C, "D": ss.D, "dt": ss.dt}
+        given["sample_time"] = ss.sample_time
+        shown = {k: v for k, v in given.items() if v is not None}
+        with _named("plant.ss", shown):
+            D = ss.D if ss.D is not None else [[0.0] * len(ss.B[0]) for _ in ss.C]
+            if ss.dt is not None:
+                plant = LTIPlant(ss.A, ss.B, ss.C, D, dt=float(ss.dt), name="custom")
+            else:
+                sys = control.ss(ss.A, ss.B, ss.C, D)
+                plant = LTIPlant.from_control(sys, dt=float(ss.sample_time), name="custom")
+    elif tf is not None:
         given = {"num": tf.num, "den": tf.den, "dt": tf.dt, "sample_time": tf.sample_time}
         shown = {k: v for k, v in given.items() if v is not None}
         with _named("plant.tf", shown):

@@ -40,6 +40,7 @@ from torchrl_pc.validation import (
     check_choice,
     check_coefficients,
     check_int,
+    check_matrix,
     check_range,
 )
 
@@ -47,6 +48,7 @@ __all__ = [
     "PlantConfig",
     "FamilyConfig",
     "TransferFunctionConfig",
+    "StateSpaceConfig",
     "EnvConfig",
     "AgentConfig",
     "LossConfig",
@@ -82,21 +84,55 @@ class TransferFunctionConfig:
     def __post_init__(self):
         if self.num is None or self.den is None:
             raise ValueError("plant.tf needs both num and den")
-        if (self.dt is None) == (self.sample_time is None):
-            raise ValueError(
-                "plant.tf: give dt (a discrete system) or sample_time (a continuous system "
-                f"to discretise), exactly one; got dt={self.dt}, sample_time={self.sample_time}"
-            )
-        for k in ("dt", "sample_time"):
-            v = getattr(self, k)
-            if v is not None:
-                check_range(f"plant.tf.{k}", v, low=0.0, low_open=True)
+        _check_sampling("plant.tf", self.dt, self.sample_time)
         check_coefficients("plant.tf.num", self.num)
         check_coefficients("plant.tf.den", self.den, denominator=True)
         if not any(_leaves(self.num)):
             raise ValueError(
                 f"plant.tf.num={self.num!r}: all zeros, the inputs do not move the outputs"
             )
+
+
+@dataclass
+class StateSpaceConfig:
+    """``plant.ss``: your own plant in state space, e.g. a first-principles linearisation
+    (``x+ = A x + B u, y = C x + D u`` for a discrete one)."""
+
+    A: Any = None
+    """State matrix ``[n_x][n_x]``."""
+    B: Any = None
+    """Input matrix ``[n_x][n_u]``."""
+    C: Any = None
+    """Output matrix ``[n_y][n_x]``."""
+    D: Any = None
+    """Feedthrough ``[n_y][n_u]`` (default: zeros)."""
+    dt: float | None = None
+    """Sample time of a discrete system ..."""
+    sample_time: float | None = None
+    """... or the zero-order-hold sample time of a continuous one (give one of the two)."""
+
+    def __post_init__(self):
+        missing = [k for k in ("A", "B", "C") if getattr(self, k) is None]
+        if missing:
+            raise ValueError(f"plant.ss needs A, B and C (D defaults to zeros); {missing} missing")
+        _check_sampling("plant.ss", self.dt, self.sample_time)
+        for k in ("A", "B", "C", "D"):
+            if getattr(self, k) is not None:
+                setattr(self, k, check_matrix(f"plant.ss.{k}", getattr(self, k)))
+        if not any(_leaves(self.B)) and not any(_leaves(self.D or [])):
+            raise ValueError(f"plant.ss.B={self.B!r}: all zeros, the inputs do not move the plant")
+
+
+def _check_sampling(key: str, dt, sample_time) -> None:
+    """Exactly one of ``dt`` (discrete) and ``sample_time`` (continuous), positive."""
+    if (dt is None) == (sample_time is None):
+        raise ValueError(
+            f"{key}: give dt (a discrete system) or sample_time (a continuous system "
+            f"to discretise), exactly one; got dt={dt}, sample_time={sample_time}"
+        )
+    for k, v in (("dt", dt), ("sample_time", sample_time)):
+        if v is not None:
+            check_range(f"{key}.{k}", v, low=0.0, low_open=True)
 
 
 @dataclass
@@ -118,17 +154,22 @@ class FamilyConfig:
 
 @dataclass
 class PlantConfig:
-    """The ``plant`` section: a catalogue plant or your own transfer function."""
+    """The ``plant`` section: a catalogue plant, or your own transfer function or state space."""
 
     name: str = "paper_machine"
-    """Catalogue entry (``torchrl_pc.plants.PLANTS``), used when ``tf`` is not given."""
+    """Catalogue entry (``torchrl_pc.plants.PLANTS``), used when neither ``tf`` nor ``ss``
+    is given."""
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Arguments of the catalogue factory, e.g. ``{tau: 75.0, dt: 10.0}`` for the column."""
     tf: Any = None
     """Your own plant: ``{num, den, dt}`` (discrete) or ``{num, den, sample_time}``
     (a :class:`TransferFunctionConfig`; typed ``Any`` so hydra can set it from the command line)."""
+    ss: Any = None
+    """... or in state space: ``{A, B, C, D, dt}`` or ``{A, B, C, D, sample_time}``
+    (a :class:`StateSpaceConfig`; ``D`` may be left out)."""
     u_bounds: Any = None
-    """Input box ``[low, high]`` (per input for MIMO); needed with ``tf``, else the catalogue's."""
+    """Input box ``[low, high]`` (per input for MIMO); needed with ``tf`` or ``ss``, else the
+    catalogue's."""
     y_bounds: Any = None
     """Output box, as ``u_bounds``."""
     gain_scale: float = 1.0
@@ -141,21 +182,16 @@ class PlantConfig:
     """Train on a family of plants around this one (model error); unset: the plant alone."""
 
     def __post_init__(self):
-        if self.tf is not None and not isinstance(self.tf, TransferFunctionConfig):
-            if not isinstance(self.tf, Mapping):
-                raise ValueError(f"plant.tf={self.tf!r}: must be a mapping {{num, den, dt}}")
-            allowed = [f.name for f in fields(TransferFunctionConfig)]
-            unknown = sorted(set(self.tf) - set(allowed))
-            if unknown:
-                raise ValueError(
-                    f"unknown key plant.tf.{unknown[0]}; allowed in plant.tf: {allowed}"
-                )
-            self.tf = TransferFunctionConfig(**self.tf)
-        if self.tf is None:
+        self.tf = _subsection("plant.tf", self.tf, TransferFunctionConfig, "{num, den, dt}")
+        self.ss = _subsection("plant.ss", self.ss, StateSpaceConfig, "{A, B, C, D, dt}")
+        if self.tf is not None and self.ss is not None:
+            raise ValueError("give plant.tf (a transfer function) or plant.ss, not both")
+        own = "plant.tf" if self.tf is not None else "plant.ss" if self.ss is not None else None
+        if own is None:
             check_choice("plant.name", self.name, tuple(PLANTS))
         elif self.u_bounds is None or self.y_bounds is None:
             raise ValueError(
-                "a plant given by plant.tf needs plant.u_bounds and plant.y_bounds "
+                f"a plant given by {own} needs plant.u_bounds and plant.y_bounds "
                 "(the boxes the controller and the setpoints live in)"
             )
         for key in ("u_bounds", "y_bounds"):
@@ -573,6 +609,19 @@ def make_config(cfg: TrainConfig | DictConfig | Mapping | None = None) -> TrainC
         raise ValueError(f"{err.full_key}: {msg}") from None
 
 
+def _subsection(key: str, value, kind: type, form: str):
+    """``value`` (a mapping from the command line or a dict) as the dataclass ``kind``."""
+    if value is None or isinstance(value, kind):
+        return value
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{key}={value!r}: must be a mapping {form}")
+    allowed = [f.name for f in fields(kind)]
+    unknown = sorted(set(value) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown key {key}.{unknown[0]}; allowed in {key}: {allowed}")
+    return kind(**value)
+
+
 def _leaves(value) -> list:
     """The numbers of a nested list of coefficients."""
     if isinstance(value, (list, tuple)):
@@ -582,7 +631,11 @@ def _leaves(value) -> list:
 
 def _section_type(dotted: str):
     """The dataclass of a dotted section name (``plant.tf`` -> TransferFunctionConfig)."""
-    sections = {"plant.tf": TransferFunctionConfig, "plant.family": FamilyConfig}
+    sections = {
+        "plant.tf": TransferFunctionConfig,
+        "plant.ss": StateSpaceConfig,
+        "plant.family": FamilyConfig,
+    }
     sections.update({f.name: f.default_factory for f in fields(TrainConfig) if f.name in _SECTIONS})
     return sections.get(dotted)
 
