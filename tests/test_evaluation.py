@@ -100,3 +100,23 @@ def test_unseen_setpoints_and_mimo_scenarios():
     assert res["summary"]["iae_seed_min"] == min(iaes) < max(iaes) == res["summary"]["iae_seed_max"]
     assert res["summary"]["mean_iae"] == pytest.approx(sum(iaes) / len(iaes), rel=1e-12)
     assert res["episodes"]["iae"].numel() == 5 * sc.y0.shape[0]
+
+
+def test_reports_tune_pi_as_an_engineer_would():
+    """The paper's IMC PI (lambda one sample) is in the paper machine's and the column's
+    reports; on a plant with dead time only SIMC is (the fixed lambda oscillates there), unless
+    a lambda is asked for."""
+    from torchrl_pc.evaluation.report import controllers_for
+    from torchrl_pc.plants import fopdt
+
+    policy = lambda obs: obs[:, :1]  # noqa: E731
+    assert "PI (IMC, lambda=1)" in controllers_for(paper_machine(), policy)
+    assert "PI (IMC, lambda=50)" in controllers_for(distillation_column(), policy)
+    names = set(controllers_for(fopdt(), policy))
+    assert "PI (SIMC)" in names and not any(n.startswith("PI (IMC") for n in names), names
+    assert "PI (IMC, lambda=4)" in controllers_for(fopdt(), policy, pi_lambda=4.0)
+    sc = scenarios_for(fopdt())["nominal"]
+    simc = controllers_for(fopdt(), policy)["PI (SIMC)"]
+    imc = controllers_for(fopdt(), policy, pi_lambda=1.0)["PI (IMC, lambda=1)"]
+    iae = lambda c: float(run_scenario(sc, c, fopdt())["episodes"]["iae"].mean())  # noqa: E731
+    assert iae(imc) > 5 * iae(simc)  # why the fixed-lambda row left the reports

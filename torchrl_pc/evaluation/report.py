@@ -120,11 +120,16 @@ def controllers_for(
     trim: dict | None = None,
     layout: dict[str, slice] | None = None,
 ):
-    """Learned policy, IMC PI, SIMC PI, constrained MPC, and the deadbeat law where it applies.
+    """Learned policy, SIMC PI, constrained MPC, the paper's IMC PI on the paper's plants,
+    and the deadbeat law where it applies.
 
     SIMC PI (Skogestad 2003, ``tau_c = theta``) is decentralised on the diagonal pairing
     where the RGA allows it (:func:`~torchrl_pc.baselines.pi.diagonal_pairing_ok`), else
-    on the static decoupler, as the IMC PI always is.
+    on the static decoupler, as the IMC PI always is. The IMC PI, ``lambda`` one sample
+    (five on the column), is the paper machine's and the column's comparison; on other
+    plants it is left out unless ``pi_lambda`` asks for it: a fixed ``lambda`` ignores dead
+    time (on ``fopdt`` it oscillates where SIMC settles), and SIMC is the rule an engineer
+    tunes such a loop with.
 
     With ``trim`` (``{"gain", "window"}``, as a run's summary records it) and the
     observation ``layout``, the learned policy also appears inside its
@@ -140,9 +145,10 @@ def controllers_for(
         ctrls["ddpg + trim"] = IntegralTrim(
             policy, layout, **trim_settings(trim, plant.y_bounds, plant=plant)
         )
+    if plant.name in PAPER_PLANTS or pi_lambda is not None:
+        ctrls[f"PI (IMC, lambda={lam:g})"] = PIController(plant, lam)
     ctrls.update(
         {
-            f"PI (IMC, lambda={lam:g})": PIController(plant, lam),
             "PI (SIMC)": PIController(
                 plant, tuning="simc", decouple=plant.n_y == 1 or not diagonal_pairing_ok(plant)
             ),
