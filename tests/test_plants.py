@@ -171,3 +171,35 @@ def test_delay_from_config_and_dead_time_rounding():
         make_plant_from_config({"name": "paper_machine", "delay": 1, "dead_time": 1.0})
     with pytest.raises(ValueError, match="one per input"):
         LTIPlant([[0.5]], [[1.0]], [[1.0]], dt=1.0).with_input_delay([1, 2])
+
+
+@pytest.mark.parametrize("point", ["quadruple_tank", "quadruple_tank_nmp"])
+def test_quadruple_tank_is_johanssons_transfer_matrix(point):
+    """Both operating points against the transfer matrix of Johansson's (2000) eq 3,
+    discretised and simulated by python-control; the minimum-phase point's transmission
+    zeros lie inside the unit circle, the other one's not. (Eq 3 writes ``c_1`` in ``G_12``
+    and ``c_2`` in ``G_21``, i.e. the pump gain of the diagonal; the off-diagonal pump's own
+    gain is what the mass balances give, so the reference here uses ``k_2`` and ``k_1``
+    there: the two differ by 1-5 % at these points.)"""
+    from torchrl_pc.plants.catalogue import QUADRUPLE_TANK as q
+
+    op = q["minimum_phase" if point == "quadruple_tank" else "non_minimum_phase"]
+    T = [q["A"][i] / q["a"][i] * np.sqrt(2 * op["h0"][i] / q["g"]) for i in range(4)]
+    (k1, k2), (g1, g2) = op["k"], op["gamma"]
+    c = lambda i, k: T[i] * k * q["kc"] / q["A"][i]  # noqa: E731  (c_i with pump gain k)
+    first = lambda c, t: ([c], [t, 1.0])  # noqa: E731
+    second = lambda c, ta, tb: ([c], list(np.polymul([ta, 1.0], [tb, 1.0])))  # noqa: E731
+    elems = [
+        [first(g1 * c(0, k1), T[0]), second((1 - g2) * c(0, k2), T[2], T[0])],
+        [second((1 - g1) * c(1, k1), T[3], T[1]), first(g2 * c(1, k2), T[1])],
+    ]
+    G = control.tf([[e[0] for e in r] for r in elems], [[e[1] for e in r] for r in elems])
+    plant = make_plant(point)
+    sysd = control.c2d(control.ss(G), plant.dt, "zoh")
+    u = np.random.default_rng(1).uniform(-3, 3, size=(80, 2))
+    _, y = plant.simulate(torch.as_tensor(u))
+    np.testing.assert_allclose(y.numpy(), _forced(sysd, u), atol=1e-9, rtol=0)
+    zeros = control.zeros(control.ss(*(t.numpy() for t in (plant.A, plant.B, plant.C, plant.D)),
+                                     plant.dt))  # fmt: skip
+    outside = int((np.abs(zeros) > 1).sum())
+    assert outside == (0 if point == "quadruple_tank" else 1), zeros

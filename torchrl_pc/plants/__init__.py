@@ -13,6 +13,8 @@ from torchrl_pc.plants.catalogue import (
     paper_machine,
     sopdt,
     wood_berry,
+    quadruple_tank,
+    quadruple_tank_nmp,
 )
 from torchrl_pc.plants.lti import Box, LTIPlant
 
@@ -27,6 +29,8 @@ __all__ = [
     "delay_dominant",
     "inverse_response",
     "wood_berry",
+    "quadruple_tank",
+    "quadruple_tank_nmp",
     "make_plant",
     "PLANTS",
     "DISTILLATION_GAINS",

@@ -2,7 +2,8 @@
 
 The paper's two (the paper machine, the high-purity distillation column) and a
 catalogue of textbook process loops: first and second order plus dead time,
-lag- and delay-dominant loops, an inverse-response loop, and the Wood-Berry column.
+lag- and delay-dominant loops, an inverse-response loop, the Wood-Berry column and the
+quadruple tank at both of its operating points.
 """
 
 from __future__ import annotations
@@ -21,10 +22,13 @@ __all__ = [
     "delay_dominant",
     "inverse_response",
     "wood_berry",
+    "quadruple_tank",
+    "quadruple_tank_nmp",
     "make_plant",
     "PLANTS",
     "DISTILLATION_GAINS",
     "WOOD_BERRY",
+    "QUADRUPLE_TANK",
 ]
 
 #: Steady-state gains of the high-purity distillation column, eq (7) of the paper.
@@ -185,6 +189,99 @@ def wood_berry() -> LTIPlant:
     )
 
 
+#: Johansson (2000), "The quadruple-tank process", IEEE Trans. Control Syst. Technol. 8(3),
+#: Tables I and II: tank areas and outlet areas (cm^2), the level sensors' gain (V/cm), g
+#: (cm/s^2), and per operating point the levels (cm), pump gains (cm^3/(V s)) and valve
+#: splits gamma at the pump voltages ``v0`` (V).
+QUADRUPLE_TANK = {
+    "A": (28.0, 32.0, 28.0, 32.0),
+    "a": (0.071, 0.057, 0.071, 0.057),
+    "kc": 0.5,
+    "g": 981.0,
+    "minimum_phase": {
+        "h0": (12.4, 12.7, 1.8, 1.4),
+        "k": (3.33, 3.35),
+        "gamma": (0.70, 0.60),
+        "v0": (3.00, 3.00),
+    },
+    "non_minimum_phase": {
+        "h0": (12.6, 13.0, 4.8, 4.9),
+        "k": (3.14, 3.29),
+        "gamma": (0.43, 0.34),
+        "v0": (3.15, 3.15),
+    },
+}
+
+
+def _quadruple_tank(point: str, name: str, dt: float) -> LTIPlant:
+    """The linearised quadruple tank of Johansson (2000) at one operating point: his mass
+    balances linearised (the upper tank of each side fed by the other side's pump, so
+    ``G_12`` carries pump 2's gain, where the paper's eq 3 writes ``c_1``)."""
+    q, op = QUADRUPLE_TANK, QUADRUPLE_TANK[point]
+    A, a, h0 = q["A"], q["a"], op["h0"]
+    T = [A[i] / a[i] * float(np.sqrt(2.0 * h0[i] / q["g"])) for i in range(4)]  # s
+    (k1, k2), (g1, g2) = op["k"], op["gamma"]
+    Ac = np.array(
+        [
+            [-1 / T[0], 0.0, A[2] / (A[0] * T[2]), 0.0],
+            [0.0, -1 / T[1], 0.0, A[3] / (A[1] * T[3])],
+            [0.0, 0.0, -1 / T[2], 0.0],
+            [0.0, 0.0, 0.0, -1 / T[3]],
+        ]
+    )
+    Bc = np.array(
+        [
+            [g1 * k1 / A[0], 0.0],
+            [0.0, g2 * k2 / A[1]],
+            [0.0, (1 - g2) * k2 / A[2]],
+            [(1 - g1) * k1 / A[3], 0.0],
+        ]
+    )
+    Cc = np.array([[q["kc"], 0.0, 0.0, 0.0], [0.0, q["kc"], 0.0, 0.0]])
+    return LTIPlant.from_control(
+        control.ss(Ac, Bc, Cc, np.zeros((2, 2))),
+        dt=dt,
+        u_bounds=(-3.0, 3.0),
+        y_bounds=(-2.0, 2.0),
+        name=name,
+    )
+
+
+def quadruple_tank(dt: float = 10.0) -> LTIPlant:
+    """Johansson's quadruple tank (2000) at its minimum-phase operating point P-, 2x2.
+
+    Deviation variables around the operating point of :data:`QUADRUPLE_TANK`: the two pump
+    voltages ``u`` in [-3, 3] V around 3 V, the two lower levels' sensor voltages ``y`` in
+    [-2, 2] V (0.5 V/cm, so +-4 cm around 12.4 and 12.7 cm). The nonlinear mass balances
+    linearised at the point (time constants 62, 90, 23 and 30 s), discretised by
+    zero-order hold at ``dt`` seconds. Valve splits gamma 0.70 and 0.60: each pump feeds
+    mostly its own lower tank, the transmission zero is in the left half plane.
+
+    Examples
+    --------
+    >>> p = quadruple_tank()
+    >>> [[round(float(v), 2) for v in row] for row in p.dc_gain]
+    [[2.61, 1.5], [1.41, 2.84]]
+    """
+    return _quadruple_tank("minimum_phase", "quadruple_tank", dt)
+
+
+def quadruple_tank_nmp(dt: float = 10.0) -> LTIPlant:
+    """The quadruple tank at its non-minimum-phase operating point P+ (Johansson 2000).
+
+    As :func:`quadruple_tank`, at levels 12.6 and 13.0 cm (time constants 63, 91, 39 and
+    56 s) with valve splits 0.43 and 0.34: most of each pump's flow goes to the upper tank
+    on the other side, so a transmission zero lies in the right half plane (the hard
+    point: the diagonal pairing's RGA is negative).
+
+    Examples
+    --------
+    >>> float(quadruple_tank_nmp().dc_gain.det()) < 0
+    True
+    """
+    return _quadruple_tank("non_minimum_phase", "quadruple_tank_nmp", dt)
+
+
 #: Catalogue of named plants: name -> factory.
 PLANTS = {
     "paper_machine": paper_machine,
@@ -195,6 +292,8 @@ PLANTS = {
     "delay_dominant": delay_dominant,
     "inverse_response": inverse_response,
     "wood_berry": wood_berry,
+    "quadruple_tank": quadruple_tank,
+    "quadruple_tank_nmp": quadruple_tank_nmp,
 }
 
 
