@@ -187,6 +187,15 @@ def _recipe(cwd, *overrides):
     )
 
 
+def _wait_for_checkpoint(proc, run_dir, timeout=120):
+    """Until the recipe process ``proc`` has written ``run_dir/checkpoint.pt`` (it must keep
+    running meanwhile)."""
+    deadline = time.time() + timeout
+    while not (run_dir / "checkpoint.pt").exists():
+        assert proc.poll() is None and time.time() < deadline, proc.communicate()[1][-3000:]
+        time.sleep(0.05)
+
+
 @pytest.mark.slow
 def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     """A real SIGTERM to a real recipe process mid-training: it finishes the batch, writes
@@ -200,10 +209,7 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     )
     killed = tmp_path / "killed"
     p = _recipe(tmp_path, *args, f"run_dir={killed}")
-    deadline = time.time() + 120
-    while not (killed / "checkpoint.pt").exists():  # the first evaluation happened
-        assert p.poll() is None and time.time() < deadline, p.communicate()[1][-3000:]
-        time.sleep(0.05)
+    _wait_for_checkpoint(p, killed)  # the first evaluation happened
     p.send_signal(signal.SIGTERM)
     t0 = time.time()
     out, err = p.communicate(timeout=60)
@@ -406,10 +412,7 @@ def test_two_recipes_at_once_and_a_killed_one_taken_over(tmp_path):
     d = tmp_path / "run"
     args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1")
     first = _recipe(tmp_path, *args, "collector.total_frames=400000", f"run_dir={d}")
-    deadline = time.time() + 120
-    while not (d / "checkpoint.pt").exists():
-        assert first.poll() is None and time.time() < deadline, first.communicate()[1][-3000:]
-        time.sleep(0.05)
+    _wait_for_checkpoint(first, d)
     second = _recipe(tmp_path, *args, "collector.total_frames=2048", f"run_dir={d}")
     _, err = second.communicate(timeout=120)
     assert second.returncode != 0 and f"another run holds it (pid {first.pid}" in err, err[-2000:]
@@ -431,10 +434,7 @@ def test_sigint_ends_with_a_checkpoint_and_resumes(tmp_path):
     d = tmp_path / "run"
     args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1")
     p = _recipe(tmp_path, *args, "collector.total_frames=12288", f"run_dir={d}")
-    deadline = time.time() + 120
-    while not (d / "checkpoint.pt").exists():
-        assert p.poll() is None and time.time() < deadline, p.communicate()[1][-3000:]
-        time.sleep(0.05)
+    _wait_for_checkpoint(p, d)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 128 + signal.SIGINT, err[-3000:]

@@ -86,6 +86,13 @@ def _is_number(v) -> bool:
     return not isinstance(v, bool) and isinstance(v, (int, float))
 
 
+def _check_finite(key: str, value, entries, form: str) -> None:
+    """Every one of ``entries`` (taken from ``value``) a finite number, else name it."""
+    for v in entries:
+        if not _is_number(v) or not math.isfinite(v):
+            raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; {form}")
+
+
 def check_bounds(key: str, value) -> None:
     """A box ``[low, high]``: two finite numbers, or two equally long lists of them (one per
     channel; a number is broadcast), with ``low < high`` in every channel."""
@@ -97,9 +104,7 @@ def check_bounds(key: str, value) -> None:
         entries = list(side) if isinstance(side, (list, tuple)) else [side]
         if not entries:
             raise ValueError(f"{key}={value!r}: {form}")
-        for v in entries:
-            if not _is_number(v) or not math.isfinite(v):
-                raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; {form}")
+        _check_finite(key, value, entries, form)
         sides.append(entries)
     low, high = sides
     if len(low) != len(high) and 1 not in (len(low), len(high)):
@@ -125,9 +130,7 @@ def check_coefficients(key: str, value, *, denominator: bool = False) -> None:
         for v in value_list:
             check_coefficients(key, v, denominator=denominator)
         return
-    for v in value_list:
-        if not _is_number(v) or not math.isfinite(v):
-            raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; must be {form}")
+    _check_finite(key, value, value_list, f"must be {form}")
     if denominator and not any(value_list):
         raise ValueError(f"{key}={value!r}: a denominator cannot be all zeros")
 
@@ -143,10 +146,7 @@ def check_matrix(key: str, value) -> list[list[float]]:
         rows = [list(rows)]
     if not all(isinstance(r, (list, tuple)) and r for r in rows):
         raise ValueError(f"{key}={value!r}: {form}")
-    for r in rows:
-        for v in r:
-            if not _is_number(v) or not math.isfinite(v):
-                raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; {form}")
+    _check_finite(key, value, [v for r in rows for v in r], form)
     if len({len(r) for r in rows}) != 1:
         raise ValueError(f"{key}={value!r}: its rows have {[len(r) for r in rows]} entries")
     return [list(r) for r in rows]

@@ -107,13 +107,11 @@ def _default_sampler(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> SetpointS
 def _reachable_outputs(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> tuple[float, float]:
     """The outputs of a one-output plant that a constant input in the box holds, inside the
     output box; a ``ValueError`` naming the plant where that is one point or none."""
-    ends = (u_bounds.low @ plant.dc_gain.T, u_bounds.high @ plant.dc_gain.T)
-    if plant.n_u == 1:
-        reach = sorted(float(e[0]) for e in ends)
-    else:  # several inputs: each at whichever end raises or lowers the output
-        g = plant.dc_gain[0]
-        reach = [float(torch.where(g > 0, b, a) @ g) for a, b in ((u_bounds.high, u_bounds.low),
-                 (u_bounds.low, u_bounds.high))]  # fmt: skip
+    g = plant.dc_gain[0]  # each input at whichever end lowers, then raises, the output
+    reach = [
+        float(torch.where(g > 0, u_bounds.low, u_bounds.high) @ g),
+        float(torch.where(g > 0, u_bounds.high, u_bounds.low) @ g),
+    ]
     low, high = max(reach[0], float(y_bounds.low[0])), min(reach[1], float(y_bounds.high[0]))
     if high - low <= 1e-9 * (1.0 + abs(high)):
         raise ValueError(

@@ -240,11 +240,11 @@ def scaled_criterion(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
 
     keep = ~_unreachable(plant, plant.u_bounds, base.y_set)
     y0, y_set = base.y0[keep], base.y_set[keep]
-    if len(torch.unique(y_set, dim=0)) < 2:  # a tracking criterion needs two setpoints
+    kept = torch.unique(y_set, dim=0)
+    if len(kept) < 2:  # a tracking criterion needs two setpoints
         raise ValueError(
-            f"plant {plant.name!r}: the {base.name} criterion keeps "
-            f"{len(torch.unique(y_set, dim=0))} reachable setpoint(s) "
-            f"{torch.unique(y_set, dim=0).tolist()} of {len(torch.unique(base.y_set, dim=0))}: "
+            f"plant {plant.name!r}: the {base.name} criterion keeps {len(kept)} reachable "
+            f"setpoint(s) {kept.tolist()} of {len(torch.unique(base.y_set, dim=0))}: "
             f"no constant input in {plant.u_bounds} holds the others inside {plant.y_bounds} "
             f"(dc gain {plant.dc_gain.tolist()}); check the gain's sign and the boxes "
             "(plant.gain_scale, plant.u_bounds, plant.y_bounds)"

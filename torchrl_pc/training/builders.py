@@ -10,6 +10,7 @@ validated; the builders add only the checks that need the plant.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import warnings
 from collections.abc import Mapping
@@ -129,10 +130,7 @@ def _delay_samples(cfg: PlantConfig, plant: LTIPlant) -> list[int]:
 def _plant_from_config(cfg: PlantConfig) -> LTIPlant:
     ub, yb, tf, ss = cfg.u_bounds, cfg.y_bounds, cfg.tf, cfg.ss
     if ss is not None:
-        given = {"A": ss.A, "B": ss.B, "C": ss.C, "D": ss.D, "dt": ss.dt}
-        given["sample_time"] = ss.sample_time
-        shown = {k: v for k, v in given.items() if v is not None}
-        with _named("plant.ss", shown):
+        with _named("plant.ss", _given(ss)):
             D = ss.D if ss.D is not None else [[0.0] * len(ss.B[0]) for _ in ss.C]
             if ss.dt is not None:
                 plant = LTIPlant(ss.A, ss.B, ss.C, D, dt=float(ss.dt), name="custom")
@@ -140,9 +138,7 @@ def _plant_from_config(cfg: PlantConfig) -> LTIPlant:
                 sys = control.ss(ss.A, ss.B, ss.C, D)
                 plant = LTIPlant.from_control(sys, dt=float(ss.sample_time), name="custom")
     elif tf is not None:
-        given = {"num": tf.num, "den": tf.den, "dt": tf.dt, "sample_time": tf.sample_time}
-        shown = {k: v for k, v in given.items() if v is not None}
-        with _named("plant.tf", shown):
+        with _named("plant.tf", _given(tf)):
             if tf.dt is not None:
                 sys = control.tf(tf.num, tf.den, dt=float(tf.dt))
                 plant = LTIPlant.from_control(sys, name="custom")
@@ -157,6 +153,12 @@ def _plant_from_config(cfg: PlantConfig) -> LTIPlant:
             with _named(f"plant.{key}", value):
                 plant = plant.replace(**{key: value})
     return plant
+
+
+def _given(section) -> dict:
+    """The fields of a config section that were set (for an error message)."""
+    return {f.name: v for f in dataclasses.fields(section) if (v := getattr(section, f.name))
+            is not None}  # fmt: skip
 
 
 @contextlib.contextmanager

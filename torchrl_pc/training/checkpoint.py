@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-__all__ = ["atomic_save", "save_checkpoint", "load_checkpoint"]
+__all__ = ["atomic_save", "atomic_write_text", "save_checkpoint", "load_checkpoint"]
 
 
 def atomic_save(obj, path: str | Path, *, saver=torch.save) -> None:
@@ -34,17 +34,23 @@ def atomic_save(obj, path: str | Path, *, saver=torch.save) -> None:
         raise
 
 
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and an atomic rename."""
+    atomic_save(text, path, saver=lambda t, tmp: Path(tmp).write_text(t))
+
+
 def save_checkpoint(path: str | Path, payload: dict) -> None:
     """Save a checkpoint dict atomically (``torch.save`` through a temporary file)."""
     atomic_save(payload, path)
 
 
-def load_checkpoint(path: str | Path, *, key: str = "checkpoint") -> dict:
+def load_checkpoint(path: str | Path, *, key: str = "checkpoint", mmap: bool = False) -> dict:
     """Load ``checkpoint.pt`` (or a run directory's) with ``weights_only=True``.
 
     ``key`` names the setting the path came from (``resume``, ``init_from``) in the
     ``ValueError`` raised when there is no checkpoint there or it cannot be read
-    (truncated, corrupted, or not a checkpoint).
+    (truncated, corrupted, or not a checkpoint). ``mmap`` maps the tensors instead of
+    reading them: for a look at the config and counters without reading the replay memory.
     """
     given = Path(path)
     path = given / "checkpoint.pt" if given.is_dir() else given
@@ -55,7 +61,7 @@ def load_checkpoint(path: str | Path, *, key: str = "checkpoint") -> dict:
             "training run, or its checkpoint.pt"
         )
     try:
-        state = torch.load(path, weights_only=True, map_location="cpu")
+        state = torch.load(path, weights_only=True, map_location="cpu", mmap=mmap)
     except Exception as err:  # truncated zip, pickle garbage, unsafe objects
         raise ValueError(
             f"{key}={given}: {path.name} cannot be read ({type(err).__name__}: "

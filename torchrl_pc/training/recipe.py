@@ -57,7 +57,7 @@ def resume_changes(cfg, overrides: Sequence[str]) -> dict:
     """
     changes = OmegaConf.create({})
     for override in overrides:
-        key, sep, value = override.lstrip("+").partition("=")
+        key, sep, _ = override.lstrip("+").partition("=")
         if override.startswith("~") or not sep or "." not in key and key in _GROUPS:
             raise ValueError(
                 f"{override}: a resume keeps the run's config (a resume may change "

@@ -36,7 +36,7 @@ import torch
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.plants.identification import fit_arx
 from torchrl_pc.training.builders import make_plant_from_config
-from torchrl_pc.training.checkpoint import atomic_save
+from torchrl_pc.training.checkpoint import atomic_save, atomic_write_text
 from torchrl_pc.training.config import TrainConfig, make_config
 from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE, load_policy
 from torchrl_pc.training.loop import train
@@ -129,9 +129,8 @@ def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
         "stop_reason": "solved" if last["solved"] else "max_rounds",
         "policy": {"path": POLICY_FILE, "onnx": ONNX_FILE, "from": source},
     }
-    text = json.dumps(result, indent=1)
     for name in ("relearn.json", "summary.json"):
-        atomic_save(text, run_dir / name, saver=lambda t, p: Path(p).write_text(t))
+        atomic_write_text(run_dir / name, json.dumps(result, indent=1))
     return result
 
 

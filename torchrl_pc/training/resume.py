@@ -75,7 +75,7 @@ def check_resume_dir(source: str | Path, run_dir: str | Path) -> None:
 
 def frames_done(source: str | Path) -> int:
     """The frames the checkpoint at ``source`` has collected."""
-    return int(load_checkpoint(source, key="resume")["counters"]["frames"])
+    return int(load_checkpoint(source, key="resume", mmap=True)["counters"]["frames"])
 
 
 def resumed_config(source: str | Path, changes: Mapping | TrainConfig | None = None) -> TrainConfig:
@@ -91,7 +91,7 @@ def resumed_config(source: str | Path, changes: Mapping | TrainConfig | None = N
         A change outside :data:`RESUMABLE` (naming every such key), a ``run_dir`` other
         than the resumed run's directory, or no readable checkpoint at ``source``.
     """
-    state = load_checkpoint(source, key="resume")
+    state = load_checkpoint(source, key="resume", mmap=True)  # config and histories only
     saved = make_config(_pinned(state)).to_dict()
     here = resume_dir(source)
     given = changes.to_dict() if isinstance(changes, TrainConfig) else dict(changes or {})

@@ -48,7 +48,7 @@ from torchrl_pc.training.builders import (
     make_plant_from_config,
     make_replay_buffer,
 )
-from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint, save_checkpoint
+from torchrl_pc.training.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
 from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.history import History
 from torchrl_pc.training.export import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE, export_policy
@@ -214,7 +214,7 @@ class TrainingRun:
         self._checkpointed_at = (self.evals, time.perf_counter())
         self._batches = None
         self.logger = make_logger(cfg.logger, self.run_dir, cfg.to_dict())
-        _write_text(self.run_dir / CONFIG_FILE, OmegaConf.to_yaml(self._config_as_built()))
+        atomic_write_text(self.run_dir / CONFIG_FILE, OmegaConf.to_yaml(self._config_as_built()))
 
     # ------------------------------------------------------------------ building
     def _collection_policy(self):
@@ -703,11 +703,7 @@ def _misfit(key: str, source, err: Exception, hint: str = "") -> ValueError:
 
 
 def _write_json(path: Path, obj: dict) -> None:
-    _write_text(path, json.dumps(obj, indent=2, default=_json))
-
-
-def _write_text(path: Path, text: str) -> None:
-    atomic_save(text, path, saver=lambda t, p: Path(p).write_text(t))
+    atomic_write_text(path, json.dumps(obj, indent=2, default=_json))
 
 
 def _json(o):

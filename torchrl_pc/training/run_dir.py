@@ -39,6 +39,8 @@ from pathlib import Path
 
 import filelock
 
+from torchrl_pc.training.checkpoint import atomic_write_text
+
 __all__ = ["RunDirectory", "RunDirectoryBusy", "LOCK_FILE", "OWNER_FILE", "RUN_FILES"]
 
 #: The lock file (kept; it is the owner file that says whether a run holds it).
@@ -130,15 +132,13 @@ class RunDirectory:
                 f"({_describe(stale)}; it is no longer running: killed?)",
                 stacklevel=2,
             )
-        _write_json(
-            p / OWNER_FILE,
-            {
-                "pid": os.getpid(),
-                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                "host": socket.gethostname(),
-                "command": " ".join(sys.argv),
-            },
-        )
+        owner = {
+            "pid": os.getpid(),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "host": socket.gethostname(),
+            "command": " ".join(sys.argv),
+        }
+        atomic_write_text(p / OWNER_FILE, json.dumps(owner))
         return self
 
     def owner(self) -> dict | None:
@@ -162,10 +162,6 @@ class RunDirectory:
         if failed_start:
             self._remove_created()
 
-    @property
-    def held(self) -> bool:
-        return self._lock is not None
-
     def __enter__(self) -> RunDirectory:
         return self.claim()
 
@@ -185,12 +181,3 @@ def _describe(owner: dict | None) -> str:
         f"pid {owner.get('pid')} on {owner.get('host')}, started {owner.get('started')}: "
         f"{owner.get('command')}"
     )
-
-
-def _write_json(path: Path, obj: dict) -> None:
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(json.dumps(obj))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
