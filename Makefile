@@ -27,7 +27,7 @@ train: $(STAMP)
 train-mimo: $(STAMP)
 	$(PY) recipes/ddpg_mimo.py $(ARGS)
 
-# The evaluation of the README: train the reported controller, then its report/ vs PI, MPC.
+# The evaluation of docs/benchmarks/baselines.md: train the reported controller, then its report/ vs PI, MPC.
 report: $(STAMP)
 	$(PY) recipes/ddpg_siso.py preset=noise_robust run_dir=runs/siso_robust $(ARGS)
 	$(PY) recipes/evaluate.py run=runs/siso_robust
@@ -52,7 +52,7 @@ catalogue: $(STAMP)
 	$(PY) benchmarks/catalogue.py $(ARGS)
 
 # Nominal- and family-trained controllers on the model-error grid, 3 seeds per plant
-# (README "Model error"; about 10 min a plant).
+# (docs/model_error.md; about 10 min a plant).
 model-error: $(STAMP)
 	for p in fopdt sopdt paper_machine; do $(PY) benchmarks/model_error.py --plant $$p $(ARGS) || exit 1; done
 

@@ -16,7 +16,7 @@ ratios against the MPC (nominal, noise) and SIMC PI (disturbances), as the targe
 the issue "Any plant" name them (solved within 10 minutes, nominal IAE <= 1.1x MPC,
 disturbance IAE <= SIMC PI, output-noise IAE <= MPC on the SISO plants), and against
 the best baseline of each scenario (the lowest IAE of every classical controller),
-which is the comparison the README states.
+which is the comparison docs/benchmarks/catalogue.md states.
 
 ``--evaluate-only`` re-evaluates run directories already under ``--out`` (each
 ``<plant>_s<seed>``) without training.

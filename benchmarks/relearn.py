@@ -12,7 +12,7 @@ plant's gain, then re-learn with one plant, where every frame is one plant secon
   see it; the model is fitted to noisy outputs);
 - with `--model-free`: training on the one plant itself from the trained policy
   (16 frames, 16 updates per batch) and a fresh agent on the one plant, the rows of the
-  README's earlier table, each capped at `--max-frames` plant seconds.
+  earlier table of docs/benchmarks/relearn.md, each capped at `--max-frames` plant seconds.
 
 Prints a table of the plant seconds until the criterion holds again on the changed
 plant (and the compute spent), and with `--figure` plots output, input and the

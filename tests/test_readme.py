@@ -1,6 +1,7 @@
-"""The README's Python examples run.
+"""The Python examples of the README and of every docs page run.
 
-Blocks that name a placeholder path such as <run_dir> are skipped.
+Each page's blocks run in order in one namespace, as a reader pastes them; blocks that
+name a placeholder such as ``<run_dir>`` are skipped (they need a trained run).
 """
 
 import re
@@ -9,24 +10,43 @@ import pytest
 
 from conftest import ROOT
 
-BLOCKS = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 
 
-def test_readme_has_examples():
-    assert len(BLOCKS) >= 3
+def blocks(page) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)
 
 
-@pytest.mark.parametrize("i", range(len(BLOCKS)))
-def test_readme_example_runs(i):
-    code = BLOCKS[i]
-    if "<" in code:
-        pytest.skip("needs a run directory")
+def test_the_readme_and_the_docs_have_examples():
+    assert len(blocks(ROOT / "README.md")) >= 3
+    assert sum(len(blocks(p)) for p in PAGES) >= 10
+
+
+def test_every_docs_page_is_linked_from_the_readme_or_another_page():
+    text = "\n".join(p.read_text() for p in PAGES)
+    for page in PAGES[1:]:
+        assert page.name in text.replace(page.read_text(), ""), f"{page} is linked from nowhere"
+
+
+@pytest.mark.parametrize(
+    "page",
+    [p for p in PAGES if any("<" not in b for b in blocks(p))],
+    ids=lambda p: str(p.relative_to(ROOT)),
+)
+def test_page_examples_run(page):
     namespace: dict = {}
-    exec(
-        compile(
-            "\n".join(BLOCKS[j] for j in range(i) if "<" not in BLOCKS[j]) + "\n" + code,
-            f"README block {i}",
-            "exec",
-        ),
-        namespace,
-    )
+    for i, code in enumerate(blocks(page)):
+        if "<" in code:
+            continue
+        try:
+            exec(compile(code, f"{page.name} block {i}", "exec"), namespace)
+        except Exception as e:  # name the page and the block, keep the traceback
+            raise AssertionError(f"{page.relative_to(ROOT)}, python block {i} failed") from e
+
+
+def test_every_relative_link_resolves():
+    for page in PAGES:
+        for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", page.read_text()):
+            if "://" in target:
+                continue
+            assert (page.parent / target).exists(), f"{page.relative_to(ROOT)}: {target}"

@@ -26,9 +26,8 @@ offset-free tracking the same way, from an integrating disturbance model.
 The training loop can judge and select the actor inside the trim
 (``eval.trim_gain``) and collect with it (``collector.trim``, through
 :class:`TrimmedActor`): the critic still learns the bare actor's value
-off-policy, but the replay buffer then holds offset-free steady states. On the
-column the three together take the IAE from 9.2 (the earlier bare actor) to 2.4, against
-the MPC's 2.64 (README, seeds 0-2).
+off-policy, but the replay buffer then holds offset-free steady states; what the
+three together do on the column is measured in ``docs/benchmarks/baselines.md``.
 
 Against unmeasured loads the window is the wrong gate: a load moves the output
 further than the window, and the trim never starts. With ``hold`` set the gate is

@@ -70,10 +70,9 @@ def state_history(plant: LTIPlant, *, windows: int = 2) -> tuple[int, int]:
     :attr:`~torchrl_pc.plants.LTIPlant.observability_index`.
 
     ``windows=1`` is that minimal window. The default repeats it once: measured on the
-    catalogue (README, "Any plant"), the doubled window learns better on the plants of
-    order 2 and more (``inverse_response``: 1.27x the MPC's nominal IAE instead of 1.59x,
-    and input loads below SIMC PI's; ``sopdt``: solved in 18 s instead of 35, the same
-    IAE) and leaves first-order plants, dead time or not, as they were.
+    catalogue (``docs/benchmarks/catalogue.md``), the doubled window learns better on the
+    plants of order 2 and more and leaves first-order plants, dead time or not, as they
+    were.
 
     Examples
     --------

@@ -4,7 +4,7 @@
 # output from its own inputs (the plant forgets its past as 0.6^k) instead of reacting to
 # every noisy sample; run episodes to max_steps (no termination at settle) so that holding
 # the setpoint is trained, not only reaching it; train the whole budget and keep the solved
-# policy with the lowest criterion IAE. Measured in the README (5 seeds).
+# policy with the lowest criterion IAE. Measured in docs/benchmarks/baselines.md.
 defaults:
   - fast
   - _self_

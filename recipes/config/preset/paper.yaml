@@ -1,6 +1,6 @@
 # @package _global_
 # The journal's hyperparameters (Spielberg et al. 2019; FACTS.md), side by side with the
-# fast defaults (the schema, torchrl_pc/training/config.py). Why each default differs: README.
+# fast defaults (the schema, torchrl_pc/training/config.py). Why each default differs: docs/recipes.md.
 # Keys not named here keep the schema's defaults.
 env:
   num_envs: 1            # one plant, as in the paper (fast: 64 in parallel)
