@@ -74,6 +74,35 @@ def test_mpc_qp_matches_scipy_bounded_least_squares(seed, where):
     np.testing.assert_allclose(got, ref.x, atol=2e-4)
 
 
+@pytest.mark.parametrize("move_penalty", [0.05, 0.0])
+def test_mpc_batch_solve_equals_osqp_copy_by_copy(move_penalty):
+    """``solve_all`` takes the unconstrained minimiser where it lies inside the bounds and
+    OSQP elsewhere: on a batch with both kinds of rows it equals OSQP row by row, also
+    where ``move_penalty = 0`` leaves the QP without a Cholesky factor."""
+    rng = np.random.default_rng(7)
+    plant = _random_plant(rng, 3, 2, 2)
+    mpc = MPCController(plant, horizon=6, move_penalty=move_penalty)
+    e = 24
+    x0, d = rng.normal(size=(e, 3)) * 0.1, rng.normal(size=(e, 2)) * 0.05
+    y_set = rng.normal(size=(e, 2)) * np.where(np.arange(e) % 2, 0.05, 5.0)[:, None]
+    u_prev = rng.uniform(-0.2, 0.2, size=(e, 2))
+    got = mpc.solve_all(x0, d, y_set, u_prev)
+    want = np.stack([mpc.solve(i, x0[i], d[i], y_set[i], u_prev[i]) for i in range(e)])
+    q = mpc.linear_terms(x0, d, y_set, u_prev)
+
+    def cost(u):
+        return 0.5 * np.einsum("ei,ij,ej->e", u, mpc.H, u) + (q * u).sum(axis=1)
+
+    assert (got >= mpc.lb - 1e-9).all() and (got <= mpc.ub + 1e-9).all()
+    np.testing.assert_allclose(cost(got), cost(want), atol=1e-5)
+    free = -np.linalg.lstsq(mpc.H, q.T, rcond=None)[0].T
+    inside = ((free > mpc.lb) & (free < mpc.ub)).all(axis=1)
+    assert 0 < inside.sum() < e, "the batch should hold rows with and without active bounds"
+    if move_penalty > 0:  # a unique minimiser: the same inputs, the free rows exactly
+        np.testing.assert_allclose(got, want, atol=2e-4)
+        np.testing.assert_allclose(got[inside], free[inside], atol=1e-9)
+
+
 def test_input_disturbance_estimate_converges_to_the_load():
     """Offset-free MPC with the input disturbance model: under a constant unmeasured input
     load the estimate of d converges to the load and the output returns to the setpoint."""

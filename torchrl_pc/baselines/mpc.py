@@ -19,8 +19,11 @@ disturbances and model error. Its covariances are the measurement noise variance
 B B'`` and the disturbance's random-walk variance ``W_d = disturbance_var I``: set
 from a scenario's stated noise, the filter trades tracking against noise as the
 textbook estimator does.
-The QP matrix is built and factorised once; each step updates the linear term and
-warm-starts. OSQP is the solver (``osqp`` package); nothing here is hand-solved.
+The QP matrix is built and factorised once; each step computes every copy's linear
+term in one product. Where the unconstrained minimiser ``-H^-1 q`` lies inside the
+bounds it is the constrained optimum (the QP is convex and no bound is active) and is
+taken as it is; every other copy's QP is solved by OSQP (``osqp`` package), updating
+the linear term and warm-starting.
 """
 
 from __future__ import annotations
@@ -143,6 +146,10 @@ class MPCController:
         self.lb = np.tile(plant.u_bounds.low.numpy(), N)
         self.ub = np.tile(plant.u_bounds.high.numpy(), N)
         self.eps = eps
+        try:  # positive definite unless move_penalty = 0 leaves some input without effect
+            self._h_cho = scipy.linalg.cho_factor(self.H)
+        except np.linalg.LinAlgError:
+            self._h_cho = None
         # Steady-state Kalman filter on [x; d], d+ = d (+ noise): at the output
         # x+ = A x + B u, y = C x + d; at the input x+ = A x + B (u + d), y = C x.
         n_d = n_y if disturbance_model == "output" else n_u
@@ -160,17 +167,26 @@ class MPCController:
         P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, W, V)
         self.L = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)  # filter (measurement update) gain
         self.Aa, self.Ca, self.n_d = Aa, Ca, n_d
+        # q of every copy at once: rows [x0, d, y_set, u_prev] times these (linear_terms)
+        gq = 2 * gamma.T @ Qb
+        ysp = np.tile(np.eye(n_y), (N, 1))
+        self._q_map = (gq @ phi, gq @ self.gd, -gq @ ysp, -2 * S.T @ Rb @ E)
         self._ba = np.vstack([B, np.zeros((n_d, n_u))])
         self.reset()
 
     # -------------------------------------------------------------------- QP
+    def linear_terms(self, x0, d, y_set, u_prev) -> np.ndarray:
+        """``q`` of the QP ``1/2 U'HU + q'U`` for every plant copy: rows ``[E, N n_u]``
+        from rows of ``x0``, ``d``, ``y_set`` and ``u_prev``."""
+        q_x, q_d, q_y, q_u = self._q_map
+        return x0 @ q_x.T + d @ q_d.T + y_set @ q_y.T + u_prev @ q_u.T
+
     def linear_term(
         self, x0: np.ndarray, d: np.ndarray, y_set: np.ndarray, u_prev: np.ndarray
     ) -> np.ndarray:
         """``q`` of the QP ``1/2 U'HU + q'U`` for one plant copy."""
-        ysp = np.tile(y_set, self.N)
-        free = self.phi @ x0 + self.gd @ d - ysp
-        return 2 * (self.gamma.T @ self.Qb @ free - self.S.T @ self.Rb @ (self.E @ u_prev))
+        rows = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (x0, d, y_set, u_prev))
+        return self.linear_terms(*rows)[0]
 
     def unconstrained_solution(self, x0, d, y_set, u_prev) -> np.ndarray:
         """The LQ minimiser ``-H^-1 q`` of the same cost without the bounds."""
@@ -193,11 +209,27 @@ class MPCController:
         return s
 
     def solve(self, i: int, x0, d, y_set, u_prev) -> np.ndarray:
-        """First ``n_u`` moves of the constrained QP for plant copy ``i``."""
+        """The constrained QP's minimiser ``U`` for plant copy ``i``, by OSQP."""
+        return self._osqp(i, self.linear_term(x0, d, y_set, u_prev))
+
+    def solve_all(self, x0, d, y_set, u_prev) -> np.ndarray:
+        """The constrained QP's minimiser for every copy ``[E, N n_u]`` (rows as in
+        :meth:`linear_terms`): the unconstrained one where it lies inside the bounds, OSQP
+        for the others."""
+        q = self.linear_terms(x0, d, y_set, u_prev)
+        if self._h_cho is None:
+            return np.stack([self._osqp(i, q[i]) for i in range(len(q))])
+        out = -scipy.linalg.cho_solve(self._h_cho, q.T).T
+        inside = ((out >= self.lb) & (out <= self.ub)).all(axis=1)
+        for i in np.flatnonzero(~inside):
+            out[i] = self._osqp(i, q[i])
+        return out
+
+    def _osqp(self, i: int, q: np.ndarray) -> np.ndarray:
         while len(self._solvers) <= i:
             self._solvers.append(self._solver())
         s = self._solvers[i]
-        s.update(q=self.linear_term(x0, d, y_set, u_prev))
+        s.update(q=q)
         res = s.solve(raise_error=False)  # the status is checked below, with the plant index
         if res.info.status_val not in (1, 2):  # solved, solved inaccurate
             raise RuntimeError(f"OSQP failed on plant {i}: {res.info.status}")
@@ -228,9 +260,7 @@ class MPCController:
             self._xa = self._xa @ self.Aa.T + self._u_prev @ self._ba.T
         innov = y - self._xa @ self.Ca.T
         self._xa = self._xa + innov @ self.L.T
-        out = np.empty((n, self.n_u))
-        for i in range(n):
-            x0, d = self._xa[i, : self.n_x], self._xa[i, self.n_x :]
-            out[i] = self.solve(i, x0, d, y_set[i], self._u_prev[i])[: self.n_u]
+        x0, d = self._xa[:, : self.n_x], self._xa[:, self.n_x :]
+        out = self.solve_all(x0, d, y_set, self._u_prev)[:, : self.n_u].copy()
         self._u_prev = out
         return torch.as_tensor(out)
