@@ -36,11 +36,13 @@ report-mimo: $(STAMP)
 	$(PY) recipes/ddpg_mimo.py run_dir=runs/mimo $(ARGS)
 	$(PY) recipes/evaluate.py run=runs/mimo
 
+# On every core (pytest-xdist): tests that share a Ray instance or a trained fixture run
+# in one worker (`xdist_group`), the slow ones start first (tests/conftest.py).
 test: $(STAMP)
-	$(PY) -m pytest -q $(ARGS)
+	$(PY) -m pytest -q -n auto --dist loadgroup $(ARGS)
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow" $(ARGS)
+	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow" $(ARGS)
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py

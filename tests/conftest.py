@@ -1,14 +1,28 @@
 import os
 from pathlib import Path
 
+if os.environ.get("PYTEST_XDIST_WORKER"):  # `make test`: the workers share the cores, so
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # one thread each (and for the
+        os.environ.setdefault(var, "1")  # recipes they start), set before torch loads
+
 import pytest
+import torch
 from torchrl_pc.training import compose_recipe
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "recipes" / "config"
 
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The slow tests first (in their order), so that across workers the long ones
+    overlap instead of one finishing alone at the end."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 @pytest.fixture

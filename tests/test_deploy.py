@@ -21,6 +21,9 @@ from torchrl_pc.training.run_dir import LOCK_FILE
 
 from conftest import ROOT
 
+# the tests share the module's two trained runs (`runs`): one worker trains them once
+pytestmark = pytest.mark.xdist_group("deploy_runs")
+
 
 def test_importing_the_deploy_module_imports_no_torch():
     code = (

@@ -12,6 +12,7 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # its sweep starts Ray; test_sweep.py stops every Ray process
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path: Path, monkeypatch, tmp_path):
     monkeypatch.setenv("ABLATION_SEEDS", "0")

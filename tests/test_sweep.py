@@ -97,6 +97,7 @@ def test_a_bad_recipe_key_fails_before_ray_starts(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # one Ray at a time: the cluster test stops every Ray process
 def test_two_trial_sweep_runs_on_ray_and_writes_its_tables(tmp_path):
     pytest.importorskip("ray.tune")
     out = tmp_path / "sweep"
@@ -142,6 +143,7 @@ def test_wandb_runs_join_the_group_the_sweep_names(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")
 def test_the_same_sweep_runs_on_an_existing_ray_cluster(tmp_path):
     """`sweep.address=...`: a head node started apart (`ray start --head`), the sweep
     unchanged but for the address."""
