@@ -11,12 +11,13 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from torchrl_pc.training.recipe import run_recipe
+from torchrl_pc.training.recipe import bad_input_exits, run_recipe
 
 
 @hydra.main(version_base="1.3", config_path="config", config_name="ddpg_mimo")
 def main(cfg: DictConfig) -> None:
-    run_recipe(cfg)
+    with bad_input_exits():  # one line and status 2 for bad input
+        run_recipe(cfg)
 
 
 if __name__ == "__main__":

@@ -20,14 +20,21 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_pc.evaluation.report import evaluate_run, read_run_summary
 from torchrl_pc.training.logging import existing_wandb_id, make_logger
+from torchrl_pc.training.recipe import bad_input_exits
+from torchrl_pc.validation import ValidationError
 
 
 @hydra.main(version_base="1.3", config_path="config", config_name="evaluate")
 def main(cfg: DictConfig) -> None:
+    with bad_input_exits():  # one line and status 2 for bad input
+        evaluate(cfg)
+
+
+def evaluate(cfg: DictConfig) -> None:
     if not cfg.run:
-        raise SystemExit("usage: python recipes/evaluate.py run=<run_dir>")
+        raise ValidationError("run is not set: python recipes/evaluate.py run=<run_dir>")
     if not isinstance(cfg.model_error, bool):
-        raise SystemExit(f"model_error={cfg.model_error!r}: must be true or false")
+        raise ValidationError(f"model_error={cfg.model_error!r}: must be true or false")
     run_dir = Path(cfg.run)
     read_run_summary(run_dir, key="run")  # a missing run, or a file, named before any work
     # With wandb, figures and tables join the training run's own wandb run (same id).

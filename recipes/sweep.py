@@ -19,6 +19,7 @@ import hydra
 from omegaconf import DictConfig
 
 import torchrl_pc.training.sweep as sweep  # registers the sweep schema with hydra
+from torchrl_pc.training.recipe import bad_input_exits
 
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 
@@ -27,11 +28,12 @@ CONFIG_DIR = Path(__file__).resolve().parent / "config"
 def main(cfg: DictConfig) -> None:
     from hydra.core.hydra_config import HydraConfig
 
-    s = sweep.make_sweep_config(cfg)
-    out = s.out_dir or HydraConfig.get().runtime.output_dir
-    if s.name is None:
-        s.name = Path(out).parent.name + "-" + Path(out).name
-    sweep.run_sweep(s, config_dir=CONFIG_DIR, out_dir=out)
+    with bad_input_exits():  # one line and status 2 for bad input
+        s = sweep.make_sweep_config(cfg)
+        out = s.out_dir or HydraConfig.get().runtime.output_dir
+        if s.name is None:
+            s.name = Path(out).parent.name + "-" + Path(out).name
+        sweep.run_sweep(s, config_dir=CONFIG_DIR, out_dir=out)
 
 
 if __name__ == "__main__":

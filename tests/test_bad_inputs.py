@@ -156,3 +156,20 @@ def test_evaluate_rejects_a_policy_of_another_plant(tmp_path):
     )
     assert out.returncode != 0 and f"run={missing}: no such directory" in out.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["column", "siso"]
+
+
+def test_the_package_raises_its_own_validation_error_for_bad_input():
+    """Every ``ValueError`` the package raises is a ``ValidationError`` (a ``ValueError``),
+    so the recipes can print it as one line while other exceptions keep their traceback."""
+    import ast
+
+    from conftest import ROOT
+
+    plain = []
+    for path in sorted((ROOT / "torchrl_pc").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Raise) and node.exc is not None:
+                call = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+                if isinstance(call, ast.Name) and call.id == "ValueError":
+                    plain.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not plain, plain

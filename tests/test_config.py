@@ -1,6 +1,7 @@
 """The typed config: every preset composes the whole schema; bad values fail by name."""
 
 import dataclasses
+import os
 import subprocess
 import sys
 
@@ -192,6 +193,21 @@ def test_recipe_command_line_names_the_bad_key(tmp_path, override, named):
         cwd=tmp_path,
         timeout=120,
     )
-    assert out.returncode != 0
     assert named in out.stderr, out.stderr[-2000:]
-    assert "Traceback" not in out.stderr or "ValueError" in out.stderr
+    assert "Traceback" not in out.stderr, out.stderr[-2000:]
+    if out.returncode == 2:  # the project's own check: one line, `error: <key>=<value>: ...`
+        assert out.stderr.startswith("error: ") and out.stderr.strip().count("\n") == 0, out.stderr
+    else:  # hydra's composition error (a key its schema does not have), its own one line
+        assert out.returncode == 1, out.stderr[-2000:]
+
+
+@pytest.mark.slow
+def test_hydra_full_error_shows_the_traceback_of_bad_input(tmp_path):
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), "logger.backend=none",
+         "loss.gamma=1.0"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=120,
+        env={**os.environ, "HYDRA_FULL_ERROR": "1"},
+    )  # fmt: skip
+    assert out.returncode == 1 and "Traceback" in out.stderr, out.stderr[-2000:]
+    assert "ValidationError: loss.gamma=1.0: must be in [0.0, 1.0)" in out.stderr

@@ -24,6 +24,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["Controller", "CONTROLLER_FILE"]
 
@@ -71,7 +72,7 @@ class Controller:
         run_dir = Path(run_dir)
         for name in (CONTROLLER_FILE, "summary.json"):
             if not (run_dir / name).is_file():
-                raise ValueError(
+                raise ValidationError(
                     f"{run_dir / name}: no such file; a trained run directory holds "
                     f"{CONTROLLER_FILE} and summary.json (runs of older releases: retrain, or "
                     "resume the run to export it)"
@@ -83,7 +84,7 @@ class Controller:
         a = np.asarray(v, dtype=np.float64)
         a = a.reshape(1, -1) if a.ndim <= 1 else a
         if a.shape[-1] != n or not np.isfinite(a).all():
-            raise ValueError(
+            raise ValidationError(
                 f"{name} must be finite, one row of {n} per loop ([{n}] or [B, {n}]), got "
                 f"shape {list(np.shape(v))}"
             )
@@ -116,7 +117,7 @@ class Controller:
         y = self._rows(y_measured, self.n_y, "y_measured").astype(np.float32)
         ys = self._rows(y_set, self.n_y, "y_set").astype(np.float32)
         if b is not None and (y.shape[0] != b or ys.shape[0] not in (1, b)):
-            raise ValueError(f"the controller runs {b} loops, got {y.shape[0]} measurements")
+            raise ValidationError(f"the controller runs {b} loops, got {y.shape[0]} measurements")
         ys = np.broadcast_to(ys, y.shape).copy()
         out = self.session.run(None, {"y": y, "y_set": ys, **self.state})
         names = [n for n in self.state_names if n != "start"]

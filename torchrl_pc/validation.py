@@ -1,4 +1,4 @@
-"""Checks of user-given values, each raising a ``ValueError`` that names the key.
+"""Checks of user-given values, each raising a :class:`ValidationError` that names the key.
 
 Every check takes the key as the user wrote it (``"env.num_envs"``, not the
 internal name), the value, and says what is allowed. The typed config
@@ -11,15 +11,15 @@ Examples
 >>> check_range("loss.gamma", 1.0, low=0.0, high=1.0, high_open=True)
 Traceback (most recent call last):
 ...
-ValueError: loss.gamma=1.0: must be in [0.0, 1.0)
+torchrl_pc.validation.ValidationError: loss.gamma=1.0: must be in [0.0, 1.0)
 >>> check_choice("loss.target_update", "sof", ("soft", "hard"))
 Traceback (most recent call last):
 ...
-ValueError: loss.target_update='sof': choose one of ('soft', 'hard')
->>> check_bounds("plant.u_bounds", [5, 1])
+torchrl_pc.validation.ValidationError: loss.target_update='sof': choose one of ('soft', 'hard')
+>>> check_bounds("plant.u_bounds", [5, 1])  # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-ValueError: plant.u_bounds=[5, 1]: low must be below high in every channel
+torchrl_pc.validation.ValidationError: plant.u_bounds=[5, 1]: low must be below high in...
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 
 __all__ = [
+    "ValidationError",
     "check_range",
     "check_int",
     "check_choice",
@@ -35,6 +36,15 @@ __all__ = [
     "check_coefficients",
     "check_matrix",
 ]
+
+
+class ValidationError(ValueError):
+    """Bad input, named by the project's own checks: the key or value and what is allowed.
+
+    Every ``ValueError`` the package raises about what it was given is one (so ``except
+    ValueError`` still catches it). The recipes print it as one line and exit with
+    status 2; any other exception keeps its traceback.
+    """
 
 
 def check_range(
@@ -51,7 +61,7 @@ def check_range(
     ``low_open`` / ``high_open`` exclude the end points; ``None`` leaves a side open.
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{key}={value!r}: must be a number")
+        raise ValidationError(f"{key}={value!r}: must be a number")
     lo = "(" if low_open else "["
     hi = ")" if high_open else "]"
     allowed = f"{lo}{'-inf' if low is None else low}, {'inf' if high is None else high}{hi}"
@@ -61,25 +71,25 @@ def check_range(
     if ok and high is not None:
         ok = value < high if high_open else value <= high
     if not ok:
-        raise ValueError(f"{key}={value!r}: must be in {allowed}")
+        raise ValidationError(f"{key}={value!r}: must be in {allowed}")
 
 
 def check_int(key: str, value, *, low: int = 0) -> None:
     """``value`` is an integer ``>= low``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{key}={value!r}: must be an integer >= {low}")
+        raise ValidationError(f"{key}={value!r}: must be an integer >= {low}")
 
 
 def check_choice(key: str, value, choices) -> None:
     """``value`` is one of ``choices``."""
     if value not in choices:
-        raise ValueError(f"{key}={value!r}: choose one of {tuple(choices)}")
+        raise ValidationError(f"{key}={value!r}: choose one of {tuple(choices)}")
 
 
 def check_hidden(key: str, value) -> None:
     """A list of hidden layer widths: at least one, each an integer >= 1."""
     if not value or any(isinstance(w, bool) or not isinstance(w, int) or w < 1 for w in value):
-        raise ValueError(f"{key}={value!r}: must be a non-empty list of integers >= 1")
+        raise ValidationError(f"{key}={value!r}: must be a non-empty list of integers >= 1")
 
 
 def _is_number(v) -> bool:
@@ -90,7 +100,7 @@ def _check_finite(key: str, value, entries, form: str) -> None:
     """Every one of ``entries`` (taken from ``value``) a finite number, else name it."""
     for v in entries:
         if not _is_number(v) or not math.isfinite(v):
-            raise ValueError(f"{key}={value!r}: {v!r} is not a finite number; {form}")
+            raise ValidationError(f"{key}={value!r}: {v!r} is not a finite number; {form}")
 
 
 def check_bounds(key: str, value) -> None:
@@ -98,21 +108,23 @@ def check_bounds(key: str, value) -> None:
     channel; a number is broadcast), with ``low < high`` in every channel."""
     form = "must be [low, high]: two numbers, or two lists with one number per channel"
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ValueError(f"{key}={value!r}: {form}")
+        raise ValidationError(f"{key}={value!r}: {form}")
     sides = []
     for side in value:
         entries = list(side) if isinstance(side, (list, tuple)) else [side]
         if not entries:
-            raise ValueError(f"{key}={value!r}: {form}")
+            raise ValidationError(f"{key}={value!r}: {form}")
         _check_finite(key, value, entries, form)
         sides.append(entries)
     low, high = sides
     if len(low) != len(high) and 1 not in (len(low), len(high)):
-        raise ValueError(f"{key}={value!r}: low and high have {len(low)} and {len(high)} entries")
+        raise ValidationError(
+            f"{key}={value!r}: low and high have {len(low)} and {len(high)} entries"
+        )
     n = max(len(low), len(high))
     low, high = (s * n if len(s) == 1 else s for s in (low, high))
     if any(lo >= hi for lo, hi in zip(low, high, strict=True)):
-        raise ValueError(f"{key}={value!r}: low must be below high in every channel")
+        raise ValidationError(f"{key}={value!r}: low must be below high in every channel")
 
 
 def check_coefficients(key: str, value, *, denominator: bool = False) -> None:
@@ -125,14 +137,14 @@ def check_coefficients(key: str, value, *, denominator: bool = False) -> None:
     elif isinstance(value, (list, tuple)) and value:
         value_list = list(value)
     else:
-        raise ValueError(f"{key}={value!r}: must be a non-empty list of {form}")
+        raise ValidationError(f"{key}={value!r}: must be a non-empty list of {form}")
     if all(isinstance(v, (list, tuple)) for v in value_list):
         for v in value_list:
             check_coefficients(key, v, denominator=denominator)
         return
     _check_finite(key, value, value_list, f"must be {form}")
     if denominator and not any(value_list):
-        raise ValueError(f"{key}={value!r}: a denominator cannot be all zeros")
+        raise ValidationError(f"{key}={value!r}: a denominator cannot be all zeros")
 
 
 def check_matrix(key: str, value) -> list[list[float]]:
@@ -141,12 +153,12 @@ def check_matrix(key: str, value) -> list[list[float]]:
     form = "must be a matrix: a list of rows, each a list of finite numbers"
     rows = [[value]] if _is_number(value) else value
     if not isinstance(rows, (list, tuple)) or not rows:
-        raise ValueError(f"{key}={value!r}: {form}")
+        raise ValidationError(f"{key}={value!r}: {form}")
     if all(_is_number(v) for v in rows):
         rows = [list(rows)]
     if not all(isinstance(r, (list, tuple)) and r for r in rows):
-        raise ValueError(f"{key}={value!r}: {form}")
+        raise ValidationError(f"{key}={value!r}: {form}")
     _check_finite(key, value, [v for r in rows for v in r], form)
     if len({len(r) for r in rows}) != 1:
-        raise ValueError(f"{key}={value!r}: its rows have {[len(r) for r in rows]} entries")
+        raise ValidationError(f"{key}={value!r}: its rows have {[len(r) for r in rows]} entries")
     return [list(r) for r in rows]

@@ -26,6 +26,7 @@ from torchrl_pc.agents.direct_loss import DirectDDPGLoss
 from torchrl_pc.agents.networks import ACTION_MODES, ActorNet, CriticNet
 from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.validation import check_choice, check_hidden, check_int, check_range
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "AgentConfig",
@@ -80,12 +81,12 @@ class AgentConfig:
         check_hidden("agent.critic_hidden", self.critic_hidden)
         check_int("agent.critic_action_layer", self.critic_action_layer)
         if self.critic_action_layer > len(self.critic_hidden) - 1:
-            raise ValueError(
+            raise ValidationError(
                 f"agent.critic_action_layer={self.critic_action_layer}: must be in "
                 f"[0, {len(self.critic_hidden) - 1}] (one less than agent.critic_hidden's length)"
             )
         if self.critic_batch_norm and self.critic_action_layer == 0:
-            raise ValueError(
+            raise ValidationError(
                 "agent.critic_batch_norm=true: batch norm acts on the critic's layers before "
                 "the action joins (DDPG), and with agent.critic_action_layer=0 there are none; "
                 "set agent.critic_action_layer=1 (DDPG's layout) or leave it off"
@@ -122,7 +123,7 @@ def _u_prev_index(env: ProcessControlEnv, cfg: AgentConfig) -> int | None:
         return None
     block = env.observation_layout.get("u_history")
     if block is None:
-        raise ValueError(
+        raise ValidationError(
             f"agent.max_move={cfg.max_move} (velocity-form actor) adds its move to u_(t-1): "
             "the env must observe it, set env.history_u >= 1"
         )
@@ -230,7 +231,7 @@ def make_loss(agent: Agent, *, gamma: float, loss_function: str, implementation:
     priority) and weights each sample by ``"priority_weight"`` when the batch carries one.
     """
     if not 0.0 <= gamma <= 1.0:
-        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        raise ValidationError(f"gamma must be in [0, 1], got {gamma}")
     check_choice("loss.implementation", implementation, LOSS_IMPLEMENTATIONS)
     cls = DirectDDPGLoss if implementation == "direct" else DDPGLoss
     loss = cls(
@@ -280,13 +281,13 @@ def make_target_updater(
     check_choice("loss.implementation", implementation, LOSS_IMPLEMENTATIONS)
     if kind == "soft":
         if not 0.0 < tau <= 1.0:
-            raise ValueError(f"tau must be in (0, 1], got {tau}")
+            raise ValidationError(f"tau must be in (0, 1], got {tau}")
         return (FlatSoftUpdate if implementation == "direct" else SoftUpdate)(loss, tau=tau)
     if kind == "hard":
         if hard_every < 1:
-            raise ValueError(f"hard_every must be >= 1, got {hard_every}")
+            raise ValidationError(f"hard_every must be >= 1, got {hard_every}")
         return HardUpdate(loss, value_network_update_interval=hard_every)
-    raise ValueError(f"target update kind must be 'soft' or 'hard', got {kind!r}")
+    raise ValidationError(f"target update kind must be 'soft' or 'hard', got {kind!r}")
 
 
 def ddpg_update(

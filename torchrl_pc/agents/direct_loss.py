@@ -33,6 +33,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import DDPGLoss
 from torchrl.objectives.utils import distance_loss
 from torchrl.objectives.value import TD0Estimator
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["DirectDDPGLoss"]
 
@@ -61,7 +62,7 @@ class DirectDDPGLoss(DDPGLoss):
     def __init__(self, actor_network, value_network, **kwargs):
         super().__init__(actor_network, value_network, **kwargs)
         if self.reduction != "mean":
-            raise ValueError(
+            raise ValidationError(
                 f"DirectDDPGLoss: reduction={self.reduction!r}, it reduces as 'mean' only "
                 "(the recipe's); use DDPGLoss for others"
             )

@@ -55,6 +55,7 @@ from collections.abc import Callable
 
 import torch
 from torch import nn
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["IntegralTrim", "TrimmedActor", "trim_settings", "auto_trim"]
 
@@ -189,22 +190,22 @@ class IntegralTrim:
     ):
         for block in ("y", "y_set"):
             if block not in layout:
-                raise ValueError(
+                raise ValidationError(
                     f"the trim needs the {block!r} block in the observation, have {list(layout)}"
                 )
         if not 0.0 < gain <= 1.0:  # also False for NaN
-            raise ValueError(f"gain must be in (0, 1] per sample, got {gain}")
+            raise ValidationError(f"gain must be in (0, 1] per sample, got {gain}")
         if not window > 0.0:
-            raise ValueError(f"window must be > 0, got {window}")
+            raise ValidationError(f"window must be > 0, got {window}")
         if hold is not None and (isinstance(hold, bool) or int(hold) != hold or hold < 0):
-            raise ValueError(f"hold must be an integer >= 0 (samples) or None, got {hold!r}")
+            raise ValidationError(f"hold must be an integer >= 0 (samples) or None, got {hold!r}")
         self.policy, self.gain, self.window = policy, float(gain), float(window)
         self.hold = None if hold is None else int(hold)
         self.y, self.y_set = layout["y"], layout["y_set"]
         self.error = layout.get("error")
         self.y_low, self.y_high = y_low, y_high
         if (u_low is None) != (u_high is None) or (u_low is not None) != (direction is not None):
-            raise ValueError("anti-windup at the input needs u_low, u_high and direction")
+            raise ValidationError("anti-windup at the input needs u_low, u_high and direction")
         self.u_low = None if u_low is None else torch.as_tensor(u_low, dtype=torch.float64)
         self.u_high = None if u_high is None else torch.as_tensor(u_high, dtype=torch.float64)
         self.direction = (

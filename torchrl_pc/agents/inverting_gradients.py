@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["InvertGradients", "invert_gradients"]
 
@@ -79,13 +80,13 @@ class InvertGradients(nn.Module):
     def __init__(self, low: torch.Tensor, high: torch.Tensor, *, margin: float = 0.0):
         super().__init__()
         if margin < 0:
-            raise ValueError(f"margin must be >= 0, got {margin}")
+            raise ValidationError(f"margin must be >= 0, got {margin}")
         low, high = (
             torch.as_tensor(low, dtype=torch.float32),
             torch.as_tensor(high, dtype=torch.float32),
         )
         if not (low < high).all():
-            raise ValueError(f"need low < high, got low={low.tolist()} high={high.tolist()}")
+            raise ValidationError(f"need low < high, got low={low.tolist()} high={high.tolist()}")
         pad = margin * (high - low)
         self.register_buffer("low", low - pad)
         self.register_buffer("high", high + pad)

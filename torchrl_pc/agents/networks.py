@@ -24,6 +24,7 @@ import torch
 from torch import nn
 
 from torchrl_pc.agents.inverting_gradients import InvertGradients
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["ActorNet", "CriticNet", "ACTION_MODES", "ExportedPolicy"]
 
@@ -143,15 +144,19 @@ class ActorNet(nn.Module):
     ):
         super().__init__()
         if action_mode not in ACTION_MODES:
-            raise ValueError(f"unknown action_mode {action_mode!r}; choose one of {ACTION_MODES}")
+            raise ValidationError(
+                f"unknown action_mode {action_mode!r}; choose one of {ACTION_MODES}"
+            )
         u_low = torch.as_tensor(u_low, dtype=torch.float32)
         u_high = torch.as_tensor(u_high, dtype=torch.float32)
         obs_dim, n_u = int(torch.as_tensor(obs_loc).numel()), u_low.numel()
         if max_move is not None:
             if not 0.0 < max_move <= 1.0:  # also False for NaN
-                raise ValueError(f"max_move must be in (0, 1] of the input range, got {max_move}")
+                raise ValidationError(
+                    f"max_move must be in (0, 1] of the input range, got {max_move}"
+                )
             if u_prev_index is None or not 0 <= u_prev_index <= obs_dim - n_u:
-                raise ValueError(
+                raise ValidationError(
                     f"max_move needs u_prev_index, the start of u_(t-1) in the observation "
                     f"(0 .. {obs_dim - n_u}), got {u_prev_index}"
                 )
@@ -227,9 +232,11 @@ class CriticNet(nn.Module):
         super().__init__()
         hidden = list(hidden)
         if not hidden:
-            raise ValueError("the critic needs at least one hidden layer")
+            raise ValidationError("the critic needs at least one hidden layer")
         if not 0 <= action_layer < len(hidden):
-            raise ValueError(f"action_layer must be in [0, {len(hidden) - 1}], got {action_layer}")
+            raise ValidationError(
+                f"action_layer must be in [0, {len(hidden) - 1}], got {action_layer}"
+            )
         u_low = torch.as_tensor(u_low, dtype=torch.float32)
         u_high = torch.as_tensor(u_high, dtype=torch.float32)
         obs_dim, n_u = int(torch.as_tensor(obs_loc).numel()), u_low.numel()

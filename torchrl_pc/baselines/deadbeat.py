@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["DeadbeatController"]
 
@@ -24,7 +25,7 @@ class DeadbeatController:
 
     def __init__(self, plant: LTIPlant):
         if (plant.n_x, plant.n_u, plant.n_y) != (1, 1, 1) or float(plant.D.abs().sum()) != 0:
-            raise ValueError(
+            raise ValidationError(
                 "the deadbeat law here is for first-order SISO plants without feedthrough, got "
                 f"n_x={plant.n_x}, n_u={plant.n_u}, n_y={plant.n_y}"
             )

@@ -35,6 +35,7 @@ import scipy.sparse as sp
 import torch
 
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["MPCController"]
 
@@ -84,23 +85,25 @@ class MPCController:
         eps: float = 1e-7,
     ):
         if horizon < 1:
-            raise ValueError(f"horizon must be >= 1, got {horizon}")
+            raise ValidationError(f"horizon must be >= 1, got {horizon}")
         if move_penalty < 0 or output_weight <= 0:
-            raise ValueError("need output_weight > 0 and move_penalty >= 0")
+            raise ValidationError("need output_weight > 0 and move_penalty >= 0")
         if plant.u_bounds is None:
-            raise ValueError("MPC needs the plant's input bounds")
+            raise ValidationError("MPC needs the plant's input bounds")
         if disturbance_model is None:
             disturbance_model = "input" if plant.integrating else "output"
         if disturbance_model not in ("output", "input"):
-            raise ValueError(f"disturbance_model={disturbance_model!r}: choose 'output' or 'input'")
+            raise ValidationError(
+                f"disturbance_model={disturbance_model!r}: choose 'output' or 'input'"
+            )
         if disturbance_model == "output" and plant.integrating:
-            raise ValueError(
+            raise ValidationError(
                 f"disturbance_model='output' on plant {plant.name!r}, which integrates: an "
                 "output disturbance and the integrator are one mode to the filter (not "
                 "detectable); use disturbance_model='input' (the default there)"
             )
         if disturbance_model == "input" and plant.n_u != plant.n_y:
-            raise ValueError(
+            raise ValidationError(
                 f"an input disturbance model needs n_u == n_y to stay detectable, got "
                 f"n_u={plant.n_u}, n_y={plant.n_y}: use disturbance_model='output'"
             )
@@ -109,13 +112,15 @@ class MPCController:
             ("disturbance_var", disturbance_var),
         ):
             if not val > 0:
-                raise ValueError(f"{key}={val!r}: must be > 0 (a variance the filter divides by)")
+                raise ValidationError(
+                    f"{key}={val!r}: must be > 0 (a variance the filter divides by)"
+                )
         for key, val in (
             ("state_noise_var", state_noise_var),
             ("input_noise_var", input_noise_var),
         ):
             if not val >= 0:
-                raise ValueError(f"{key}={val!r}: must be >= 0")
+                raise ValidationError(f"{key}={val!r}: must be >= 0")
         self.disturbance_model = disturbance_model
         self.meas_noise_var, self.disturbance_var = meas_noise_var, disturbance_var
         self.state_noise_var, self.input_noise_var = state_noise_var, input_noise_var
@@ -123,7 +128,7 @@ class MPCController:
         A, B, C = (plant.A.numpy(), plant.B.numpy(), plant.C.numpy())
         D = plant.D.numpy()
         if np.abs(D).sum() > 0:
-            raise ValueError("MPC here assumes a strictly proper plant (D = 0)")
+            raise ValidationError("MPC here assumes a strictly proper plant (D = 0)")
         n_x, n_u, n_y, N = A.shape[0], B.shape[1], C.shape[0], horizon
         self.n_x, self.n_u, self.n_y, self.N = n_x, n_u, n_y, N
         self.A, self.B, self.C = A, B, C

@@ -35,6 +35,7 @@ import math
 import torch
 
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "PIController",
@@ -74,7 +75,7 @@ def _step_times(plant: LTIPlant, decoupler: torch.Tensor | None, fractions=(0.28
                 break
             y_prev = y
         if len(found) < len(fractions):
-            raise ValueError(f"loop {i}: the step response never reaches 63 % of its gain")
+            raise ValidationError(f"loop {i}: the step response never reaches 63 % of its gain")
         gains.append(k)
         times.append(found)
     return gains, times
@@ -105,7 +106,7 @@ def fopdt_fit(plant: LTIPlant, *, decouple: bool | None = None) -> list[dict]:
     """
     if plant.integrating or plant.unstable:
         kind = "integrating" if plant.integrating else "open-loop unstable"
-        raise ValueError(
+        raise ValidationError(
             f"plant {plant.name!r} is {kind}: its step response has no first-order fit; "
             "use loop_fits (integrating_fit, unstable_fit)"
         )
@@ -121,7 +122,7 @@ def fopdt_fit(plant: LTIPlant, *, decouple: bool | None = None) -> list[dict]:
 
 def _one_loop(plant: LTIPlant, what: str) -> None:
     if plant.n_y != 1 or plant.n_u != 1:
-        raise ValueError(
+        raise ValidationError(
             f"plant {plant.name!r} is {what} with {plant.n_u} inputs and {plant.n_y} outputs: "
             f"the {what} fits (and the PI and trim tuned from them) take one input and one "
             "output"
@@ -139,7 +140,7 @@ def _unit_step(plant: LTIPlant, done, steps: int = 20_000) -> tuple[float, float
         if done(t, y, y_prev):
             return t * plant.dt, y
         y_prev = y
-    raise ValueError(f"plant {plant.name!r}: the step response does not settle into its fit")
+    raise ValidationError(f"plant {plant.name!r}: the step response does not settle into its fit")
 
 
 def integrating_fit(plant: LTIPlant) -> list[dict]:
@@ -192,7 +193,7 @@ def unstable_fit(plant: LTIPlant) -> list[dict]:
     w = torch.linalg.eigvals(plant.A)
     out = w[w.abs() > 1.0 + 1e-9]
     if len(out) != 1 or abs(float(out[0].imag)) > 1e-12 or float(out[0].real) <= 0:
-        raise ValueError(
+        raise ValidationError(
             f"plant {plant.name!r} has the unstable poles {[complex(v) for v in out.tolist()]}: "
             "the unstable fit (and the PI tuned from it) takes one real unstable pole z > 1, "
             "a first-order unstable process as an exothermic reactor"
@@ -250,7 +251,7 @@ def simc_pi_tuning(
     0.5
     """
     if tau_c is not None and (not math.isfinite(tau_c) or tau_c <= 0):
-        raise ValueError(f"tau_c must be a positive time, got {tau_c}")
+        raise ValidationError(f"tau_c must be a positive time, got {tau_c}")
     _check_filter_tau(filter_tau)
     kc, ti = [], []
     for m in loop_fits(plant, decouple=decouple):
@@ -262,7 +263,7 @@ def simc_pi_tuning(
             continue
         slope = m["k"] if m["kind"] == "integrating" else m["k"] / m["tau"]
         if m["kind"] == "unstable" and tc + theta >= m["tau"]:
-            raise ValueError(
+            raise ValidationError(
                 f"plant {plant.name!r}: its unstable pole (tau {m['tau']:.4g} "
                 f"{plant.time_unit}) is too fast for its delay (theta {theta:.4g}): SIMC's "
                 f"integrating rule needs tau_c + theta < tau (here {tc + theta:.4g}); PI "
@@ -275,7 +276,7 @@ def simc_pi_tuning(
 
 def _check_filter_tau(filter_tau: float) -> None:
     if not (math.isfinite(filter_tau) and filter_tau >= 0):
-        raise ValueError(f"filter_tau must be a time >= 0, got {filter_tau}")
+        raise ValidationError(f"filter_tau must be a time >= 0, got {filter_tau}")
 
 
 def diagonal_pairing_ok(plant: LTIPlant) -> bool:
@@ -297,7 +298,7 @@ def diagonal_pairing_ok(plant: LTIPlant) -> bool:
 def imc_pi_tuning(plant: LTIPlant, lam: float, *, decouple: bool | None = None):
     """IMC-PI gains ``(Kc, Ti)`` per loop (lists) for closed-loop time constant ``lam``."""
     if not math.isfinite(lam) or lam <= 0:
-        raise ValueError(f"lambda must be a positive time, got {lam}")
+        raise ValidationError(f"lambda must be a positive time, got {lam}")
     decouple = plant.n_y > 1 if decouple is None else decouple
     dec = torch.linalg.inv(plant.dc_gain) if decouple else None
     gains, taus, theta = _fopdt(plant, dec)
@@ -353,17 +354,17 @@ class PIController:
         filter_tau: float = 0.0,
     ):
         if plant.n_u != plant.n_y:
-            raise ValueError(
+            raise ValidationError(
                 f"PI control here needs a square plant, got n_u={plant.n_u}, n_y={plant.n_y}"
             )
         if tuning not in ("imc", "simc"):
-            raise ValueError(f"tuning={tuning!r}: choose 'imc' or 'simc'")
+            raise ValidationError(f"tuning={tuning!r}: choose 'imc' or 'simc'")
         self.plant, self.lam, self.dt, self.tuning = plant, lam, plant.dt, tuning
         self.decoupled = bool(decouple)
         self.n = plant.n_y
         _check_filter_tau(filter_tau)
         if (plant.integrating or plant.unstable) and tuning == "imc":
-            raise ValueError(
+            raise ValidationError(
                 f"tuning='imc' tunes from a stable first-order fit; plant {plant.name!r} is "
                 f"{'integrating' if plant.integrating else 'open-loop unstable'}: use "
                 "tuning='simc' (SIMC's integrating rule)"

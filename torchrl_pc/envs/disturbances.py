@@ -21,6 +21,7 @@ Examples
 from __future__ import annotations
 
 import torch
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["LoadDisturbance", "RandomWalkLoad"]
 
@@ -30,14 +31,16 @@ class LoadDisturbance:
 
     def __init__(self, where: str, *, size, at: int, ramp_steps: int = 0):
         if where not in ("input", "output"):
-            raise ValueError(f"where={where!r}: choose 'input' or 'output'")
+            raise ValidationError(f"where={where!r}: choose 'input' or 'output'")
         if isinstance(at, bool) or not isinstance(at, int) or at < 1:
-            raise ValueError(f"at={at!r}: must be an integer step >= 1 (after the reset)")
+            raise ValidationError(f"at={at!r}: must be an integer step >= 1 (after the reset)")
         if isinstance(ramp_steps, bool) or not isinstance(ramp_steps, int) or ramp_steps < 0:
-            raise ValueError(f"ramp_steps={ramp_steps!r}: must be an integer >= 0")
+            raise ValidationError(f"ramp_steps={ramp_steps!r}: must be an integer >= 0")
         size = torch.as_tensor(size, dtype=torch.float64)
         if size.ndim not in (1, 2) or not torch.isfinite(size).all():
-            raise ValueError(f"size must be a finite [n] or [N, n] tensor, got {size.tolist()}")
+            raise ValidationError(
+                f"size must be a finite [n] or [N, n] tensor, got {size.tolist()}"
+            )
         self.where, self.size, self.at, self.ramp_steps = where, size, at, ramp_steps
 
     @property
@@ -88,7 +91,7 @@ class RandomWalkLoad(LoadDisturbance):
     def __init__(self, where: str, *, var, seed: int, at: int = 1):
         var = torch.as_tensor(var, dtype=torch.float64)
         if var.ndim != 1 or not torch.isfinite(var).all() or (var < 0).any():
-            raise ValueError(f"var must be a [n] vector of variances >= 0, got {var.tolist()}")
+            raise ValidationError(f"var must be a [n] vector of variances >= 0, got {var.tolist()}")
         super().__init__(where, size=var.sqrt(), at=at)
         self.var, self.seed = var, int(seed)
         self._path = torch.zeros(0, 0, self.width, dtype=torch.float64)

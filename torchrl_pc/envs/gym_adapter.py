@@ -17,6 +17,7 @@ from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.gym_registry import GYM_IDS, register_gym_envs
 from torchrl_pc.plants.catalogue import make_plant
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["ProcessControlGymEnv", "register_gym_envs", "GYM_IDS"]
 
@@ -44,7 +45,7 @@ class ProcessControlGymEnv(gym.Env):
 
     def __init__(self, plant: LTIPlant | str = "paper_machine", **env_kwargs):
         if "batch_size" in env_kwargs:
-            raise ValueError("a gymnasium env holds one plant: do not pass batch_size")
+            raise ValidationError("a gymnasium env holds one plant: do not pass batch_size")
         if isinstance(plant, str):
             plant = make_plant(plant)
         self.env = ProcessControlEnv(plant, batch_size=[1], **env_kwargs)

@@ -56,6 +56,7 @@ from torchrl_pc.envs.setpoints import (
 from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import Box, LTIPlant
 from torchrl_pc.validation import check_int
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["ProcessControlEnv", "state_history"]
 
@@ -124,7 +125,7 @@ def _reachable_outputs(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> tuple[f
             if plant.integrating
             else f"a constant input in {u_bounds} holds outputs in [{reach[0]:.4g}, {reach[1]:.4g}]"
         )
-        raise ValueError(
+        raise ValidationError(
             f"plant {plant.name!r}: no two setpoints in the output box {y_bounds} can be held: "
             f"{why} ({plant.gain_text()}); check the gain's sign (plant.gain_scale, "
             "plant.tf) and the boxes (plant.u_bounds, plant.y_bounds)"
@@ -263,11 +264,13 @@ class ProcessControlEnv(EnvBase):
             batch_size = [batch_size]
         batch_size = torch.Size(batch_size)
         if len(batch_size) != 1 or batch_size[0] < 1:
-            raise ValueError(f"batch_size must be [N] with N >= 1, got {list(batch_size)}")
+            raise ValidationError(f"batch_size must be [N] with N >= 1, got {list(batch_size)}")
         if reward not in REWARDS:
-            raise ValueError(f"unknown reward {reward!r}; choose one of {REWARDS}")
+            raise ValidationError(f"unknown reward {reward!r}; choose one of {REWARDS}")
         if reward_on not in ("measured", "noise_free"):
-            raise ValueError(f"reward_on must be 'measured' or 'noise_free', got {reward_on!r}")
+            raise ValidationError(
+                f"reward_on must be 'measured' or 'noise_free', got {reward_on!r}"
+            )
         for name, val, lo in (
             ("max_steps", max_steps, 1),
             ("settle_steps", settle_steps, 0),
@@ -275,7 +278,7 @@ class ProcessControlEnv(EnvBase):
             ("history_u", history_u, 0),
         ):
             if int(val) != val or val < lo:
-                raise ValueError(f"{name} must be an integer >= {lo}, got {val}")
+                raise ValidationError(f"{name} must be an integer >= {lo}, got {val}")
         for name, val in (
             ("epsilon", epsilon),
             ("output_noise_var", output_noise_var),
@@ -283,15 +286,15 @@ class ProcessControlEnv(EnvBase):
             ("move_penalty", move_penalty),
         ):
             if not math.isfinite(val) or val < 0:
-                raise ValueError(f"{name} must be finite and >= 0, got {val}")
+                raise ValidationError(f"{name} must be finite and >= 0, got {val}")
         if not 0.0 <= reward_precision <= 1.0:  # also False for NaN
-            raise ValueError(f"reward_precision must be in [0, 1], got {reward_precision}")
+            raise ValidationError(f"reward_precision must be in [0, 1], got {reward_precision}")
         if reward_precision and reward != "paper":
-            raise ValueError(
+            raise ValidationError(
                 f"reward_precision applies to reward 'paper' only, got reward {reward!r}"
             )
         if not math.isfinite(reward_c):
-            raise ValueError(f"reward_c must be finite, got {reward_c}")
+            raise ValidationError(f"reward_c must be finite, got {reward_c}")
         super().__init__(device=device, batch_size=batch_size)
 
         self.plant = plant
@@ -310,10 +313,12 @@ class ProcessControlEnv(EnvBase):
             or not math.isfinite(trip)
             or trip <= 0
         ):
-            raise ValueError(f"trip={trip!r}: must be a number > 0 (output ranges), None or 'auto'")
+            raise ValidationError(
+                f"trip={trip!r}: must be a number > 0 (output ranges), None or 'auto'"
+            )
         self.trip = None if trip is None else float(trip)
         if not (isinstance(trip_discount, (int, float)) and 0 < trip_discount <= 1):
-            raise ValueError(f"trip_discount={trip_discount!r}: must be in (0, 1]")
+            raise ValidationError(f"trip_discount={trip_discount!r}: must be in (0, 1]")
         self.trip_discount = float(trip_discount)
         self.include_setpoint, self.include_error = include_setpoint, include_error
         self.history_y, self.history_u = int(history_y), int(history_u)
@@ -327,12 +332,12 @@ class ProcessControlEnv(EnvBase):
             initial_outputs = "range" if plant.n_y == 1 else "reachable"
         self.initial_sampler = make_sampler(initial_outputs, plant, self.u_box, self.y_box)
         if self.initial_sampler.n_y != plant.n_y:
-            raise ValueError(
+            raise ValidationError(
                 f"initial_outputs sampler gives {self.initial_sampler.n_y} outputs, the plant "
                 f"has {plant.n_y}"
             )
         if schedule is not None and schedule.n_y != plant.n_y:
-            raise ValueError(f"schedule has {schedule.n_y} outputs, the plant has {plant.n_y}")
+            raise ValidationError(f"schedule has {schedule.n_y} outputs, the plant has {plant.n_y}")
         self.schedule = schedule
         if disturbance is None:
             disturbance = ()
@@ -344,7 +349,7 @@ class ProcessControlEnv(EnvBase):
             want = plant.n_u if d.where == "input" else plant.n_y
             rows = d.size.shape[0] if d.size.ndim == 2 else batch_size[0]
             if d.width != want or rows != batch_size[0]:
-                raise ValueError(
+                raise ValidationError(
                     f"an {d.where} disturbance needs size [{want}] or [{batch_size[0]}, {want}], "
                     f"got {list(d.size.shape)}"
                 )
@@ -383,11 +388,13 @@ class ProcessControlEnv(EnvBase):
                 )
             )
             if not same:
-                raise ValueError("family must be a PlantFamily of this env's plant (its nominal)")
+                raise ValidationError(
+                    "family must be a PlantFamily of this env's plant (its nominal)"
+                )
             if members is not None:
                 members = family.check_params(members["gain"], members["time"], members["delay"])
                 if members["gain"].shape[0] != n:
-                    raise ValueError(
+                    raise ValidationError(
                         f"members gives {members['gain'].shape[0]} plants, the env has {n}"
                     )
             elif family.is_nominal:
@@ -395,7 +402,7 @@ class ProcessControlEnv(EnvBase):
             else:
                 _check_family_reach(family, self.setpoint_sampler, self.u_box)
         elif members is not None:
-            raise ValueError("members needs a family (the plants they are members of)")
+            raise ValidationError("members needs a family (the plants they are members of)")
         self.family = family
         n_x = plant.n_x if family is None else family.n_x
         self._s = _PlantState(n, plant, self.history_y, self.history_u, dev, n_x=n_x)
@@ -594,16 +601,16 @@ class ProcessControlEnv(EnvBase):
     def _check_targets(self, value: torch.Tensor, name: str, check_box: bool) -> torch.Tensor:
         v = torch.as_tensor(value, dtype=_F64, device=self.device)
         if v.shape != (self.n_envs, self.plant.n_y):
-            raise ValueError(
+            raise ValidationError(
                 f"{name} must have shape [N, n_y] = [{self.n_envs}, {self.plant.n_y}], "
                 f"got {list(v.shape)}"
             )
         if not torch.isfinite(v).all():
-            raise ValueError(f"{name} must be finite, got {v.tolist()}")
+            raise ValidationError(f"{name} must be finite, got {v.tolist()}")
         if check_box:
             bad = ~self.y_box.contains(v)
             if bad.any():
-                raise ValueError(
+                raise ValidationError(
                     f"{name} outside the output bounds {self.y_box}: {v[bad].tolist()}"
                 )
         return v
@@ -703,13 +710,15 @@ class ProcessControlEnv(EnvBase):
         u = tensordict.get("action")
         st, n, n_u = self._s, self.n_envs, self.plant.n_u
         if u.shape != (n, n_u):
-            raise ValueError(f"action must have shape [N, n_u] = [{n}, {n_u}], got {list(u.shape)}")
+            raise ValidationError(
+                f"action must have shape [N, n_u] = [{n}, {n_u}], got {list(u.shape)}"
+            )
         if not u.is_floating_point():
-            raise ValueError(f"action must be a floating-point tensor, got dtype {u.dtype}")
+            raise ValidationError(f"action must be a floating-point tensor, got dtype {u.dtype}")
         u = u.to(_F64)
         if not math.isfinite(u.sum().item()):  # one reduction: NaN and inf both propagate
             bad = u[~torch.isfinite(u)]
-            raise ValueError(f"action has non-finite entries (NaN or inf): {bad.tolist()}")
+            raise ValidationError(f"action has non-finite entries (NaN or inf): {bad.tolist()}")
         u_c = torch.clamp(u, self._u_low, self._u_high)
         clipped = u_c != u
         if n_u > 1:
@@ -908,7 +917,7 @@ def _check_family_reach(family: PlantFamily, sampler: SetpointSampler, u_box: Bo
     weakest = family.member(gain=[lo for lo, _ in family.gain])
     bad = _unreachable(weakest, u_box, sampler.values)
     if bad.all():
-        raise ValueError(
+        raise ValidationError(
             f"{family.where}.gain={[list(p) for p in family.gain]}: the members of the lowest "
             f"gain hold none of the setpoints {sampler.values.flatten().tolist()} with the "
             f"inputs in {u_box}; narrow the gain range or widen the input bounds"
@@ -926,7 +935,7 @@ def _resolve_box(given, default: Box | None, n: int, name: str) -> Box:
     if given is not None:
         return given if isinstance(given, Box) else Box(given[0], given[1], n, name=name)
     if default is None:
-        raise ValueError(f"the plant carries no {name} bounds: pass {name}_bounds=(low, high)")
+        raise ValidationError(f"the plant carries no {name} bounds: pass {name}_bounds=(low, high)")
     return default
 
 
@@ -946,7 +955,9 @@ def _setpoint_sampler(spec, plant: LTIPlant, u_box: Box, y_box: Box) -> Setpoint
     try:
         sampler = make_sampler(spec, plant, u_box, y_box)
         if sampler.n_y != plant.n_y:
-            raise ValueError(f"the sampler gives {sampler.n_y} outputs, the plant has {plant.n_y}")
+            raise ValidationError(
+                f"the sampler gives {sampler.n_y} outputs, the plant has {plant.n_y}"
+            )
         _check_sampler_in_box(sampler, y_box, plant, u_box)
     except SetpointError:
         raise
@@ -961,18 +972,20 @@ def _check_sampler_in_box(sampler: SetpointSampler, box: Box, plant=None, u_box=
     if isinstance(sampler, FiniteSetpoints):
         bad = ~box.contains(sampler.values)
         if bad.any():
-            raise ValueError(
+            raise ValidationError(
                 f"setpoints {sampler.values[bad].tolist()} lie outside the output bounds {box}"
             )
         if plant is not None:
             bad = _unreachable(plant, u_box, sampler.values)
             if bad.any():
                 need = plant.input_for_output(sampler.values[bad])
-                raise ValueError(
+                raise ValidationError(
                     f"setpoints {sampler.values[bad].tolist()} are not reachable: holding them "
                     f"needs the constant inputs {need.tolist()}, outside the input bounds {u_box} "
                     "(or no input holds them); give setpoints the bounded inputs reach"
                 )
     elif isinstance(sampler, UniformSetpoints):
         if not (box.contains(sampler.box.low) and box.contains(sampler.box.high)):
-            raise ValueError(f"setpoint range {sampler.box} is not inside the output bounds {box}")
+            raise ValidationError(
+                f"setpoint range {sampler.box} is not inside the output bounds {box}"
+            )

@@ -7,6 +7,7 @@ Every reward maps the tracking error ``e = y - y_set`` of shape ``[N, n_y]``
 from __future__ import annotations
 
 import torch
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["REWARDS", "compute_reward", "in_band"]
 
@@ -75,5 +76,5 @@ def compute_reward(
         closer = (abs_e < prev_error.abs()).all(-1, keepdim=True)
         r = torch.where(band, c, torch.where(closer, 0.0, -1.0).to(abs_e.dtype))
     else:
-        raise ValueError(f"unknown reward {name!r}; choose one of {REWARDS}")
+        raise ValidationError(f"unknown reward {name!r}; choose one of {REWARDS}")
     return (r, band) if return_band else r

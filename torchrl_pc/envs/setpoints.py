@@ -14,6 +14,7 @@ from __future__ import annotations
 import torch
 
 from torchrl_pc.plants.lti import Box, LTIPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "SetpointSampler",
@@ -65,11 +66,11 @@ class FiniteSetpoints(SetpointSampler):
         if v.ndim == 1:
             v = v.unsqueeze(-1)
         if v.ndim != 2 or v.shape[0] == 0:
-            raise ValueError(
+            raise ValidationError(
                 f"setpoint values must be [K] or [K, n_y] with K > 0, got {tuple(v.shape)}"
             )
         if not torch.isfinite(v).all():
-            raise ValueError("setpoint values must be finite")
+            raise ValidationError("setpoint values must be finite")
         self.values = v
         self.n_y = v.shape[1]
 
@@ -115,7 +116,7 @@ class ReachableSetpoints(SetpointSampler):
         self.max_spread = max_spread
         self.n_y = plant.n_y
         if max_spread is not None and max_spread < 0:
-            raise ValueError(f"max_spread must be >= 0, got {max_spread}")
+            raise ValidationError(f"max_spread must be >= 0, got {max_spread}")
 
     def _accept(self, y):
         ok = self.y_bounds.contains(y)
@@ -139,7 +140,7 @@ class ReachableSetpoints(SetpointSampler):
             filled += y.shape[0]
             if filled == n:
                 return out
-        raise ValueError(
+        raise ValidationError(
             "could not find reachable setpoints: no input in the box gives an output inside "
             f"{self.y_bounds} (max_spread={self.max_spread})"
         )
@@ -174,16 +175,16 @@ class SetpointSchedule:
         if v.ndim == 1:
             v = v.unsqueeze(-1)
         if st.numel() == 0 or v.shape[0] != st.numel():
-            raise ValueError(
+            raise ValidationError(
                 f"a schedule needs one value per change step: got {st.numel()} steps and "
                 f"values of shape {tuple(v.shape)}"
             )
         if (st < 0).any() or (st.numel() > 1 and not (st[1:] > st[:-1]).all()):
-            raise ValueError(
+            raise ValidationError(
                 f"schedule steps must be >= 0 and strictly increasing, got {st.tolist()}"
             )
         if not torch.isfinite(v).all():
-            raise ValueError("schedule values must be finite")
+            raise ValidationError("schedule values must be finite")
         self.steps, self.values = st, v
         self.n_y = v.shape[-1]
 
@@ -221,5 +222,7 @@ def make_sampler(spec, plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> Setpoin
             return UniformSetpoints(low, high, plant.n_y)
         if kind == "reachable":
             return ReachableSetpoints(plant, u_bounds, y_bounds, max_spread=spec.get("max_spread"))
-        raise ValueError(f"unknown setpoint sampler kind {kind!r}; use finite, range or reachable")
+        raise ValidationError(
+            f"unknown setpoint sampler kind {kind!r}; use finite, range or reachable"
+        )
     return FiniteSetpoints(spec)

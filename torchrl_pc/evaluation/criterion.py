@@ -23,6 +23,7 @@ from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.envs.setpoints import ReachableSetpoints
 from torchrl_pc.evaluation.metrics import aggregate, episode_metrics, tracking_error
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "run_episodes",
@@ -53,7 +54,7 @@ def run_episodes(
     ``settle_steps=0`` and ``max_steps >= steps`` on it.
     """
     if env.settle_steps != 0 or env.max_steps < steps:
-        raise ValueError("evaluation needs an env with settle_steps=0 and max_steps >= steps")
+        raise ValidationError("evaluation needs an env with settle_steps=0 and max_steps >= steps")
     if hasattr(policy, "reset"):
         policy.reset(env.n_envs)
     td = env.reset_to(y0, y_set)
@@ -246,7 +247,7 @@ def scaled_criterion(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
     y0, y_set = base.y0[keep], base.y_set[keep]
     kept = torch.unique(y_set, dim=0)
     if len(kept) < 2:  # a tracking criterion needs two setpoints
-        raise ValueError(
+        raise ValidationError(
             f"plant {plant.name!r}: the {base.name} criterion keeps {len(kept)} reachable "
             f"setpoint(s) {kept.tolist()} of {len(torch.unique(base.y_set, dim=0))}: "
             f"no constant input in {plant.u_bounds} holds the others inside {plant.y_bounds} "

@@ -34,6 +34,7 @@ from torchrl_pc.evaluation.criterion import (
 from torchrl_pc.evaluation.metrics import aggregate
 from torchrl_pc.evaluation.model_error import judged_criterion
 from torchrl_pc.plants.family import PlantFamily
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["FamilyCriterion", "extreme_members"]
 
@@ -95,7 +96,7 @@ class FamilyCriterion:
             truth = family.member(gain=m["gain"], time=m["time"], delay=m["delay"])
             crit = judged_criterion(family.nominal, truth)
             if not crit.y0.shape[0]:
-                raise ValueError(
+                raise ValidationError(
                     f"plant.family: the member {m} holds none of the criterion's setpoints "
                     f"with the inputs in {truth.u_bounds}; narrow the family"
                 )
@@ -119,7 +120,7 @@ class FamilyCriterion:
 
     def make_env(self, plant, **env_kwargs) -> ProcessControlEnv:
         if plant is not self.family.nominal:
-            raise ValueError("a family criterion runs on its family's nominal plant")
+            raise ValidationError("a family criterion runs on its family's nominal plant")
         kw = {"settle_steps": 0, "max_steps": self.steps, **env_kwargs}
         return ProcessControlEnv(
             plant,

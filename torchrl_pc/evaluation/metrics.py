@@ -10,6 +10,7 @@ action that produced it aimed at (``e[0] = y[0] - y_set[0]``).
 from __future__ import annotations
 
 import torch
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["tracking_error", "episode_metrics", "aggregate"]
 
@@ -17,7 +18,7 @@ __all__ = ["tracking_error", "episode_metrics", "aggregate"]
 def tracking_error(y: torch.Tensor, y_set: torch.Tensor) -> torch.Tensor:
     """``e [E, T+1, n_y]`` as defined in the module docstring."""
     if y.shape != y_set.shape:
-        raise ValueError(
+        raise ValidationError(
             f"y and y_set must have the same shape, got {tuple(y.shape)} and {tuple(y_set.shape)}"
         )
     e = torch.empty_like(y)

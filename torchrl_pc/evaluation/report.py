@@ -40,6 +40,7 @@ from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.training.export import POLICY_FILE, load_policy
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "plant_from_summary",
@@ -97,7 +98,7 @@ def resolve_mpc_horizon(plant: LTIPlant, mpc_horizon: int | None) -> int:
     if mpc_horizon is None:
         return 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
     if isinstance(mpc_horizon, bool) or not isinstance(mpc_horizon, int) or mpc_horizon < 1:
-        raise ValueError(f"mpc_horizon={mpc_horizon!r}: must be an integer >= 1 (or null)")
+        raise ValidationError(f"mpc_horizon={mpc_horizon!r}: must be an integer >= 1 (or null)")
     return mpc_horizon
 
 
@@ -106,7 +107,7 @@ def best_baseline(per_controller: dict[str, dict], key: str = "mean_iae") -> tup
     ``key`` on one scenario, and that value."""
     base = {c: s[key] for c, s in per_controller.items() if not c.startswith("ddpg")}
     if not base:
-        raise ValueError("no baseline among the controllers: " + ", ".join(per_controller))
+        raise ValidationError("no baseline among the controllers: " + ", ".join(per_controller))
     name = min(base, key=base.get)
     return name, base[name]
 
@@ -141,7 +142,7 @@ def controllers_for(
     ctrls = {"ddpg": policy}
     if trim is not None:
         if layout is None:
-            raise ValueError("a trimmed policy needs the observation layout")
+            raise ValidationError("a trimmed policy needs the observation layout")
         ctrls["ddpg + trim"] = IntegralTrim(
             policy, layout, **trim_settings(trim, plant.y_bounds, plant=plant)
         )
@@ -263,13 +264,13 @@ def _check_policy_fits(policy, summary: dict, plant, run_dir: Path) -> None:
     try:
         out = policy(torch.zeros(1, obs_dim))
     except Exception as err:
-        raise ValueError(
+        raise ValidationError(
             f"{run_dir / POLICY_FILE} does not take this run's observations ({obs_dim} "
             f"entries, summary.json's observation_layout): it was exported for another plant "
             f"or observation ({type(err).__name__})"
         ) from err
     if tuple(out.shape) != (1, plant.n_u):
-        raise ValueError(
+        raise ValidationError(
             f"{run_dir / POLICY_FILE} gives {tuple(out.shape)[1:]} inputs, this run's plant "
             f"{plant.name!r} has n_u={plant.n_u}: it was exported for another plant"
         )
@@ -348,20 +349,20 @@ def read_run_summary(run_dir: str | Path, *, key: str = "run_dir") -> dict:
     p = Path(run_dir)
     what = "give the directory of a training run (it holds summary.json and policy.pt2)"
     if not p.exists():
-        raise ValueError(f"{key}={p}: no such directory; {what}")
+        raise ValidationError(f"{key}={p}: no such directory; {what}")
     if not p.is_dir():
-        raise ValueError(f"{key}={p}: is a file, not a run directory; {what}")
+        raise ValidationError(f"{key}={p}: is a file, not a run directory; {what}")
     try:
         summary = json.loads((p / "summary.json").read_text())
     except FileNotFoundError:
-        raise ValueError(
+        raise ValidationError(
             f"{key}={p}: has no summary.json, so no finished run (a run writes it when it "
             f"stops; resume a killed one with resume={p}); {what}"
         ) from None
     except ValueError as err:
-        raise ValueError(f"{key}={p}: summary.json cannot be read ({err})") from None
+        raise ValidationError(f"{key}={p}: summary.json cannot be read ({err})") from None
     if not (p / POLICY_FILE).is_file():
-        raise ValueError(f"{key}={p}: has no {POLICY_FILE}; {what}")
+        raise ValidationError(f"{key}={p}: has no {POLICY_FILE}; {what}")
     return summary
 
 
@@ -399,14 +400,14 @@ def evaluate_run(
         layout=layout_from_summary(summary),
     )
     if env_kwargs.get("include_setpoint", True) is False:
-        raise ValueError(
+        raise ValidationError(
             "the baselines read [y, y_set] from the observation: the run must include the setpoint"
         )
     all_sc = scenarios_for(plant)
     names = scenarios or list(all_sc)
     unknown = [n for n in names if n not in all_sc]
     if unknown:
-        raise ValueError(
+        raise ValidationError(
             f"scenarios={names}: {unknown} are not scenarios of this plant; choose from "
             f"{list(all_sc)}"
         )

@@ -13,6 +13,7 @@ import control
 import numpy as np
 
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "paper_machine",
@@ -83,7 +84,7 @@ def distillation_column(tau: float = 75.0, dt: float = 10.0) -> LTIPlant:
         span 2000 min, about 27 tau.
     """
     if not np.isfinite(tau) or tau <= 0:
-        raise ValueError(f"tau must be a finite positive time constant, got {tau}")
+        raise ValidationError(f"tau must be a finite positive time constant, got {tau}")
     # All elements share the pole, so a 2-state realisation is exact and minimal:
     # x' = -x/tau + u/tau (one state per input), y = K x.
     a = -np.eye(2) / tau
@@ -416,5 +417,7 @@ def make_plant(name: str, **kwargs) -> LTIPlant:
     try:
         factory = PLANTS[name]
     except KeyError:
-        raise ValueError(f"unknown plant {name!r}; the catalogue has {sorted(PLANTS)}") from None
+        raise ValidationError(
+            f"unknown plant {name!r}; the catalogue has {sorted(PLANTS)}"
+        ) from None
     return factory(**kwargs)

@@ -51,6 +51,7 @@ import scipy.linalg
 import torch
 
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["PlantFamily", "FAMILY_KEYS"]
 
@@ -74,21 +75,23 @@ def _ranges(key: str, value, n: int, *, integer: bool, where: str) -> list[tuple
         pairs = [value] * n
     if not isinstance(pairs, Sequence) or isinstance(pairs, str) or len(pairs) != n:
         allowed = "[lo, hi]" if n == 1 else f"[lo, hi] or {n} such pairs (one per input)"
-        raise ValueError(f"{name}={value!r}: give {allowed}")
+        raise ValidationError(f"{name}={value!r}: give {allowed}")
     out = []
     for pair in pairs:
         if not isinstance(pair, Sequence) or isinstance(pair, str) or len(pair) != 2:
-            raise ValueError(f"{name}={value!r}: each range is [lo, hi], got {pair!r}")
+            raise ValidationError(f"{name}={value!r}: each range is [lo, hi], got {pair!r}")
         lo, hi = pair
         for v in (lo, hi):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"{name}={value!r}: bounds must be finite numbers, got {v!r}")
+                raise ValidationError(f"{name}={value!r}: bounds must be finite numbers, got {v!r}")
             if integer and int(v) != v:
-                raise ValueError(f"{name}={value!r}: delay offsets are whole samples, got {v!r}")
+                raise ValidationError(
+                    f"{name}={value!r}: delay offsets are whole samples, got {v!r}"
+                )
             if not integer and v <= 0:
-                raise ValueError(f"{name}={value!r}: a scale must be > 0, got {v!r}")
+                raise ValidationError(f"{name}={value!r}: a scale must be > 0, got {v!r}")
         if lo > hi:
-            raise ValueError(f"{name}={value!r}: needs lo <= hi, got lo={lo} > hi={hi}")
+            raise ValidationError(f"{name}={value!r}: needs lo <= hi, got lo={lo} > hi={hi}")
         out.append((int(lo), int(hi)) if integer else (float(lo), float(hi)))
     return out
 
@@ -205,12 +208,12 @@ class PlantFamily:
         n = max(g.shape[0], k.shape[0], d.shape[0])
         g, k, d = g.expand(n, -1), k.expand(n, -1), d.expand(n, -1)
         if not (torch.isfinite(g).all() and (g > 0).all()):
-            raise ValueError(f"gain scales must be finite and > 0, got {g.tolist()}")
+            raise ValidationError(f"gain scales must be finite and > 0, got {g.tolist()}")
         if not (torch.isfinite(k).all() and (k > 0).all()):
-            raise ValueError(f"time scales must be finite and > 0, got {k.tolist()}")
+            raise ValidationError(f"time scales must be finite and > 0, got {k.tolist()}")
         cap = torch.tensor(self.max_delay)
         if (d < 0).any() or (padded and (d > cap).any()):
-            raise ValueError(
+            raise ValidationError(
                 f"delays {d.tolist()} samples: must be >= 0, and this family steps 0 to "
                 f"{self.max_delay} (its nominal dead time plus the delay range's upper end)"
             )
@@ -320,7 +323,7 @@ def _zoh_log(A: torch.Tensor, B: torch.Tensor, dt: float, *, where: str) -> torc
     m[:c, :c], m[:c, c:] = A.numpy(), B.numpy()
     eig = np.linalg.eigvals(A.numpy()) if c else np.zeros(0)
     if np.any((np.abs(eig.imag) < 1e-12) & (eig.real <= 0)):
-        raise ValueError(
+        raise ValidationError(
             f"{where}: scaling time constants needs the plant's continuous-time dynamics, and "
             f"its sampled poles {np.round(eig, 6).tolist()} include one on the negative real "
             "axis (or at 0), which no continuous system sampled by zero-order hold has; "
@@ -328,7 +331,7 @@ def _zoh_log(A: torch.Tensor, B: torch.Tensor, dt: float, *, where: str) -> torc
         )
     log = scipy.linalg.logm(m)
     if np.abs(np.imag(log)).max() > 1e-9 or np.abs(log[c:]).max() > 1e-8:
-        raise ValueError(
+        raise ValidationError(
             f"{where}: the plant's sampled dynamics have no real continuous-time equivalent "
             "under zero-order hold; leave the time range unset for this plant"
         )

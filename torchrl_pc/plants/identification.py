@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["fit_arx"]
 
@@ -76,7 +77,7 @@ def fit_arx(
     u = action.detach().double().reshape(obs.shape[0], -1)
     y_block = layout["y"]
     if y_block.stop - y_block.start != 1 or u.shape[1] != 1:
-        raise ValueError(
+        raise ValidationError(
             f"fit_arx: identifies one-output, one-input plants; the data have "
             f"{y_block.stop - y_block.start} outputs and {u.shape[1]} inputs"
         )
@@ -91,7 +92,7 @@ def fit_arx(
     target = nxt[:, y_block].numpy()[:, 0]
     n_par = phi.shape[1]
     if phi.shape[0] < n_par or np.linalg.matrix_rank(phi) < n_par:
-        raise ValueError(
+        raise ValidationError(
             f"fit_arx: {phi.shape[0]} transitions do not excite the {n_par} regressors "
             "(collect more, with exploration)"
         )

@@ -19,6 +19,7 @@ import math
 import control
 import numpy as np
 import torch
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["LTIPlant", "Box"]
 
@@ -53,16 +54,16 @@ class Box:
             else np.asarray(high, dtype=np.float64).reshape(-1)
         )
         if lo.shape != (n,) or hi.shape != (n,):
-            raise ValueError(
+            raise ValidationError(
                 f"{name} bounds must have {n} entries (one per channel), got low={lo.tolist()} "
                 f"and high={hi.tolist()}"
             )
         if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
-            raise ValueError(
+            raise ValidationError(
                 f"{name} bounds must be finite, got low={lo.tolist()} high={hi.tolist()}"
             )
         if not (lo < hi).all():
-            raise ValueError(
+            raise ValidationError(
                 f"{name} bounds need low < high in every channel, got low={lo.tolist()} "
                 f"high={hi.tolist()}"
             )
@@ -98,9 +99,9 @@ _AT_ONE = 1e-9
 def _as_matrix(m, name: str) -> np.ndarray:
     a = np.atleast_2d(np.asarray(m, dtype=np.float64))
     if a.ndim != 2:
-        raise ValueError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}")
+        raise ValidationError(f"{name} must be a 2-D matrix, got an array of shape {a.shape}")
     if not np.isfinite(a).all():
-        raise ValueError(f"{name} has non-finite entries: {a.tolist()}")
+        raise ValidationError(f"{name} has non-finite entries: {a.tolist()}")
     return a
 
 
@@ -155,18 +156,18 @@ class LTIPlant:
         C = _as_matrix(C, "C")
         n_x = A.shape[0]
         if A.shape != (n_x, n_x):
-            raise ValueError(f"A must be square, got shape {A.shape}")
+            raise ValidationError(f"A must be square, got shape {A.shape}")
         if B.shape[0] != n_x:
-            raise ValueError(f"B must have {n_x} rows (n_x, from A), got shape {B.shape}")
+            raise ValidationError(f"B must have {n_x} rows (n_x, from A), got shape {B.shape}")
         if C.shape[1] != n_x:
-            raise ValueError(f"C must have {n_x} columns (n_x, from A), got shape {C.shape}")
+            raise ValidationError(f"C must have {n_x} columns (n_x, from A), got shape {C.shape}")
         n_u, n_y = B.shape[1], C.shape[0]
         D = np.zeros((n_y, n_u)) if D is None else _as_matrix(D, "D")
         if D.shape != (n_y, n_u):
-            raise ValueError(f"D must have shape (n_y, n_u) = {(n_y, n_u)}, got {D.shape}")
+            raise ValidationError(f"D must have shape (n_y, n_u) = {(n_y, n_u)}, got {D.shape}")
         dt = float(dt)
         if not math.isfinite(dt) or dt <= 0:
-            raise ValueError(f"dt must be a finite positive sample time, got {dt}")
+            raise ValidationError(f"dt must be a finite positive sample time, got {dt}")
         self.A = torch.as_tensor(A)
         self.B = torch.as_tensor(B)
         self.C = torch.as_tensor(C)
@@ -216,7 +217,7 @@ class LTIPlant:
         }
         unknown = set(changes) - set(args)
         if unknown:
-            raise ValueError(
+            raise ValidationError(
                 f"LTIPlant.replace: unknown {sorted(unknown)}; allowed: {sorted(args)}"
             )
         args.update(changes)
@@ -252,7 +253,7 @@ class LTIPlant:
         if len(d) != self.n_u or any(
             isinstance(k, bool) or not isinstance(k, int) or k < 0 for k in d
         ):
-            raise ValueError(
+            raise ValidationError(
                 f"delay={delay!r}: give one integer >= 0 (samples) or one per input ({self.n_u})"
             )
         n_x, n_u, n_r = self.n_x, self.n_u, sum(d)
@@ -344,18 +345,18 @@ class LTIPlant:
         if dt is not None:
             dt = float(dt)
             if not math.isfinite(dt) or dt <= 0:
-                raise ValueError(f"dt must be a finite positive sample time, got {dt}")
+                raise ValidationError(f"dt must be a finite positive sample time, got {dt}")
         if isinstance(sys, control.TransferFunction):
             _check_transfer_function(sys)
         else:
             for nm in "ABCD":
                 m = np.asarray(getattr(sys, nm), dtype=np.float64)
                 if not np.isfinite(m).all():
-                    raise ValueError(f"state-space matrix {nm} has non-finite entries")
+                    raise ValidationError(f"state-space matrix {nm} has non-finite entries")
         sys_dt = sys.dt
         if sys_dt is None or sys_dt == 0:  # continuous
             if dt is None:
-                raise ValueError(
+                raise ValidationError(
                     "a continuous-time system needs a sample time: pass dt > 0 to discretise it "
                     "by zero-order hold"
                 )
@@ -364,11 +365,11 @@ class LTIPlant:
         else:  # discrete
             if sys_dt is True:  # discrete with unspecified sample time
                 if dt is None:
-                    raise ValueError(
+                    raise ValidationError(
                         "the discrete system has an unspecified sample time (dt=True): pass dt"
                     )
             elif dt is not None and not math.isclose(dt, float(sys_dt), rel_tol=1e-12):
-                raise ValueError(
+                raise ValidationError(
                     f"dt={dt} contradicts the discrete system's own sample time {sys_dt}; "
                     "omit dt for a discrete system or pass the same value"
                 )
@@ -418,7 +419,7 @@ class LTIPlant:
     def _rest_solve(self) -> torch.Tensor:
         eye = torch.eye(self.n_x, dtype=self.A.dtype)
         if self.integrating:
-            raise ValueError(
+            raise ValidationError(
                 f"plant {self.name!r} has a pole at z = 1 (integrator): it has no steady-state "
                 "gain; its rest points hold the balancing input (LTIPlant.rest, "
                 ".integrating_gain for the slope)"
@@ -448,13 +449,13 @@ class LTIPlant:
         0.1
         """
         if not self.integrating:
-            raise ValueError(
+            raise ValidationError(
                 f"plant {self.name!r} has no pole at z = 1: its gain is dc_gain, a steady state"
             )
         eye = torch.eye(self.n_x, dtype=self.A.dtype)
         rank = int(torch.linalg.matrix_rank(eye - self.A, atol=1e-9))
         if rank != self.n_x - self.n_integrators:
-            raise ValueError(
+            raise ValidationError(
                 f"plant {self.name!r} integrates twice (a pole at z = 1 of multiplicity "
                 f"{self.n_integrators} with one eigenvector): a constant input holds no rest "
                 "point and a ramp no slope; only single integrators are supported"
@@ -486,7 +487,9 @@ class LTIPlant:
         """
         u = torch.as_tensor(u, dtype=self.A.dtype)
         if u.shape[-1] != self.n_u:
-            raise ValueError(f"u must end in n_u = {self.n_u} entries, got shape {tuple(u.shape)}")
+            raise ValidationError(
+                f"u must end in n_u = {self.n_u} entries, got shape {tuple(u.shape)}"
+            )
         m = self._rest_solve()
         x = torch.linalg.solve(m, self.B @ u.unsqueeze(-1)).squeeze(-1)
         y = x @ self.C.T + u @ self.D.T
@@ -521,7 +524,9 @@ class LTIPlant:
         """
         y = torch.as_tensor(y, dtype=self.A.dtype)
         if y.shape[-1] != self.n_y:
-            raise ValueError(f"y must end in n_y = {self.n_y} entries, got shape {tuple(y.shape)}")
+            raise ValidationError(
+                f"y must end in n_y = {self.n_y} entries, got shape {tuple(y.shape)}"
+            )
         if not self.integrating:
             u = (torch.linalg.pinv(self.dc_gain) @ y.unsqueeze(-1)).squeeze(-1)
             return self.steady_state(u)[0], u
@@ -613,14 +618,16 @@ def _check_transfer_function(sys: control.TransferFunction) -> None:
             num = np.trim_zeros(np.atleast_1d(np.asarray(sys.num[i][j], dtype=np.float64)), "f")
             den = np.trim_zeros(np.atleast_1d(np.asarray(sys.den[i][j], dtype=np.float64)), "f")
             if not (np.isfinite(num).all() and np.isfinite(den).all()):
-                raise ValueError(
+                raise ValidationError(
                     f"transfer function element ({i}, {j}) has non-finite coefficients: "
                     f"num={num.tolist()} den={den.tolist()}"
                 )
             if den.size == 0:
-                raise ValueError(f"transfer function element ({i}, {j}) has a zero denominator")
+                raise ValidationError(
+                    f"transfer function element ({i}, {j}) has a zero denominator"
+                )
             if num.size > den.size:
-                raise ValueError(
+                raise ValidationError(
                     f"transfer function element ({i}, {j}) is improper (numerator degree "
                     f"{num.size - 1} > denominator degree {den.size - 1}): it cannot be realised "
                     "in state space; only proper transfer functions are allowed"

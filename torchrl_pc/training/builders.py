@@ -30,6 +30,7 @@ from torchrl_pc.plants.catalogue import make_plant
 from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.training.config import EnvConfig, PlantConfig, make_config
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "make_plant_from_config",
@@ -79,7 +80,7 @@ def _check_gain(plant: LTIPlant, key: str) -> None:
     learn in that loop. An integrating plant needs one output: the baselines and the
     criterion pair its input and output as one level loop."""
     if plant.integrating and plant.n_y > 1:
-        raise ValueError(
+        raise ValidationError(
             f"plant {plant.name!r} ({key}): it has a pole at z = 1 (an integrator) and "
             f"{plant.n_y} outputs; integrating plants are supported with one output (a level "
             "loop); close the level loops of a MIMO plant first and give the rest as a stable "
@@ -88,13 +89,13 @@ def _check_gain(plant: LTIPlant, key: str) -> None:
     try:
         g = plant.loop_gain
     except ValueError as err:
-        raise ValueError(f"{key}: {err}") from None
+        raise ValidationError(f"{key}: {err}") from None
     scale = float(g.abs().max())
     dead_y = [i for i in range(plant.n_y) if float(g[i].abs().max()) <= 1e-9 * max(scale, 1.0)]
     dead_u = [j for j in range(plant.n_u) if float(g[:, j].abs().max()) <= 1e-9 * max(scale, 1.0)]
     if dead_y or dead_u:
         what = f"outputs {dead_y}" if dead_y else f"inputs {dead_u}"
-        raise ValueError(
+        raise ValidationError(
             f"plant {plant.name!r} ({key}): its "
             f"{'integrating' if plant.integrating else 'steady-state'} gain is zero for {what} "
             f"({plant.gain_text()}): no constant input holds a setpoint there; a setpoint "
@@ -125,7 +126,7 @@ def _delay_samples(cfg: PlantConfig, plant: LTIPlant) -> list[int]:
     if cfg.dead_time is None:
         d = cfg.delay if isinstance(cfg.delay, (list, tuple)) else [cfg.delay] * plant.n_u
         if len(d) != plant.n_u:
-            raise ValueError(
+            raise ValidationError(
                 f"plant.delay={cfg.delay!r}: one delay per input, the plant has {plant.n_u}"
             )
         return list(d)
@@ -182,7 +183,7 @@ def _named(key: str, value):
         yield
     except (ValueError, TypeError) as err:
         msg = " ".join(str(err).split())
-        raise ValueError(f"{key}={value!r}: {msg}") from None
+        raise ValidationError(f"{key}={value!r}: {msg}") from None
 
 
 def make_environment(
@@ -216,7 +217,7 @@ def make_environment(
             plant, batch_size=[n], seed=seed, family=family, trip_discount=discount, **kwargs
         )
     except SetpointError as err:
-        raise ValueError(
+        raise ValidationError(
             f"env.setpoints={cfg.setpoints!r}: {err.reason} (give setpoint values inside "
             f"plant.y_bounds that the bounded inputs hold, or range / reachable)"
         ) from None
@@ -229,7 +230,7 @@ def make_collector(env: ProcessControlEnv, policy, *, frames_per_batch: int) -> 
     training loop decides when to stop.
     """
     if frames_per_batch % env.n_envs:
-        raise ValueError(
+        raise ValidationError(
             f"frames_per_batch ({frames_per_batch}) must be a multiple of the "
             f"number of plants ({env.n_envs})"
         )
@@ -259,12 +260,16 @@ def make_replay_buffer(
     NumPy's global generator on the CPU and runs are not reproducible.
     """
     if size < batch_size:
-        raise ValueError(f"replay.size={size}: must be at least replay.batch_size={batch_size}")
+        raise ValidationError(
+            f"replay.size={size}: must be at least replay.batch_size={batch_size}"
+        )
     storage = LazyTensorStorage(int(size))
     gen = torch.Generator().manual_seed(int(seed))
     if prioritized:
         if not (0 <= alpha <= 1 and 0 <= beta <= 1):
-            raise ValueError(f"replay.alpha={alpha}, replay.beta={beta}: both must be in [0, 1]")
+            raise ValidationError(
+                f"replay.alpha={alpha}, replay.beta={beta}: both must be in [0, 1]"
+            )
         return TensorDictPrioritizedReplayBuffer(
             alpha=alpha,
             beta=beta,

@@ -13,6 +13,7 @@ import tempfile
 from pathlib import Path
 
 import torch
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["atomic_save", "atomic_write_text", "save_checkpoint", "load_checkpoint"]
 
@@ -56,17 +57,17 @@ def load_checkpoint(path: str | Path, *, key: str = "checkpoint", mmap: bool = F
     path = given / "checkpoint.pt" if given.is_dir() else given
     if not path.is_file():
         why = "the directory has none" if given.is_dir() else "no such file or directory"
-        raise ValueError(
+        raise ValidationError(
             f"{key}={given}: no checkpoint.pt there ({why}); give the run directory of a "
             "training run, or its checkpoint.pt"
         )
     try:
         state = torch.load(path, weights_only=True, map_location="cpu", mmap=mmap)
     except Exception as err:  # truncated zip, pickle garbage, unsafe objects
-        raise ValueError(
+        raise ValidationError(
             f"{key}={given}: {path.name} cannot be read ({type(err).__name__}: "
             f"{str(err).splitlines()[0][:200]}); it is truncated, corrupted or not a checkpoint"
         ) from err
     if not isinstance(state, dict) or "actor" not in state:
-        raise ValueError(f"{key}={given}: {path.name} cannot be read as a training checkpoint")
+        raise ValidationError(f"{key}={given}: {path.name} cannot be read as a training checkpoint")
     return state

@@ -19,7 +19,7 @@ Examples
 >>> make_config({"env": {"num_env": 8}})
 Traceback (most recent call last):
 ...
-ValueError: unknown key env.num_env; allowed in env: ...
+torchrl_pc.validation.ValidationError: unknown key env.num_env; allowed in env: ...
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ from torchrl_pc.validation import (
     check_matrix,
     check_range,
 )
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "PlantConfig",
@@ -83,12 +84,12 @@ class TransferFunctionConfig:
 
     def __post_init__(self):
         if self.num is None or self.den is None:
-            raise ValueError("plant.tf needs both num and den")
+            raise ValidationError("plant.tf needs both num and den")
         _check_sampling("plant.tf", self.dt, self.sample_time)
         check_coefficients("plant.tf.num", self.num)
         check_coefficients("plant.tf.den", self.den, denominator=True)
         if not any(_leaves(self.num)):
-            raise ValueError(
+            raise ValidationError(
                 f"plant.tf.num={self.num!r}: all zeros, the inputs do not move the outputs"
             )
 
@@ -114,19 +115,23 @@ class StateSpaceConfig:
     def __post_init__(self):
         missing = [k for k in ("A", "B", "C") if getattr(self, k) is None]
         if missing:
-            raise ValueError(f"plant.ss needs A, B and C (D defaults to zeros); {missing} missing")
+            raise ValidationError(
+                f"plant.ss needs A, B and C (D defaults to zeros); {missing} missing"
+            )
         _check_sampling("plant.ss", self.dt, self.sample_time)
         for k in ("A", "B", "C", "D"):
             if getattr(self, k) is not None:
                 setattr(self, k, check_matrix(f"plant.ss.{k}", getattr(self, k)))
         if not any(_leaves(self.B)) and not any(_leaves(self.D or [])):
-            raise ValueError(f"plant.ss.B={self.B!r}: all zeros, the inputs do not move the plant")
+            raise ValidationError(
+                f"plant.ss.B={self.B!r}: all zeros, the inputs do not move the plant"
+            )
 
 
 def _check_sampling(key: str, dt, sample_time) -> None:
     """Exactly one of ``dt`` (discrete) and ``sample_time`` (continuous), positive."""
     if (dt is None) == (sample_time is None):
-        raise ValueError(
+        raise ValidationError(
             f"{key}: give dt (a discrete system) or sample_time (a continuous system "
             f"to discretise), exactly one; got dt={dt}, sample_time={sample_time}"
         )
@@ -185,12 +190,12 @@ class PlantConfig:
         self.tf = _subsection("plant.tf", self.tf, TransferFunctionConfig, "{num, den, dt}")
         self.ss = _subsection("plant.ss", self.ss, StateSpaceConfig, "{A, B, C, D, dt}")
         if self.tf is not None and self.ss is not None:
-            raise ValueError("give plant.tf (a transfer function) or plant.ss, not both")
+            raise ValidationError("give plant.tf (a transfer function) or plant.ss, not both")
         own = "plant.tf" if self.tf is not None else "plant.ss" if self.ss is not None else None
         if own is None:
             check_choice("plant.name", self.name, tuple(PLANTS))
         elif self.u_bounds is None or self.y_bounds is None:
-            raise ValueError(
+            raise ValidationError(
                 f"a plant given by {own} needs plant.u_bounds and plant.y_bounds "
                 "(the boxes the controller and the setpoints live in)"
             )
@@ -199,19 +204,21 @@ class PlantConfig:
                 check_bounds(f"plant.{key}", getattr(self, key))
         check_range("plant.gain_scale", self.gain_scale)
         if self.gain_scale == 0:
-            raise ValueError("plant.gain_scale=0: must be finite and non-zero")
+            raise ValidationError("plant.gain_scale=0: must be finite and non-zero")
         delays = self.delay if isinstance(self.delay, (list, tuple)) else [self.delay]
         if not delays or any(
             isinstance(d, bool) or not isinstance(d, int) or d < 0 for d in delays
         ):
-            raise ValueError(
+            raise ValidationError(
                 f"plant.delay={self.delay!r}: must be an integer >= 0 (samples) or a list of "
                 "them, one per input"
             )
         if self.dead_time is not None:
             check_range("plant.dead_time", self.dead_time, low=0.0)
             if any(delays):
-                raise ValueError("give plant.delay (samples) or plant.dead_time (time), not both")
+                raise ValidationError(
+                    "give plant.delay (samples) or plant.dead_time (time), not both"
+                )
 
 
 @dataclass
@@ -264,13 +271,13 @@ class EnvConfig:
         check_int("env.num_envs", self.num_envs, low=1)
         if self.trip not in ("auto", None):
             if isinstance(self.trip, str):
-                raise ValueError(f"env.trip={self.trip!r}: must be null, auto or a number > 0")
+                raise ValidationError(f"env.trip={self.trip!r}: must be null, auto or a number > 0")
             check_range("env.trip", self.trip, low=0.0, low_open=True)
         check_choice("env.reward", self.reward, REWARDS)
         check_range("env.reward_c", self.reward_c)
         check_range("env.reward_precision", self.reward_precision, low=0.0, high=1.0)
         if self.reward_precision and self.reward != "paper":
-            raise ValueError(
+            raise ValidationError(
                 f"env.reward_precision={self.reward_precision}: applies to env.reward=paper "
                 f"only, got env.reward={self.reward!r}"
             )
@@ -369,7 +376,7 @@ class ReplayConfig:
         check_int("replay.beta_anneal_frames", self.beta_anneal_frames, low=1)
         check_int("replay.batch_size", self.batch_size, low=1)
         if self.size < self.batch_size:
-            raise ValueError(
+            raise ValidationError(
                 f"replay.size={self.size}: must be at least replay.batch_size={self.batch_size}"
             )
 
@@ -441,14 +448,14 @@ class EvalConfig:
             check_range("eval.sigma_after_solve", self.sigma_after_solve, low=0.0)
         if self.trim_gain not in (None, "auto"):
             if isinstance(self.trim_gain, bool) or not isinstance(self.trim_gain, (int, float)):
-                raise ValueError(
+                raise ValidationError(
                     f"eval.trim_gain={self.trim_gain!r}: must be null, auto or a number in (0, 1]"
                 )
             check_range("eval.trim_gain", self.trim_gain, low=0.0, high=1.0, low_open=True)
         check_range("eval.trim_window", self.trim_window, low=0.0, low_open=True)
         if self.trim_hold not in (None, "auto"):
             if isinstance(self.trim_hold, bool) or not isinstance(self.trim_hold, int):
-                raise ValueError(
+                raise ValidationError(
                     f"eval.trim_hold={self.trim_hold!r}: must be null, auto or an integer >= 0"
                 )
             check_int("eval.trim_hold", self.trim_hold)
@@ -558,30 +565,30 @@ class TrainConfig:
     def __post_init__(self):
         check_int("seed", self.seed)
         if self.resume and self.init_from:
-            raise ValueError(
+            raise ValidationError(
                 "give resume (continue a run) or init_from (start from its policy), not both"
             )
         c, e = self.collector, self.env
         if c.frames_per_batch % e.num_envs:
-            raise ValueError(
+            raise ValidationError(
                 f"collector.frames_per_batch={c.frames_per_batch}: must be a multiple of "
                 f"env.num_envs={e.num_envs} (every plant steps the same number of times)"
             )
         if self.relearn.model_based and not self.init_from:
-            raise ValueError(
+            raise ValidationError(
                 "relearn.model_based=true needs init_from=<run_dir>: the trained run whose "
                 "policy re-learns on the changed plant"
             )
         if c.trim and self.eval.trim_gain is None:
-            raise ValueError("collector.trim needs eval.trim_gain (the trim to collect with)")
+            raise ValidationError("collector.trim needs eval.trim_gain (the trim to collect with)")
         if self.agent.max_move is not None and e.history_u < 1:
-            raise ValueError(
+            raise ValidationError(
                 f"agent.max_move={self.agent.max_move} (velocity-form actor) adds its move to "
                 "u_(t-1): the env must observe it, set env.history_u >= 1"
             )
         s = self.eval.sigma_after_solve
         if s is not None and s > self.agent.sigma_init:
-            raise ValueError(
+            raise ValidationError(
                 f"eval.sigma_after_solve={s}: a cap must be at most agent.sigma_init="
                 f"{self.agent.sigma_init}"
             )
@@ -611,10 +618,10 @@ def make_config(cfg: TrainConfig | DictConfig | Mapping | None = None) -> TrainC
         node = TrainConfig if section is None else _section_type(section)
         allowed = sorted(f.name for f in fields(node)) if node else []
         where = section or "the top level"
-        raise ValueError(f"unknown key {key}; allowed in {where}: {allowed}") from None
+        raise ValidationError(f"unknown key {key}; allowed in {where}: {allowed}") from None
     except OmegaConfBaseException as err:
         msg = str(err).split("\n")[0]
-        raise ValueError(f"{err.full_key}: {msg}") from None
+        raise ValidationError(f"{err.full_key}: {msg}") from None
 
 
 def _subsection(key: str, value, kind: type, form: str):
@@ -622,11 +629,11 @@ def _subsection(key: str, value, kind: type, form: str):
     if value is None or isinstance(value, kind):
         return value
     if not isinstance(value, Mapping):
-        raise ValueError(f"{key}={value!r}: must be a mapping {form}")
+        raise ValidationError(f"{key}={value!r}: must be a mapping {form}")
     allowed = [f.name for f in fields(kind)]
     unknown = sorted(set(value) - set(allowed))
     if unknown:
-        raise ValueError(f"unknown key {key}.{unknown[0]}; allowed in {key}: {allowed}")
+        raise ValidationError(f"unknown key {key}.{unknown[0]}; allowed in {key}: {allowed}")
     return kind(**value)
 
 

@@ -29,6 +29,7 @@ import torch
 from torchrl_pc.agents.deployed import DeployedController
 from torchrl_pc.agents.networks import ActorNet, ExportedPolicy
 from torchrl_pc.training.checkpoint import atomic_save
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "export_policy",
@@ -157,7 +158,7 @@ def load_policy(path: str | Path):
     if path.is_dir():
         path = path / POLICY_FILE
     if not path.is_file():
-        raise ValueError(
+        raise ValidationError(
             f"policy {path}: no such file (a run directory holds {POLICY_FILE} and {ONNX_FILE})"
         )
     try:
@@ -166,7 +167,7 @@ def load_policy(path: str | Path):
         return torch.export.load(str(path)).module()
     except Exception as err:
         first = str(err).splitlines()[0][:200] if str(err) else ""
-        raise ValueError(
+        raise ValidationError(
             f"policy {path}: not an exported policy ({type(err).__name__}: {first})"
         ) from err
 

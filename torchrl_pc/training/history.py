@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["History", "HISTORY_COLUMNS", "read_history"]
 
@@ -64,7 +65,7 @@ class History:
         else:
             rows = read_history(self.path)[:resume_rows] if self.path.exists() else []
             if len(rows) != resume_rows:
-                raise ValueError(
+                raise ValidationError(
                     f"{self.path} holds {len(rows)} rows, its checkpoint {resume_rows}: "
                     "the run directory was changed after its checkpoint"
                 )

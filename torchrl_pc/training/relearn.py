@@ -42,6 +42,7 @@ from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE, load_policy
 from torchrl_pc.training.loop import train
 from torchrl_pc.training.run import TrainingRun
 from torchrl_pc.training.run_dir import RunDirectory
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["relearn"]
 
@@ -60,10 +61,10 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
     """
     cfg = make_config(cfg)  # refuses relearn.model_based without init_from
     if not cfg.init_from:
-        raise ValueError("relearn: needs init_from=<run_dir>, the trained run that re-learns")
+        raise ValidationError("relearn: needs init_from=<run_dir>, the trained run that re-learns")
     plant = make_plant_from_config(cfg.plant)
     if plant.n_y != 1 or plant.n_u != 1:
-        raise ValueError(
+        raise ValidationError(
             f"relearn.model_based: identifies one-output, one-input plants; {plant.name} has "
             f"{plant.n_y} outputs and {plant.n_u} inputs (use model-free re-learning, "
             "init_from without relearn.model_based)"

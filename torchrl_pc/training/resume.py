@@ -24,6 +24,7 @@ from omegaconf import OmegaConf
 
 from torchrl_pc.training.checkpoint import load_checkpoint
 from torchrl_pc.training.config import TrainConfig, make_config
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "RESUMABLE",
@@ -66,7 +67,7 @@ def check_resume_dir(source: str | Path, run_dir: str | Path) -> None:
     """A resume writes into the resumed run's own directory: refuse any other ``run_dir``."""
     here = resume_dir(source)
     if Path(run_dir).resolve() != here.resolve():
-        raise ValueError(
+        raise ValidationError(
             f"run_dir={run_dir}: a resume continues the run in its own directory, "
             f"resume={source} ({here}); leave run_dir out, or start a new run there from this "
             f"one's networks with init_from={here} run_dir={run_dir}"
@@ -111,7 +112,7 @@ def resumed_config(source: str | Path, changes: Mapping | TrainConfig | None = N
     if refused:
         what = ", ".join(f"{k}={new!r} (the run's: {old!r})" for k, old, new in refused)
         keys = " ".join(f"{k}={new}" for k, _, new in refused)
-        raise ValueError(
+        raise ValidationError(
             f"resume={source}: {what} cannot change on a resume, which continues the run as "
             f"it was trained; a resume may change {resumable_keys()}. To train a new run from this "
             f"one's networks with the change: init_from={here} {keys}"

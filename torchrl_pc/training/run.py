@@ -62,6 +62,7 @@ from torchrl_pc.training.torchrl_state import (
     replay_state_dict,
     set_collector_carrier,
 )
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["TrainingRun", "TrainingDiverged", "REPLAY_KEYS", "CONFIG_FILE"]
 
@@ -173,7 +174,7 @@ class TrainingRun:
             self.plant, band_from=self.criterion.band_from, family=self.family
         )
         if cfg.collector.trim and self.trim is None:
-            raise ValueError(
+            raise ValidationError(
                 "collector.trim needs eval.trim_gain (the trim to collect with), and "
                 f"eval.trim_gain={cfg.eval.trim_gain} gives none on plant {self.plant.name!r}: "
                 "set it to a number"

@@ -40,6 +40,7 @@ from pathlib import Path
 import filelock
 
 from torchrl_pc.training.checkpoint import atomic_write_text
+from torchrl_pc.validation import ValidationError
 
 __all__ = ["RunDirectory", "RunDirectoryBusy", "LOCK_FILE", "OWNER_FILE", "RUN_FILES"]
 
@@ -85,20 +86,20 @@ class RunDirectory:
         :data:`RUN_FILES`): a new run never overwrites another."""
         p, key = self.path, self.key
         if p.exists() and not p.is_dir():
-            raise ValueError(
+            raise ValidationError(
                 f"{key}={p}: is a file, not a directory; give a new directory or a run's own"
             )
         self.created = not p.exists()
         try:
             p.mkdir(parents=True, exist_ok=True)
         except OSError as err:
-            raise ValueError(
+            raise ValidationError(
                 f"{key}={p}: cannot be created ({err.strerror or type(err).__name__}); give a "
                 "directory you can write"
             ) from None
         if not os.access(p, os.W_OK | os.X_OK):
             self._remove_created()
-            raise ValueError(f"{key}={p}: is not writable; give a directory you can write")
+            raise ValidationError(f"{key}={p}: is not writable; give a directory you can write")
         lock = filelock.FileLock(str(p / LOCK_FILE), timeout=0)
         try:
             lock.acquire()
@@ -109,7 +110,7 @@ class RunDirectory:
             ) from None
         except OSError as err:
             self._remove_created()
-            raise ValueError(
+            raise ValidationError(
                 f"{key}={p}: its lock cannot be taken ({err.strerror or type(err).__name__}); "
                 "give a directory you can write"
             ) from None
@@ -117,7 +118,7 @@ class RunDirectory:
         held = [f for f in RUN_FILES if (p / f).exists()] if new_run else []
         if held:
             self.release()
-            raise ValueError(
+            raise ValidationError(
                 f"{key}={p}: holds a run already ({', '.join(held)}); continue it with "
                 f"resume={p}, start from its networks elsewhere with init_from={p}, or give a "
                 "new directory"

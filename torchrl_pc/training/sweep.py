@@ -36,9 +36,10 @@ Examples
 [('agent.exploration=ou', ['agent.exploration=ou']), \
 ('agent.exploration=gaussian', ['agent.exploration=gaussian'])]
 >>> make_sweep_config({"search": "grid", "params": {"loss.tau": {"low": 0.001, "high": 0.01}}})
+... # doctest: +ELLIPSIS
 Traceback (most recent call last):
 ...
-ValueError: sweep.params.loss.tau: a grid needs a list of values, got {'low': 0.001, 'high': 0.01}
+torchrl_pc.validation.ValidationError: sweep.params.loss.tau: a grid needs a list of values, got...
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from torchrl_pc.training.config import make_config
 from torchrl_pc.validation import check_choice, check_int
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "SweepConfig",
@@ -163,11 +165,11 @@ class SweepConfig:
         if self.max_concurrent is not None:
             check_int("sweep.max_concurrent", self.max_concurrent, low=1)
         if not self.seeds:
-            raise ValueError("sweep.seeds: give at least one seed")
+            raise ValidationError("sweep.seeds: give at least one seed")
         for s in self.seeds:
             check_int("sweep.seeds", s)
         if not self.metric.startswith("eval_"):
-            raise ValueError(
+            raise ValidationError(
                 f"sweep.metric={self.metric!r}: must be a reported evaluation metric, "
                 "eval_<key> (eval_mean_iae, eval_settled_fraction, ...)"
             )
@@ -175,7 +177,7 @@ class SweepConfig:
             _check_spec(key, spec, self.search)
         for name, ov in self.variants.items():
             if not isinstance(ov, (list, tuple)) or not all(isinstance(o, str) for o in ov):
-                raise ValueError(
+                raise ValidationError(
                     f"sweep.variants.{name}: a list of overrides ('key=value' strings), got {ov!r}"
                 )
 
@@ -186,7 +188,7 @@ def _mapping(key: str, value) -> dict:
     if isinstance(value, DictConfig):
         value = OmegaConf.to_container(value, resolve=True)
     if not isinstance(value, Mapping):
-        raise ValueError(f"{key}: a mapping of recipe key -> values, got {value!r}")
+        raise ValidationError(f"{key}: a mapping of recipe key -> values, got {value!r}")
     return dict(value)
 
 
@@ -194,21 +196,23 @@ def _check_spec(key: str, spec, search: str) -> None:
     where = f"sweep.params.{key}"
     if isinstance(spec, (list, tuple)):
         if not spec:
-            raise ValueError(f"{where}: an empty list of values")
+            raise ValidationError(f"{where}: an empty list of values")
         return
     if isinstance(spec, Mapping):
         if search == "grid":
-            raise ValueError(f"{where}: a grid needs a list of values, got {dict(spec)}")
+            raise ValidationError(f"{where}: a grid needs a list of values, got {dict(spec)}")
         unknown = set(spec) - {"low", "high", "log", "integer"}
         if unknown or not {"low", "high"} <= set(spec):
-            raise ValueError(f"{where}: a range is {{low, high, log, integer}}, got {dict(spec)}")
+            raise ValidationError(
+                f"{where}: a range is {{low, high, log, integer}}, got {dict(spec)}"
+            )
         low, high = spec["low"], spec["high"]
         if not (isinstance(low, (int, float)) and isinstance(high, (int, float)) and low < high):
-            raise ValueError(f"{where}: needs numbers low < high, got low={low}, high={high}")
+            raise ValidationError(f"{where}: needs numbers low < high, got low={low}, high={high}")
         if spec.get("log") and low <= 0:
-            raise ValueError(f"{where}: a log range needs low > 0, got low={low}")
+            raise ValidationError(f"{where}: a log range needs low > 0, got low={low}")
         return
-    raise ValueError(f"{where}: a list of values or a {{low, high}} range, got {spec!r}")
+    raise ValidationError(f"{where}: a list of values or a {{low, high}} range, got {spec!r}")
 
 
 def make_sweep_config(cfg: SweepConfig | DictConfig | Mapping | None = None) -> SweepConfig:
@@ -224,7 +228,9 @@ def make_sweep_config(cfg: SweepConfig | DictConfig | Mapping | None = None) -> 
     allowed = set(SweepConfig.__dataclass_fields__)
     unknown = sorted(set(cfg) - allowed)
     if unknown:
-        raise ValueError(f"unknown key sweep.{unknown[0]}; allowed in sweep: {sorted(allowed)}")
+        raise ValidationError(
+            f"unknown key sweep.{unknown[0]}; allowed in sweep: {sorted(allowed)}"
+        )
     return SweepConfig(**cfg)
 
 
@@ -330,7 +336,7 @@ def _compose(config_dir, recipe: str, overrides: list[str], arm: str) -> dict:
         return OmegaConf.to_container(composed, resolve=True)
     except Exception as err:  # hydra's own errors name the override; add the arm
         msg = str(err).split("\n")[0]
-        raise ValueError(f"sweep arm {arm!r}, overrides {overrides}: {msg}") from None
+        raise ValidationError(f"sweep arm {arm!r}, overrides {overrides}: {msg}") from None
 
 
 def _trial(params: dict, *, trials: list[dict], torch_threads: int) -> None:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "TorchRLLayoutError",
@@ -71,7 +72,9 @@ def load_replay_state_dict(rb, state: dict) -> None:
     if sampler is not None:
         fresh = _sampler_state(rb.state_dict())  # empty trees of the right kind and size
         if fresh is None:
-            raise ValueError("the checkpoint holds a prioritized buffer, this run a uniform one")
+            raise ValidationError(
+                "the checkpoint holds a prioritized buffer, this run a uniform one"
+            )
         sampler = dict(sampler)
         for t in _TREES:
             values = sampler[t]
