@@ -13,8 +13,8 @@ env:
     kind: reachable
     max_spread: 0.5      # |y1 - y2| <= 0.5 (journal)
     values: null         # (a finite sampler's key, e.g. from preset=paper: unused here)
-  epsilon: 0.01          # both outputs within 0.01 for the in-band reward (IAE of the solved
-                         # policy, seed 0: 17.9 with 0.05, 13.0 with 0.02, 11.6 with 0.01)
+  epsilon: 0.01          # both outputs within 0.01 for the in-band reward (a tighter band
+                         # gave a lower IAE: docs/benchmarks/baselines.md)
 
 loss:
   gamma: 0.95            # journal MIMO value
@@ -26,22 +26,21 @@ collector:
   total_frames: 1000000
   trim: true             # collect with the actor inside its trim too (the behaviour policy only;
                          # the critic still learns the bare actor's value): the replay then holds
-                         # offset-free steady states. IAE seeds 0-2: 3.14 / 3.80 / 3.00 -> 2.98 /
-                         # 3.61 / 2.83, and with lr_after_solve 0.3 below 2.40 / 3.08 / 2.50
+                         # offset-free steady states (measured with lr_after_solve below:
+                         # docs/benchmarks/baselines.md)
 
 optim:
   lr_after_solve: 0.3    # keep learning faster once solved (fast preset: 0.1); fewer later
-                         # evaluations stay solved (seeds 0-2: 0.99 / 0.63 / 0.72), the kept
-                         # best-solved policy is better
+                         # evaluations stay solved, the kept best-solved policy is better
 
 eval:
   max_wall_time_s: 600   # the issue's budget: solved within 10 minutes on a 2-core CPU
   evals_after_solve: 150 # keep refining (at lr_after_solve x the learning rate) after the first solve,
-  keep: best_solved      # and export the solved policy with the lowest IAE (seed 1: 9.1 vs the
-                         # first solve's 20; the IAE drifts by 2x between evaluations)
+  keep: best_solved      # and export the solved policy with the lowest IAE (the IAE drifts
+                         # between evaluations)
   trim_gain: 0.2         # deploy (and judge, and select) the actor inside an integrating setpoint
                          # trim (torchrl_pc.agents.integral_trim): it removes the weak-direction
-                         # droop the bare actor leaves (seed 0 IAE 9.2 -> 3.1); null: the bare actor
+                         # droop the bare actor leaves; null: the bare actor
 
 # hydra writes nothing: the recipe picks the run directory (run_dir, the resumed run's, or a
 # new outputs/<date>/<time>) after the config is validated, and the run writes config.yaml there.

@@ -15,7 +15,7 @@ env:
   history_y: 8               # y_{t-1}..y_{t-8} in the observation
   history_u: 8               # u_{t-1}..u_{t-8}
   settle_steps: 0            # the paper ends an episode after 5 in-band steps; holding the
-                             # setpoint barely enters the data (seed 1: IAE 2.77 -> 2.53)
+                             # setpoint barely enters the data
 
 eval:
   stop_when_solved: false    # train all of collector.total_frames (200k, ~2 min) ...
