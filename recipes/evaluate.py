@@ -19,7 +19,12 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 
 from torchrl_pc.evaluation.report import evaluate_run, read_run_summary
-from torchrl_pc.training.logging import existing_wandb_id, make_logger
+from torchrl_pc.training.logging import (
+    existing_wandb_id,
+    finish_logger,
+    log_report,
+    make_logger,
+)
 from torchrl_pc.training.recipe import bad_input_exits
 from torchrl_pc.validation import ValidationError
 
@@ -48,15 +53,10 @@ def evaluate(cfg: DictConfig) -> None:
         scenarios=scenarios,
         mpc_horizon=cfg.mpc_horizon,
         model_error=bool(cfg.model_error),
-        logger=logger,
         progress=lambda what: print(what, flush=True),
     )
-    if (
-        logger is not None
-        and hasattr(logger, "experiment")
-        and hasattr(logger.experiment, "finish")
-    ):
-        logger.experiment.finish()
+    log_report(logger, run_dir / "report", metrics)
+    finish_logger(logger)
     grid = metrics.pop("model_error", None)
     for name, per in metrics.items():
         print(f"{name}: " + ", ".join(f"{c} IAE {s['mean_iae']:.3g}" for c, s in per.items()))

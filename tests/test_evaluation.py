@@ -4,6 +4,7 @@ import torch
 
 from torchrl_pc.baselines import DeadbeatController
 from torchrl_pc.evaluation import episode_metrics, run_episodes, siso_criterion
+from torchrl_pc.evaluation.report import REPORT_METRICS
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import distillation_column, paper_machine
 
@@ -120,3 +121,36 @@ def test_reports_tune_pi_as_an_engineer_would():
     imc = controllers_for(fopdt(), policy, pi_lambda=1.0)["PI (IMC, lambda=1)"]
     iae = lambda c: float(run_scenario(sc, c, fopdt())["episodes"]["iae"].mean())  # noqa: E731
     assert iae(imc) > 5 * iae(simc)  # why the fixed-lambda row left the reports
+
+
+def test_one_function_tells_the_loggers_apart_and_the_report_logs_to_wandb(tmp_path, monkeypatch):
+    """``logger_kind`` decides for every caller; ``log_report`` puts a report's figures and
+    tables into a wandb run (offline here) and leaves csv loggers with the report's files."""
+    pytest.importorskip("wandb")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from torchrl_pc.training.config import LoggerConfig
+    from torchrl_pc.training.logging import finish_logger, log_report, logger_kind, make_logger
+
+    monkeypatch.chdir(tmp_path)
+    report = tmp_path / "report"
+    report.mkdir()
+    fig, ax = plt.subplots()
+    ax.plot([0, 1])
+    fig.savefig(report / "nominal.png")
+    plt.close(fig)
+    metrics = {"nominal": {"PI (SIMC)": {k: 1.0 for k, _ in REPORT_METRICS}}}
+    assert logger_kind(None) == "none"
+    csv = make_logger(LoggerConfig(backend="csv"), tmp_path)
+    assert logger_kind(csv) == "csv"
+    log_report(csv, report, metrics)  # nothing to send: the files are the report
+    wb = make_logger(LoggerConfig(backend="wandb"), tmp_path)
+    assert logger_kind(wb) == "wandb"
+    log_report(wb, report, metrics)
+    finish_logger(wb)
+    assert list((tmp_path / "wandb").glob("offline-run-*"))
+    with pytest.raises(ValueError, match="logger object: not one of"):
+        logger_kind(object())

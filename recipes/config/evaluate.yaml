@@ -1,7 +1,7 @@
 defaults:
   - override hydra/job_logging: stdout
   - _self_
-run: null            # the run directory to evaluate (holds policy.pt and summary.json)
+run: null            # the run directory to evaluate (holds policy.pt2 and summary.json)
 scenarios: null      # list of scenario names; null: every scenario that fits the plant
 model_error: false   # true: add the "Model error" table (torchrl_pc.evaluation.model_error)
 mpc_horizon: null    # MPC prediction horizon (steps); null: 10 for the paper's plants, else

@@ -372,10 +372,12 @@ def evaluate_run(
     scenarios: list[str] | None = None,
     mpc_horizon: int | None = None,
     model_error: bool = False,
-    logger=None,
     progress=None,
 ) -> dict:
     """Evaluate a run directory and write its ``report/``; returns the metrics.
+
+    Logging the report to an experiment logger is the caller's
+    (:func:`torchrl_pc.training.logging.log_report`, as ``recipes/evaluate.py`` does).
 
     With ``model_error`` the report gains the "Model error" section
     (:func:`~torchrl_pc.evaluation.model_error.run_model_error` on
@@ -448,13 +450,6 @@ def evaluate_run(
             max_episodes=3,
         )
         fig.savefig(out / f"{name}.png", dpi=90)
-        if logger is not None and hasattr(logger, "experiment"):
-            try:
-                import wandb
-
-                logger.experiment.log({f"report/{name}": wandb.Image(fig)})
-            except Exception:  # noqa: BLE001 - figures are a convenience for the logger
-                pass
         md += [
             f"## {name}",
             "",
@@ -495,18 +490,4 @@ def evaluate_run(
         md += model_error_section(grid, out, title=f"{plant.name}: model error")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     (out / "report.md").write_text("\n".join(md) + "\n")
-    if logger is not None and hasattr(logger, "experiment"):
-        try:
-            import wandb
-
-            for name, per in metrics.items():
-                if name == "model_error":  # variant x controller: its own table below
-                    continue
-                cols = ["controller"] + [h for _, h in REPORT_METRICS]
-                rows = [[c] + [s[k] for k, _ in REPORT_METRICS] for c, s in per.items()]
-                logger.experiment.log(
-                    {f"report/{name}_table": wandb.Table(columns=cols, data=rows)}
-                )
-        except Exception:  # noqa: BLE001
-            pass
     return metrics

@@ -14,8 +14,9 @@ from pathlib import Path
 from torchrl.record.loggers import get_logger
 
 from torchrl_pc.training.config import LoggerConfig, make_config
+from torchrl_pc.validation import ValidationError
 
-__all__ = ["make_logger", "log_figure"]
+__all__ = ["make_logger", "logger_kind", "log_figure", "log_report", "finish_logger"]
 
 
 def existing_wandb_id(run_dir: Path) -> str | None:
@@ -66,14 +67,55 @@ def make_logger(
     return get_logger(backend, logger_name=str(run_dir / "logs"), experiment_name=exp_name)
 
 
+_KINDS = {"WandbLogger": "wandb", "TensorboardLogger": "tensorboard", "CSVLogger": "csv"}
+
+
+def logger_kind(logger) -> str:
+    """``"wandb"``, ``"tensorboard"``, ``"csv"`` or ``"none"`` (``None``): the one place
+    that tells TorchRL's loggers apart."""
+    if logger is None:
+        return "none"
+    try:
+        return _KINDS[type(logger).__name__]
+    except KeyError:
+        raise ValidationError(
+            f"logger {type(logger).__name__}: not one of {sorted(_KINDS)} (make_logger's)"
+        ) from None
+
+
+def finish_logger(logger) -> None:
+    """End the logger's run where it has one (wandb); nothing for the others."""
+    if logger_kind(logger) == "wandb":
+        logger.experiment.finish()
+
+
+def log_report(logger, report_dir: Path, metrics: Mapping) -> None:
+    """Log an evaluation report (``report_dir``, the ``metrics`` it holds): to wandb its
+    figures and a table per scenario; csv and tensorboard keep the report's files."""
+    if logger_kind(logger) != "wandb":
+        return
+    import wandb
+
+    from torchrl_pc.evaluation.report import REPORT_METRICS
+
+    for png in sorted(Path(report_dir).glob("*.png")):
+        logger.experiment.log({f"report/{png.stem}": wandb.Image(str(png))})
+    cols = ["controller"] + [h for _, h in REPORT_METRICS]
+    for name, per in metrics.items():
+        if name == "model_error":  # variant x controller: in report.md and its figure
+            continue
+        rows = [[c] + [s[k] for k, _ in REPORT_METRICS] for c, s in per.items()]
+        logger.experiment.log({f"report/{name}_table": wandb.Table(columns=cols, data=rows)})
+
+
 def log_figure(logger, name: str, fig, step: int, run_dir: Path) -> None:
     """Log a matplotlib figure: a wandb image, a tensorboard figure, or a PNG for csv."""
-    kind = type(logger).__name__
-    if kind == "WandbLogger":
+    kind = logger_kind(logger)
+    if kind == "wandb":
         import wandb
 
         logger.experiment.log({name: wandb.Image(fig), "frames": step})
-    elif kind == "TensorboardLogger":
+    elif kind == "tensorboard":
         logger.experiment.add_figure(name, fig, global_step=step)
     else:
         out = Path(run_dir) / "figures"

@@ -52,7 +52,7 @@ from torchrl_pc.training.checkpoint import atomic_write_text, load_checkpoint, s
 from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.history import History
 from torchrl_pc.training.export import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE, export_policy
-from torchrl_pc.training.logging import log_figure, make_logger
+from torchrl_pc.training.logging import finish_logger, log_figure, make_logger
 from torchrl_pc.training.resume import check_resume_dir
 from torchrl_pc.training.run_dir import RunDirectory
 from torchrl_pc.training.solve import SolveTracker
@@ -493,8 +493,7 @@ class TrainingRun:
         if self.logger is not None:
             for k in ("solved", "wall_time_s", "frames", "updates"):
                 self.logger.log_scalar(f"summary/{k}", float(summary[k]), self.frames)
-            if hasattr(self.logger, "experiment") and hasattr(self.logger.experiment, "finish"):
-                self.logger.experiment.finish()
+            finish_logger(self.logger)
         return summary
 
     def close(self) -> None:
