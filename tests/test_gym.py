@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import torchrl_pc  # noqa: F401  (registers the ids)
+import torchrl_pc  # registers the ids
 from torchrl_pc.envs import GYM_IDS, ProcessControlGymEnv
 from torchrl_pc.plants import LTIPlant
 
@@ -55,3 +55,19 @@ def test_any_plant():
         check_env(env, skip_render_check=True)
     with pytest.raises(ValueError, match="batch_size"):
         ProcessControlGymEnv(plant, batch_size=[2])
+
+
+def test_the_version_is_written_once_and_the_package_is_typed():
+    """pyproject.toml reads the version from ``torchrl_pc.__version__`` (the installed
+    metadata agrees), and ``py.typed`` ships with the package (PEP 561)."""
+    import importlib.metadata
+    import importlib.resources
+    import tomllib
+
+    from conftest import ROOT
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "version" not in project["project"] and "version" in project["project"]["dynamic"]
+    assert importlib.metadata.version("torchrl-pc") == torchrl_pc.__version__
+    assert (importlib.resources.files("torchrl_pc") / "py.typed").is_file()
+    assert "py.typed" in project["tool"]["setuptools"]["package-data"]["torchrl_pc"]

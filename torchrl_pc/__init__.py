@@ -1,7 +1,8 @@
 """torchrl-pc: deep reinforcement learning for process control, on TorchRL.
 
-``import torchrl_pc`` registers the gymnasium ids ``torchrl_pc/PaperMachine-v0``
-and ``torchrl_pc/DistillationColumn-v0``. The names below load on first use, so
+``import torchrl_pc`` registers the gymnasium ids ``torchrl_pc/PaperMachine-v0``,
+``torchrl_pc/DistillationColumn-v0``, ``torchrl_pc/IntegratingLevel-v0`` and
+``torchrl_pc/UnstableReactor-v0``. The names below load on first use, so
 ``import torchrl_pc.deploy`` (the plant-side controller) imports no torch.
 """
 
@@ -9,7 +10,7 @@ from importlib import import_module
 
 from torchrl_pc.gym_registry import register_gym_envs
 
-__version__ = "0.1.0"
+__version__ = "0.1.0"  # the package version (pyproject.toml reads it)
 
 register_gym_envs()
 
