@@ -43,7 +43,7 @@ def bare_loop(n: int, steps: int, u: torch.Tensor, resets: bool = False) -> floa
         y = x @ c_t
         err = y - y_set
         abs_e = err.abs()
-        band = (abs_e <= 0.05).all(-1, keepdim=True)
+        band = (abs_e <= 0.01).all(-1, keepdim=True)  # the env's default epsilon
         reward = torch.where(band, 5.0, -abs_e.sum(-1, keepdim=True)).float()
         settle = (settle + 1) * band
         t = t + 1

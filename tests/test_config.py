@@ -72,6 +72,26 @@ def test_defaults_live_in_the_schema(make_cfg):
     assert (schema["eval"]["every_frames"], schema["env"]["epsilon"]) == (1024, 0.01)
 
 
+def test_the_env_section_and_the_env_agree_on_every_default():
+    """A benchmark that builds ``ProcessControlEnv`` directly measures the env the recipe
+    trains: every ``env.*`` key the env takes has the same default in both."""
+    import inspect
+
+    from torchrl_pc.envs import ProcessControlEnv
+    from torchrl_pc.training.config import EnvConfig
+
+    params = inspect.signature(ProcessControlEnv.__init__).parameters
+    schema = EnvConfig()
+    shared = [f.name for f in dataclasses.fields(EnvConfig) if f.name in params]
+    assert len(shared) >= 15, shared
+    differ = {
+        k: (params[k].default, getattr(schema, k))
+        for k in shared
+        if params[k].default != getattr(schema, k)
+    }
+    assert not differ, f"env default vs config default: {differ}"
+
+
 # One bad value per section (and the run-level keys), and what the message must name.
 BAD = [
     ("seed=-1", "seed=-1"),

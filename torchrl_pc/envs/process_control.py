@@ -152,7 +152,8 @@ class ProcessControlEnv(EnvBase):
     reward : {"paper", "l1", "polar"}
         ``paper`` is eq (1) of the paper.
     reward_c, epsilon : float
-        In-band reward ``c`` and band half-width ``epsilon`` (default 5, 0.05).
+        In-band reward ``c`` and band half-width ``epsilon`` (default 5, 0.01: the
+        journal's band, the recipe's ``env.epsilon``).
     reward_precision : float in [0, 1]
         Slope of the in-band reward of ``paper`` (default 0: eq (1) exactly);
         see :func:`torchrl_pc.envs.rewards.compute_reward`.
@@ -235,7 +236,7 @@ class ProcessControlEnv(EnvBase):
         y_bounds=None,
         reward: str = "paper",
         reward_c: float = 5.0,
-        epsilon: float = 0.05,
+        epsilon: float = 0.01,
         reward_precision: float = 0.0,
         reward_on: str = "measured",
         max_steps: int = 200,
