@@ -190,8 +190,7 @@ def unstable_fit(plant: LTIPlant) -> list[dict]:
     (1.0, 10.0, 1.0)
     """
     _one_loop(plant, "unstable")
-    w = torch.linalg.eigvals(plant.A)
-    out = w[w.abs() > 1.0 + 1e-9]
+    out = plant.unstable_poles
     if len(out) != 1 or abs(float(out[0].imag)) > 1e-12 or float(out[0].real) <= 0:
         raise ValidationError(
             f"plant {plant.name!r} has the unstable poles {[complex(v) for v in out.tolist()]}: "

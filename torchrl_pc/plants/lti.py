@@ -415,6 +415,13 @@ class LTIPlant:
         """Whether the plant has a pole outside the unit circle (open-loop unstable)."""
         return self._unstable
 
+    @property
+    def unstable_poles(self) -> torch.Tensor:
+        """The poles outside the unit circle (complex; empty on a stable or integrating plant),
+        by the same tolerance as :attr:`unstable`."""
+        w = torch.linalg.eigvals(self.A)
+        return w[w.abs() > 1.0 + _AT_ONE]
+
     # ------------------------------------------------------------------ steady state
     def _rest_solve(self) -> torch.Tensor:
         eye = torch.eye(self.n_x, dtype=self.A.dtype)
