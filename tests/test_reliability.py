@@ -469,3 +469,18 @@ def test_evaluate_names_a_bad_run_and_takes_one_scenario(tmp_path):
         evaluate_run(run, scenarios=["nomnal"])
     assert not (run / "report").exists()
     assert set(evaluate_run(run, scenarios="nominal")) == {"nominal"}  # one name, not letters
+    # one evaluation writes a report at a time: another process holding it is named ...
+    hold = subprocess.Popen(
+        [sys.executable, "-c", "import filelock, sys, time; "
+         f"lock = filelock.FileLock({str(run / 'report' / '.lock')!r}); lock.acquire(); "
+         "print('held', flush=True); time.sleep(120)"],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert hold.stdout.readline().strip() == "held"
+        with pytest.raises(ValueError, match="another evaluation is writing its report"):
+            evaluate_run(run, scenarios="nominal")
+    finally:
+        hold.kill()
+        hold.wait()
+    assert set(evaluate_run(run, scenarios="nominal")) == {"nominal"}  # ... and dies with it

@@ -15,10 +15,12 @@ inputs), ``metrics.json``, ``learning_curve.png`` (from ``history.csv``) and
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 from pathlib import Path
 
+import filelock
 import torch
 
 from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
@@ -366,6 +368,24 @@ def read_run_summary(run_dir: str | Path, *, key: str = "run_dir") -> dict:
     return summary
 
 
+@contextlib.contextmanager
+def _report_lock(out: Path, run_dir: Path):
+    """The report directory's lock: one evaluation writes a run's ``report/`` at a time
+    (an OS lock, dropped when its process dies); a second is refused naming the run."""
+    lock = filelock.FileLock(str(out / ".lock"), timeout=0)
+    try:
+        lock.acquire()
+    except filelock.Timeout:
+        raise ValidationError(
+            f"run={run_dir}: another evaluation is writing its report ({out}); wait for it "
+            "to end, or evaluate a copy of the run directory"
+        ) from None
+    try:
+        yield
+    finally:
+        lock.release()
+
+
 def evaluate_run(
     run_dir: str | Path,
     *,
@@ -415,79 +435,80 @@ def evaluate_run(
         )
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
-    metrics, md = (
-        {},
-        [
-            f"# Evaluation report: {run_dir.name}",
-            "",
-            f"Plant `{plant.name}` (n_u={plant.n_u}, n_y={plant.n_y}, dt={plant.dt}). "
-            f"Learned policy: `{POLICY_FILE}` (from frame {summary['policy'].get('frames')},"
-            f" solved={summary['policy'].get('solved')}). Controllers share the env, the "
-            "episodes and the metrics; noise scenarios average every episode over "
-            "several noise seeds (IAE range = min-max of the per-seed means).",
-            "",
-        ],
-    )
-    md += ["## Controllers and their tuning", "", *describe_controllers(ctrls, plant), ""]
-    if _learning_curve(run_dir, out / "learning_curve.png"):
-        md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
-    horizon = resolve_mpc_horizon(plant, mpc_horizon)
-    for name in names:
-        if progress is not None:
-            progress(f"scenario {name}")
-        sc = all_sc[name]
-        tuned = estimator_baselines(plant, sc, horizon=horizon)
-        sc_ctrls = {**ctrls, **tuned}
-        res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in sc_ctrls.items()}
-        metrics[name] = {c: r["summary"] for c, r in res.items()}
-        zoom = None if (sc.noisy or sc.schedule_steps is not None) else min(sc.steps, 40)
-        fig = plot_responses(
-            {c: r["traj"] for c, r in res.items()},
-            dt=plant.dt,
-            time_unit=plant.time_unit,
-            steps=zoom,
-            title=f"{name}: {sc.description}",
-            max_episodes=3,
+    with _report_lock(out, run_dir):
+        metrics, md = (
+            {},
+            [
+                f"# Evaluation report: {run_dir.name}",
+                "",
+                f"Plant `{plant.name}` (n_u={plant.n_u}, n_y={plant.n_y}, dt={plant.dt}). "
+                f"Learned policy: `{POLICY_FILE}` (from frame {summary['policy'].get('frames')},"
+                f" solved={summary['policy'].get('solved')}). Controllers share the env, the "
+                "episodes and the metrics; noise scenarios average every episode over "
+                "several noise seeds (IAE range = min-max of the per-seed means).",
+                "",
+            ],
         )
-        fig.savefig(out / f"{name}.png", dpi=90)
-        md += [
-            f"## {name}",
-            "",
-            sc.description + f" ({sc.y0.shape[0]} episodes x "
-            f"{len(sc.noise_seeds)} seeds, {sc.steps} steps)",
-            "",
-            "Estimator baselines tuned to this scenario's stated noise: "
-            + describe_tuning(tuned)
-            + ".",
-            "",
-            "| controller | " + " | ".join(h for _, h in REPORT_METRICS) + " | IAE range |",
-            "|---" * (len(REPORT_METRICS) + 2) + "|",
-        ]
-        for c, s in metrics[name].items():
-            cells = [f"{s[k]:.3g}" for k, _ in REPORT_METRICS]
-            md.append(
-                f"| {c} | "
-                + " | ".join(cells)
-                + f" | {s['iae_seed_min']:.3g}-{s['iae_seed_max']:.3g} |"
+        md += ["## Controllers and their tuning", "", *describe_controllers(ctrls, plant), ""]
+        if _learning_curve(run_dir, out / "learning_curve.png"):
+            md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
+        horizon = resolve_mpc_horizon(plant, mpc_horizon)
+        for name in names:
+            if progress is not None:
+                progress(f"scenario {name}")
+            sc = all_sc[name]
+            tuned = estimator_baselines(plant, sc, horizon=horizon)
+            sc_ctrls = {**ctrls, **tuned}
+            res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in sc_ctrls.items()}
+            metrics[name] = {c: r["summary"] for c, r in res.items()}
+            zoom = None if (sc.noisy or sc.schedule_steps is not None) else min(sc.steps, 40)
+            fig = plot_responses(
+                {c: r["traj"] for c, r in res.items()},
+                dt=plant.dt,
+                time_unit=plant.time_unit,
+                steps=zoom,
+                title=f"{name}: {sc.description}",
+                max_episodes=3,
             )
-        best, best_iae = best_baseline(metrics[name])
-        md += [""] + [
-            f"`{c}` IAE {s['mean_iae']:.3g} = {s['mean_iae'] / best_iae:.2f}x the best "
-            f"baseline on this scenario, `{best}` ({best_iae:.3g})."
-            for c, s in metrics[name].items()
-            if c.startswith("ddpg")
-        ]
-        md += ["", f"![{name}]({name}.png)", ""]
-    if model_error:
-        grid = run_model_error(
-            model_error_controllers(ctrls, plant, mpc_horizon=horizon),
-            plant,
-            variants=model_error_grid(plant),
-            progress=None if progress is None else (lambda s: progress(f"model error, {s}")),
-            **env_kwargs,
-        )
-        metrics["model_error"] = grid
-        md += model_error_section(grid, out, title=f"{plant.name}: model error")
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    (out / "report.md").write_text("\n".join(md) + "\n")
-    return metrics
+            fig.savefig(out / f"{name}.png", dpi=90)
+            md += [
+                f"## {name}",
+                "",
+                sc.description + f" ({sc.y0.shape[0]} episodes x "
+                f"{len(sc.noise_seeds)} seeds, {sc.steps} steps)",
+                "",
+                "Estimator baselines tuned to this scenario's stated noise: "
+                + describe_tuning(tuned)
+                + ".",
+                "",
+                "| controller | " + " | ".join(h for _, h in REPORT_METRICS) + " | IAE range |",
+                "|---" * (len(REPORT_METRICS) + 2) + "|",
+            ]
+            for c, s in metrics[name].items():
+                cells = [f"{s[k]:.3g}" for k, _ in REPORT_METRICS]
+                md.append(
+                    f"| {c} | "
+                    + " | ".join(cells)
+                    + f" | {s['iae_seed_min']:.3g}-{s['iae_seed_max']:.3g} |"
+                )
+            best, best_iae = best_baseline(metrics[name])
+            md += [""] + [
+                f"`{c}` IAE {s['mean_iae']:.3g} = {s['mean_iae'] / best_iae:.2f}x the best "
+                f"baseline on this scenario, `{best}` ({best_iae:.3g})."
+                for c, s in metrics[name].items()
+                if c.startswith("ddpg")
+            ]
+            md += ["", f"![{name}]({name}.png)", ""]
+        if model_error:
+            grid = run_model_error(
+                model_error_controllers(ctrls, plant, mpc_horizon=horizon),
+                plant,
+                variants=model_error_grid(plant),
+                progress=None if progress is None else (lambda s: progress(f"model error, {s}")),
+                **env_kwargs,
+            )
+            metrics["model_error"] = grid
+            md += model_error_section(grid, out, title=f"{plant.name}: model error")
+        (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        (out / "report.md").write_text("\n".join(md) + "\n")
+        return metrics
