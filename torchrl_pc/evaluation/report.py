@@ -469,6 +469,7 @@ def evaluate_run(
                 steps=zoom,
                 title=f"{name}: {sc.description}",
                 max_episodes=3,
+                u_bounds=plant.u_bounds,
             )
             fig.savefig(out / f"{name}.png", dpi=90)
             md += [

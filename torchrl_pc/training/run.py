@@ -484,6 +484,7 @@ class TrainingRun:
             dt=self.plant.dt,
             time_unit=self.plant.time_unit,
             title=f"{POLICY_FILE} on the {self.criterion.name} criterion",
+            u_bounds=self.plant.u_bounds,
         )
         fig.savefig(self.run_dir / "response.png", dpi=110)
         summary = self._summary(stop_reason, policy_eval["summary"])
@@ -651,6 +652,7 @@ class TrainingRun:
                 dt=self.plant.dt,
                 time_unit=self.plant.time_unit,
                 title=f"frames {self.frames}",
+                u_bounds=self.plant.u_bounds,
             )
             log_figure(self.logger, "eval/response", fig, self.frames, self.run_dir)
 
