@@ -1,7 +1,7 @@
 """Kill rate per module of the last ``mutmut run`` (``make mutation`` runs both).
 
 Reads the verdicts mutmut leaves beside each mutated file (``mutants/**/*.py.meta``) and
-prints, per module the README reports (``envs/rewards.py``, ``evaluation/metrics.py``,
+prints, per module docs/testing.md reports (``envs/rewards.py``, ``evaluation/metrics.py``,
 ``evaluation/criterion.py``, ``agents/``, ``baselines/``) and per file: mutants, killed
 (a test failed, or the mutant timed out), survived, and not covered by any selected
 test. "Not covered" counts against the rate. Lists every mutant that was not killed
