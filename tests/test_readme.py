@@ -5,6 +5,7 @@ name a placeholder such as ``<run_dir>`` are skipped (they need a trained run).
 """
 
 import re
+import tempfile
 
 import pytest
 
@@ -33,7 +34,8 @@ def test_every_docs_page_is_linked_from_the_readme_or_another_page():
     [p for p in PAGES if any("<" not in b for b in blocks(p))],
     ids=lambda p: str(p.relative_to(ROOT)),
 )
-def test_page_examples_run(page):
+def test_page_examples_run(page, tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # an example's mkdtemp lands here
     namespace: dict = {}
     for i, code in enumerate(blocks(page)):
         if "<" in code:
