@@ -182,7 +182,9 @@ class LTIPlant:
         #: Number of poles at z = 1 (integrators), counted with multiplicity; see
         #: :attr:`integrating` and :attr:`unstable`.
         self.n_integrators = int((abs(eig - 1.0) <= _AT_ONE).sum())
-        self._unstable = bool((abs(eig) > 1.0 + _AT_ONE).any())
+        self._unstable_poles = torch.as_tensor(
+            eig[abs(eig) > 1.0 + _AT_ONE], dtype=torch.complex128
+        )
         self._spectral_radius = rho
         #: Input dead time in samples, per input (set by :meth:`with_input_delay`).
         self.input_delay = [0] * n_u
@@ -413,14 +415,13 @@ class LTIPlant:
     @property
     def unstable(self) -> bool:
         """Whether the plant has a pole outside the unit circle (open-loop unstable)."""
-        return self._unstable
+        return len(self._unstable_poles) > 0
 
     @property
     def unstable_poles(self) -> torch.Tensor:
         """The poles outside the unit circle (complex; empty on a stable or integrating plant),
-        by the same tolerance as :attr:`unstable`."""
-        w = torch.linalg.eigvals(self.A)
-        return w[w.abs() > 1.0 + _AT_ONE]
+        the ones :attr:`unstable` counts."""
+        return self._unstable_poles.clone()
 
     # ------------------------------------------------------------------ steady state
     def _rest_solve(self) -> torch.Tensor:
