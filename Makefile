@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 TORCH_SPEC := torch==2.14.1
 ARGS ?=
 
-.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations mutation model-error
+.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations mutation model-error wheel-check docs
 
 venv: $(STAMP)
 
@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "$(TORCH_SPEC)"
-	$(PY) -m pip install --quiet -e ".[dev,ray,sb3]"
+	$(PY) -m pip install --quiet -e ".[dev,docs,ray,sb3]"
 	touch $(STAMP)
 
 train: $(STAMP)
@@ -69,12 +69,22 @@ mutation: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) -m mutmut run --max-children 2 > /dev/null || true
 	OMP_NUM_THREADS=1 $(PY) tools/mutation.py --recheck $(ARGS)
 
+# The wheel a user installs: built, twine-checked, installed (not editable) into a fresh
+# environment, then `torchrl-pc train` and `torchrl-pc evaluate` from outside the checkout.
+wheel-check: $(STAMP)
+	TORCH_SPEC="$(TORCH_SPEC)" PY=$(PY) PYTHON=$(PYTHON) tools/wheel_check.sh
+
+# The docs site into site/ (mkdocs-material, API reference from the docstrings), warnings as
+# errors.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+
 lint: $(STAMP)
 	$(PY) -m ruff check torchrl_pc recipes tests benchmarks notebooks/execute.py tools
 	$(PY) -m ruff format --check torchrl_pc recipes tests benchmarks notebooks/execute.py tools
 
 clean:
-	rm -rf $(VENV) outputs runs wandb .pytest_cache mutants
+	rm -rf $(VENV) outputs runs wandb .pytest_cache mutants build dist site
 
 ablations: $(STAMP)
 	ABLATION_FIGURE=docs/figures/ablation_curves.png \

@@ -39,7 +39,6 @@ from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import PLANTS
 from torchrl_pc.training import compose_recipe, load_policy, train
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 DEFAULT_PLANTS = [p for p in PLANTS if p not in PAPER_PLANTS]
 
 
@@ -116,7 +115,7 @@ def main() -> None:
                 f"collector.total_frames={args.frames}",
                 *args.set,
             ]
-            cfg = compose_recipe("ddpg_siso", overrides, config_dir=CONFIG_DIR)
+            cfg = compose_recipe("ddpg_siso", overrides)
             if not args.evaluate_only:
                 train(cfg, run_dir, progress=False)
             per_seed.append(evaluate(run_dir))

@@ -29,9 +29,6 @@ import multiprocessing as mp
 import statistics
 import tempfile
 import time
-from pathlib import Path
-
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 
 
 def run_ours(preset: str, seed: int, budget: float, stability: int) -> dict:
@@ -43,7 +40,7 @@ def run_ours(preset: str, seed: int, budget: float, stability: int) -> dict:
     cfg = compose_recipe("ddpg_siso", [
         f"preset={preset}", f"seed={seed}", "logger.backend=none",
         f"eval.max_wall_time_s={budget}", f"eval.evals_after_solve={stability}",
-    ], config_dir=CONFIG_DIR)  # fmt: skip
+    ])  # fmt: skip
     with tempfile.TemporaryDirectory() as d:
         s = train(cfg, d, progress=False)
     return {

@@ -30,8 +30,6 @@ from torchrl_pc.training import compose_recipe
 from torchrl_pc.training.config import make_config
 from torchrl_pc.training.run import TrainingRun
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
-
 
 def drive(cfg, run_dir: Path) -> dict[str, float]:
     """One run, phase by phase; returns seconds per phase."""
@@ -71,7 +69,7 @@ def main() -> None:
     composed = compose_recipe("ddpg_siso", [
         "logger.backend=none", f"seed={args.seed}", f"collector.total_frames={args.frames}",
         "eval.stop_when_solved=false", *args.set,
-    ], config_dir=CONFIG_DIR)  # fmt: skip
+    ])  # fmt: skip
     cfg = make_config(composed)
     print(
         f"torch {torch.__version__}, threads {torch.get_num_threads()}, {args.frames} frames, "

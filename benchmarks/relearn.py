@@ -34,12 +34,11 @@ from torchrl_pc.training import compose_recipe, load_policy, make_plant_from_con
 from torchrl_pc.training.config import make_config
 from torchrl_pc.training.relearn import relearn
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 CHANGE = "plant.gain_scale=2"
 
 
 def compose_cfg(*overrides: str):
-    return compose_recipe("ddpg_siso", ["logger.backend=none", *overrides], config_dir=CONFIG_DIR)
+    return compose_recipe("ddpg_siso", ["logger.backend=none", *overrides])
 
 
 def model_based(base: Path, seed: int, probe: int, noise: float, out: Path) -> dict:
@@ -122,20 +121,22 @@ def figure(base: Path, run: Path, path: Path) -> None:
     ax[0].plot(t, ys0 + ys1 + ys2, label="y")
     ax[0].step(t, [s for s in y_set for _ in range(60)] * 3, "k--", lw=0.8, label="y_set")
     ax[1].plot(t, us0 + us1 + us2, color="C1", label="u")
+    ax[0].set_ylabel(old_plant.y_labels[0])  # the catalogue's quantity and unit
+    ax[1].set_ylabel(old_plant.u_labels[0])
     for a in ax[:2]:
-        a.axvline(len(ys0), color="r", lw=1)
-        a.axvline(len(ys0) + len(ys1), color="g", lw=1)
-        a.legend(loc="upper right")
+        a.axvline(len(ys0), color="r", lw=1, label="gain x2")
+        a.axvline(len(ys0) + len(ys1), color="g", lw=1, label="re-learned")
+        a.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)  # off the data
     ax[0].set_title(
         "trained policy on the paper machine | gain x2 (red) | re-learned policy (green)"
     )
-    ax[1].set_xlabel("plant seconds (the middle segment is the old policy on the changed plant)")
+    ax[1].set_xlabel("time [s] (the middle segment: the old policy on the changed plant)")
     pts = [(0.0, crit_new.evaluate(old, new_plant)["summary"]["mean_iae"])]
     pts += [(r["plant_seconds"], r["check"]["mean_iae"]) for r in info["rounds"]]
     ax[2].plot(*zip(*pts, strict=True), "o-")
     ax[2].set_yscale("log")
-    ax[2].set_xlabel("plant seconds of re-learning data (probes)")
-    ax[2].set_ylabel("criterion IAE on the changed plant")
+    ax[2].set_xlabel("plant time of re-learning data (probes) [s]")
+    ax[2].set_ylabel("criterion IAE on the changed plant [-]")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
 

@@ -39,8 +39,6 @@ from torchrl_pc.training.config import EnvConfig
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from compare_pcgym import step_and_reset_time  # noqa: E402  (one timing loop)
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
-
 
 def random_plant(n: int, seed: int = 0) -> LTIPlant:
     """A random stable SISO plant of order ``n``, DC gain scaled to 1, poles in |z| <= 0.9."""
@@ -80,7 +78,7 @@ def step_time(plant: LTIPlant, n: int, steps: int, repeats: int, **env_kwargs) -
 def train_run(overrides: list[str], max_wall: float, plant_cfg: dict | None = None) -> dict:
     cfg = compose_recipe("ddpg_siso", [
         "logger.backend=none", "seed=0", f"eval.max_wall_time_s={max_wall}", *overrides,
-    ], config_dir=CONFIG_DIR)  # fmt: skip
+    ])  # fmt: skip
     if plant_cfg is not None:
         from omegaconf import OmegaConf
 
@@ -155,21 +153,26 @@ def main() -> None:
         ax[0].loglog([r[0] for r in by_n], [r[1] for r in by_n], "o-", label="plant-steps/s")
         ax[0].loglog([r[0] for r in by_n], [r[0] * by_n[0][1] for r in by_n], "k:",
                      label="linear from 1 plant")  # fmt: skip
-        ax[0].set_xlabel("plants in parallel")
+        ax[0].set_xlabel("plants in parallel [-]")
+        ax[0].set_ylabel("plant-steps per second [1/s]")
         ax[0].set_title("env throughput, paper machine")
         ax[0].legend()
         ax[1].loglog([r[0] for r in by_x], [r[2] for r in by_x], "o-")
-        ax[1].set_xlabel("plant states (random stable SISO, observation auto)")
-        ax[1].set_ylabel("ns per plant-step (4,096 plants)")
+        ax[1].set_xlabel("plant states (random stable SISO, observation auto) [-]")
+        ax[1].set_ylabel("time per plant-step, 4,096 plants [ns]")
         ax[1].set_title("env cost against the state dimension")
         ok = [r for r in by_train if r[1]]
-        ax[2].semilogx([r[0] for r in ok], [r[2] for r in ok], "o-", label="wall s to solved")
+        # two quantities on two y axes: each axis coloured as its line, both in one legend
+        left = ax[2].semilogx([r[0] for r in ok], [r[2] for r in ok], "o-", color="C0",
+                              label="wall time to solved (left axis)")  # fmt: skip
         ax2 = ax[2].twinx()
-        ax2.semilogx([r[0] for r in ok], [r[3] for r in ok], "s--", color="C1",
-                     label="frames to solved")  # fmt: skip
-        ax[2].set_xlabel("plants in parallel (training)")
-        ax[2].set_ylabel("wall s to solved")
-        ax2.set_ylabel("frames to solved")
+        right = ax2.semilogx([r[0] for r in ok], [r[3] for r in ok], "s--", color="C1",
+                             label="frames to solved (right axis)")  # fmt: skip
+        ax[2].set_xlabel("plants in parallel (training) [-]")
+        ax[2].set_ylabel("wall time to solved [s]", color="C0")
+        ax2.set_ylabel("frames to solved [-]", color="C1")
+        ax[2].legend(handles=left + right, fontsize=8, loc="upper center",
+                     bbox_to_anchor=(0.5, -0.2), ncols=2, frameon=False)  # fmt: skip
         ax[2].set_title("time to solved, paper machine, seed 0")
         fig.tight_layout()
         fig.savefig(args.figure, dpi=90)

@@ -5,7 +5,7 @@ Run:  python benchmarks/time_to_solve.py [--seeds 0 1 2 3 4] [--presets fast sam
       [--implementations direct torchrl]
 
 For each preset and seed it trains with the recipe's config (hydra compose of
-recipes/config/ddpg_siso.yaml, logger off), stopping at the first solved
+torchrl_pc/recipes/config/ddpg_siso.yaml, logger off), stopping at the first solved
 evaluation, then (with --stability K) keeps training for K more evaluations and
 reports the fraction of them still solved. Prints one row per run and the
 median and spread per preset. ``--implementations direct torchrl`` runs every preset and
@@ -21,11 +21,8 @@ import argparse
 import statistics
 import sys
 import tempfile
-from pathlib import Path
 
 from torchrl_pc.training import compose_recipe, train
-
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 
 
 def run(preset: str, seed: int, stability: int, max_wall: float, extra: list[str]) -> dict:
@@ -37,7 +34,7 @@ def run(preset: str, seed: int, stability: int, max_wall: float, extra: list[str
         f"eval.max_wall_time_s={max_wall}",
         *extra,
     ]
-    cfg = compose_recipe("ddpg_siso", overrides, config_dir=CONFIG_DIR)
+    cfg = compose_recipe("ddpg_siso", overrides)
     with tempfile.TemporaryDirectory() as d:
         return train(cfg, d, progress=False)
 

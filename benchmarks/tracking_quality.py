@@ -6,7 +6,7 @@ Run:  python benchmarks/tracking_quality.py [--recipe ddpg_siso] [--preset noise
 The column:  python benchmarks/tracking_quality.py --recipe ddpg_mimo --preset fast
       --seeds 0 1 2 --scenarios nominal mimo_output_noise
 
-For each seed it trains the recipe (hydra compose of recipes/config/<recipe>.yaml,
+For each seed it trains the recipe (hydra compose of torchrl_pc/recipes/config/<recipe>.yaml,
 logger off) and runs the exported ``policy.pt2`` through the evaluation scenarios
 of :mod:`torchrl_pc.evaluation.scenarios`; the classical controllers run once on
 the same episodes. Prints one row per seed (IAE per scenario, and the share of
@@ -35,7 +35,6 @@ from torchrl_pc.evaluation.report import (
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.training import compose_recipe, load_policy, train
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "recipes" / "config"
 SISO = ["nominal", "unseen_setpoints", "output_noise_0.1", "output_noise_0.3", "input_noise_0.1"]
 
 
@@ -81,7 +80,7 @@ def main() -> None:
     rows: dict[str, list[dict]] = {}
     for i, seed in enumerate(args.seeds):
         overrides = [f"preset={args.preset}", f"seed={seed}", "logger.backend=none", *args.set]
-        cfg = compose_recipe(args.recipe, overrides, config_dir=CONFIG_DIR)
+        cfg = compose_recipe(args.recipe, overrides)
         with tempfile.TemporaryDirectory() as d:
             s = train(cfg, d, progress=False)
             res = evaluate(Path(d), scenarios, baselines=i == 0)

@@ -1,77 +1,8 @@
-"""Evaluate a trained run against PI and MPC: `python recipes/evaluate.py run=<run_dir>`.
+"""`python recipes/evaluate.py [overrides]`: the checkout's way to run the installed
+recipe :mod:`torchrl_pc.recipes.evaluate` (the same as `torchrl-pc evaluate [overrides]`);
+its config is `torchrl_pc/recipes/config/evaluate.yaml`."""
 
-Writes <run_dir>/report/: one PNG per scenario, metrics.json, learning_curve.png
-and report.md (a table per scenario and the figures). Options:
-    scenarios='[nominal,output_noise_0.1]'   a subset, or one: scenarios=nominal (default: all
-                                             that fit the plant)
-    mpc_horizon=10                           MPC prediction horizon (default: from the plant)
-    model_error=true                         add the "Model error" table and figure: every
-                                             controller on the true plants of
-                                             torchrl_pc.evaluation.model_error_grid
-    logger.backend=wandb                     also log figures and tables to wandb (offline)
-"""
-
-from __future__ import annotations
-
-from pathlib import Path
-
-import hydra
-from omegaconf import DictConfig, OmegaConf
-
-from torchrl_pc.evaluation.report import evaluate_run, read_run_summary
-from torchrl_pc.training.logging import (
-    existing_wandb_id,
-    finish_logger,
-    log_report,
-    make_logger,
-)
-from torchrl_pc.training.recipe import bad_input_exits
-from torchrl_pc.validation import ValidationError
-
-
-@hydra.main(version_base="1.3", config_path="config", config_name="evaluate")
-def main(cfg: DictConfig) -> None:
-    with bad_input_exits():  # one line and status 2 for bad input
-        evaluate(cfg)
-
-
-def evaluate(cfg: DictConfig) -> None:
-    if not cfg.run:
-        raise ValidationError("run is not set: python recipes/evaluate.py run=<run_dir>")
-    if not isinstance(cfg.model_error, bool):
-        raise ValidationError(f"model_error={cfg.model_error!r}: must be true or false")
-    run_dir = Path(cfg.run)
-    read_run_summary(run_dir, key="run")  # a missing run, or a file, named before any work
-    # With wandb, figures and tables join the training run's own wandb run (same id).
-    logger = make_logger(
-        OmegaConf.to_container(cfg.logger), run_dir, wandb_id=existing_wandb_id(run_dir)
-    )
-    given = cfg.scenarios  # one name (scenarios=nominal) or a list of them
-    scenarios = None if not given else [given] if isinstance(given, str) else list(given)
-    metrics = evaluate_run(
-        run_dir,
-        scenarios=scenarios,
-        mpc_horizon=cfg.mpc_horizon,
-        model_error=bool(cfg.model_error),
-        progress=lambda what: print(what, flush=True),
-    )
-    log_report(logger, run_dir / "report", metrics)
-    finish_logger(logger)
-    grid = metrics.pop("model_error", None)
-    for name, per in metrics.items():
-        print(f"{name}: " + ", ".join(f"{c} IAE {s['mean_iae']:.3g}" for c, s in per.items()))
-    if grid is not None:
-        names = list(next(iter(grid.values())))
-        for c in names:
-            worst = max(row[c]["worst_iae"] for row in grid.values())
-            settled = min(row[c]["frac_settled"] for row in grid.values())
-            cycles = sum(row[c]["limit_cycles"] for row in grid.values())
-            print(
-                f"model error, {c}: worst IAE {worst:.3g}, least settled {settled:.2f}, "
-                f"limit cycles {cycles}"
-            )
-    print(f"report: {run_dir / 'report' / 'report.md'}")
-
+from torchrl_pc.recipes.evaluate import main
 
 if __name__ == "__main__":
     main()

@@ -7,13 +7,13 @@ if os.environ.get("PYTEST_XDIST_WORKER"):  # `make test`: the workers share the 
 
 import pytest
 import torch
+from torchrl_pc.recipes import CONFIG_DIR  # the recipes' configs (tests import it from here)
 from torchrl_pc.training import compose_recipe
 
 if os.environ.get("PYTEST_XDIST_WORKER"):
     torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG_DIR = ROOT / "recipes" / "config"
 
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
@@ -27,7 +27,7 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture
 def make_cfg():
-    """Compose a recipe config with overrides, as `python recipes/<name>.py k=v` would."""
+    """Compose a recipe config with overrides, as `torchrl-pc train k=v` (name ddpg_siso) would."""
 
     def _make(*overrides, name="ddpg_siso"):
         return compose_recipe(name, overrides, config_dir=CONFIG_DIR)

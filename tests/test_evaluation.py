@@ -157,8 +157,9 @@ def test_one_function_tells_the_loggers_apart_and_the_report_logs_to_wandb(tmp_p
 
 
 def test_response_figure_names_its_lines_and_draws_the_input_bounds():
-    """The legend names each controller by its line style (in black: colour is the episode),
-    the setpoint and the input bounds; the bounds are drawn on every input panel."""
+    """The legend names each controller by its colour, the setpoint and the input bounds;
+    the bounds are drawn on every input panel, one column per episode (tests/test_figures.py
+    checks every figure of the report further)."""
     from torchrl_pc.baselines import MPCController, PIController
     from torchrl_pc.evaluation.plots import plot_responses
 
@@ -168,14 +169,14 @@ def test_response_figure_names_its_lines_and_draws_the_input_bounds():
         name: run_episodes(ctrl, crit.make_env(plant), y0=crit.y0, y_set=crit.y_set, steps=40)
         for name, ctrl in {"PI": PIController(plant, 1.0), "MPC": MPCController(plant)}.items()
     }
-    fig = plot_responses(trajs, u_bounds=plant.u_bounds, title="a title " * 20)
+    fig = plot_responses(trajs, plant=plant, title="a title " * 20, max_episodes=3)
     (legend,) = fig.legends
     labels = [t.get_text() for t in legend.get_texts()]
-    assert labels[:4] == ["PI", "MPC", "setpoint", "input bounds"]
-    styles = [h.get_linestyle() for h in legend.legend_handles[:2]]
-    assert styles[0] != styles[1]
-    assert all(h.get_color() == "k" for h in legend.legend_handles[:2])
-    u_axis = fig.axes[1]
-    flat = [line.get_ydata() for line in u_axis.get_lines() if len(set(line.get_ydata())) == 1]
-    assert {float(y[0]) for y in flat} >= {0.0, 100.0}
+    assert labels == ["PI", "MPC", "setpoint", "input bounds"]
+    colours = [h.get_color() for h in legend.legend_handles[:2]]
+    assert colours[0] != colours[1]
+    assert len(fig.axes) == 2 * 3  # output and input rows, three episodes
+    for u_axis in fig.axes[3:]:
+        flat = [ln.get_ydata() for ln in u_axis.get_lines() if len(set(ln.get_ydata())) == 1]
+        assert {float(y[0]) for y in flat} >= {0.0, 100.0}
     assert "\n" in fig.get_suptitle()  # a long title wraps instead of being cut off

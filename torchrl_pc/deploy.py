@@ -35,14 +35,14 @@ CONTROLLER_FILE = "controller.onnx"
 class Controller:
     """One or a batch of control loops running a run's deployed controller.
 
+    Use :meth:`load` to build one from a run directory.
+
     Parameters
     ----------
     model_path : path
         A ``controller.onnx``.
     summary : dict
         The run's ``summary.json``.
-
-    Use :meth:`load` to build one from a run directory.
     """
 
     def __init__(self, model_path: str | Path, summary: dict):

@@ -1,4 +1,5 @@
-"""Figures in the style of the paper's: outputs with their setpoints, inputs with their bounds."""
+"""Figures in the style of the paper's: outputs with their setpoints, inputs with their bounds,
+one colour per controller and one column per episode."""
 
 from __future__ import annotations
 
@@ -12,37 +13,42 @@ from matplotlib.lines import Line2D
 __all__ = ["plot_responses", "new_figure"]
 
 
-def new_figure(nrows: int, ncols: int, *, figsize) -> tuple[Figure, object]:
+def new_figure(nrows: int, ncols: int, *, figsize, **subplots) -> tuple[Figure, object]:
     """A figure and its axes grid, outside pyplot: no backend is chosen or changed.
 
     The figure saves with ``fig.savefig`` and is freed with its last reference, so a
-    notebook's backend and its open figures are left alone.
+    notebook's backend and its open figures are left alone. ``subplots`` goes to
+    ``Figure.subplots`` (``sharex``, ``sharey``).
     """
     fig = Figure(figsize=figsize)
-    return fig, fig.subplots(nrows, ncols, squeeze=False)
+    return fig, fig.subplots(nrows, ncols, squeeze=False, **subplots)
 
 
 def plot_responses(
     trajs: dict[str, dict[str, torch.Tensor]],
     *,
+    plant=None,
     episodes=None,
     title: str = "",
-    dt: float = 1.0,
-    time_unit: str = "s",
-    max_episodes: int = 6,
+    max_episodes: int = 3,
     steps: int | None = None,
-    u_bounds=None,
 ):
-    """One column per output and per input; one line colour per episode, one style per controller.
+    """Step responses: one column per episode, one row per output then per input, one
+    colour per controller.
 
-    The setpoint is a wide grey line under the outputs; the input bounds (``u_bounds``, a
-    :class:`~torchrl_pc.plants.lti.Box`) are drawn on the inputs; the legend, below the
-    panels, names each controller by its line style and the setpoint.
+    The setpoint is a wide grey step under the outputs; the plant's input bounds are drawn
+    on the inputs; each row shares its
+    y axis across the episodes, so that the columns compare; the legend, below the panels,
+    names each controller by its colour, the setpoint and the bounds.
 
     Parameters
     ----------
     trajs : mapping controller name -> trajectory (``y``, ``y_set``, ``u``, as from
         :func:`torchrl_pc.evaluation.run_episodes`)
+    plant : LTIPlant, optional
+        Its sample time and time unit (the time axis), input bounds and channel labels
+        (:attr:`~torchrl_pc.plants.lti.LTIPlant.y_labels`); without it, time in samples and
+        ``y1 [-]``, ``u1 [-]``, ...
     episodes : sequence of int, optional
         Which episodes to draw (default: up to ``max_episodes``, spread from the largest
         downward to the largest upward initial step).
@@ -61,6 +67,13 @@ def plot_responses(
     first = next(iter(trajs.values()))
     n_ep, t1, n_y = first["y"].shape
     n_u = first["u"].shape[-1]
+    if plant is None:
+        dt, time_unit, u_bounds = 1.0, "samples", None
+        y_labels = [f"y{i + 1} [-]" for i in range(n_y)]
+        u_labels = [f"u{i + 1} [-]" for i in range(n_u)]
+    else:
+        dt, time_unit, u_bounds = plant.dt, plant.time_unit, plant.u_bounds
+        y_labels, u_labels = plant.y_labels, plant.u_labels
     if episodes is None:  # spread over the signed size of the initial step, skipping no-step ones
         step = (first["y_set"][:, 0, 0] - first["y"][:, 0, 0]).double()
         order = [int(i) for i in torch.argsort(step) if abs(float(step[i])) > 1e-9] or list(
@@ -69,43 +82,48 @@ def plot_responses(
         k = min(max_episodes, len(order))
         picks = torch.linspace(0, len(order) - 1, k).round().long().unique().tolist()
         episodes = [order[i] for i in picks]
-    fig, axes = new_figure(2, max(n_y, n_u), figsize=(5.5 * max(n_y, n_u), 7.0))
-    styles = ["-", "--", ":", "-."]
+    rows, cols = n_y + n_u, len(episodes)
+    width = max(3.3 * cols + 0.9, 6.0)
+    fig, axes = new_figure(rows, cols, figsize=(width, 1.9 * rows + 1.6), sharex=True, sharey="row")
     colors = mpl.rcParams["axes.prop_cycle"].by_key()["color"]
     t = torch.arange(t1) * dt
     setpoint = dict(color="0.5", lw=3.0, alpha=0.35, drawstyle="steps-post", zorder=1)
-    for ci, tr in enumerate(trajs.values()):
-        ls = styles[ci % len(styles)]
-        for j, ep in enumerate(episodes):
-            col = colors[j % len(colors)]
+    bound = dict(color="0.3", lw=0.8, ls=(0, (1, 3)), zorder=0)
+    for c, ep in enumerate(episodes):
+        for i in range(n_y):
+            axes[i, c].plot(t, first["y_set"][ep, :, i], **setpoint)
+        for ci, tr in enumerate(trajs.values()):
+            col = colors[ci % len(colors)]
             for i in range(n_y):
-                if ci == 0:
-                    axes[0, i].plot(t, tr["y_set"][ep, :, i], **setpoint)
-                axes[0, i].plot(t, tr["y"][ep, :, i], ls, color=col, lw=1.2, zorder=2)
+                axes[i, c].plot(t, tr["y"][ep, :, i], color=col, lw=1.2, zorder=2)
             for i in range(n_u):
-                axes[1, i].step(t[:-1], tr["u"][ep, :, i], ls, color=col, lw=1.0, where="post")
-    for i in range(n_y):
-        axes[0, i].set(xlabel=f"time [{time_unit}]", ylabel=f"y{i + 1}", title=f"output y{i + 1}")
-    for i in range(n_u):
-        axes[1, i].set(xlabel=f"time [{time_unit}]", ylabel=f"u{i + 1}", title=f"input u{i + 1}")
+                axes[n_y + i, c].step(t[:-1], tr["u"][ep, :, i], color=col, lw=1.0, where="post")
         if u_bounds is not None:
-            for v in (u_bounds.low[i], u_bounds.high[i]):
-                axes[1, i].axhline(float(v), color="0.3", lw=0.8, ls=(0, (1, 3)), zorder=0)
+            for i in range(n_u):
+                for v in (u_bounds.low[i], u_bounds.high[i]):
+                    axes[n_y + i, c].axhline(float(v), **bound)
+        y0 = ", ".join(f"{float(v):.3g}" for v in first["y"][ep, 0])
+        ys = ", ".join(f"{float(v):.3g}" for v in first["y_set"][ep, 0])
+        axes[0, c].set_title(f"episode {ep}: y {y0} to setpoint {ys}", fontsize=9)
+        axes[-1, c].set_xlabel(f"time [{time_unit}]")
+    for i, label in enumerate([*y_labels, *u_labels]):
+        axes[i, 0].set_ylabel(textwrap.fill(label, 22), fontsize=9)
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-    handles = [Line2D([], [], color="k", ls=styles[ci % len(styles)], lw=1.2, label=name)
+    handles = [Line2D([], [], color=colors[ci % len(colors)], lw=1.6, label=name)
                for ci, name in enumerate(trajs)]  # fmt: skip
     handles.append(Line2D([], [], label="setpoint", **{**setpoint, "drawstyle": "default"}))
     if u_bounds is not None:
-        handles.append(Line2D([], [], color="0.3", lw=0.8, ls=(0, (1, 3)), label="input bounds"))
-    handles.append(Line2D([], [], color="none", label="colour: episode"))
-    ncol = min(len(handles), 3 * max(n_y, n_u))
+        handles.append(Line2D([], [], label="input bounds", **bound))
+    ncol = max(1, min(len(handles), int(width // 1.9)))
     fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
-    rows = -(-len(handles) // ncol)
+    legend_rows = -(-len(handles) // ncol)
+    height = fig.get_figheight()
+    bottom = (0.28 * legend_rows + 0.1) / height  # inches of legend, as a fraction
     top = 1.0
     if title:
-        wrapped = textwrap.fill(title, width=int(70 * max(n_y, n_u)))
+        wrapped = textwrap.fill(title, width=int(width * 12))
         fig.suptitle(wrapped, fontsize=9)
-        top = 0.99 - 0.022 * (wrapped.count("\n") + 1)
-    fig.tight_layout(rect=(0, 0.035 * rows + 0.01, 1, top))
+        top = 1.0 - (0.19 * (wrapped.count("\n") + 1) + 0.08) / height
+    fig.tight_layout(rect=(0, bottom, 1, top))
     return fig

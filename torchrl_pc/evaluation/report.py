@@ -89,6 +89,8 @@ def plant_from_summary(summary: dict) -> LTIPlant:
         y_bounds=tuple(p["y_bounds"]),
         name=p.get("name", "plant"),
         time_unit=p.get("time_unit", "s"),
+        u_labels=p.get("u_labels"),  # runs before the labels: u1 [-], ...
+        y_labels=p.get("y_labels"),
     )
     plant.input_delay = list(p.get("input_delay", plant.input_delay))  # in A, B: a record
     return plant
@@ -219,7 +221,8 @@ def model_error_section(results: dict, out: Path, *, title: str) -> list[str]:
         ax.bar(pos, med, width, color=f"C{i}", label=f"{c}: median")
         ax.plot(pos, wst, "v", color=f"C{i}", markeredgecolor="k", label=f"{c}: worst")
     ax.set_xticks(x.tolist(), variants, rotation=30, ha="right")
-    ax.set(ylabel="IAE per episode", yscale="log", title=title)
+    ax.set(xlabel="true plant (a variant of the model)", ylabel="IAE per episode [-]",
+           yscale="log", title=title)  # fmt: skip
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=7, ncols=2, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
@@ -236,23 +239,27 @@ def _learning_curve(run_dir: Path, out: Path) -> bool:
     if not rows:
         return False
     frames = [float(r["frames"]) for r in rows]
-    fig, ax = new_figure(1, 2, figsize=(11, 3.8))
+    fig, ax = new_figure(1, 2, figsize=(11, 4.2))
     ax = ax[0]
-    ax[0].plot(frames, [float(r["train_reward"]) for r in rows])
-    ax[0].set(xlabel="frames", ylabel="mean reward per step", title="training reward")
+    ax[0].plot(frames, [float(r["train_reward"]) for r in rows], color="C0")
+    ax[0].set(xlabel="frames", ylabel="mean reward per step [-]", title="training reward")
     ev = [
         (float(r["frames"]), float(r["eval_settled_fraction"]), float(r["eval_mean_iae"]))
         for r in rows
         if r.get("eval_mean_iae") not in (None, "")
     ]
-    if ev:
-        ax[1].plot([e[0] for e in ev], [e[1] for e in ev], "o-", label="settled fraction")
-        ax[1].set(
-            xlabel="frames", ylabel="settled fraction", title="evaluations", ylim=(-0.05, 1.05)
-        )
+    ax[1].set(xlabel="frames", title="evaluations on the solved criterion")
+    if ev:  # two quantities, two y axes: each axis is coloured as its line, and both named
+        left = ax[1].plot([e[0] for e in ev], [e[1] for e in ev], "o-", color="C0",
+                          label="settled fraction (left axis)")  # fmt: skip
+        ax[1].set_ylim(-0.05, 1.05)
+        ax[1].set_ylabel("settled fraction [-]", color="C0")
         ax2 = ax[1].twinx()
-        ax2.semilogy([e[0] for e in ev], [e[2] for e in ev], "s--", color="C1", label="IAE")
-        ax2.set_ylabel("mean IAE")
+        right = ax2.semilogy([e[0] for e in ev], [e[2] for e in ev], "s--", color="C1",
+                             label="mean IAE (right axis)")  # fmt: skip
+        ax2.set_ylabel("mean IAE per episode [-]", color="C1")
+        ax[1].legend(handles=left + right, fontsize=8, loc="upper center",
+                     bbox_to_anchor=(0.5, -0.18), ncols=2, frameon=False)  # fmt: skip
     for a in ax:
         a.grid(alpha=0.3)
     fig.tight_layout()
@@ -397,13 +404,14 @@ def evaluate_run(
     """Evaluate a run directory and write its ``report/``; returns the metrics.
 
     Logging the report to an experiment logger is the caller's
-    (:func:`torchrl_pc.training.logging.log_report`, as ``recipes/evaluate.py`` does).
+    (:func:`torchrl_pc.training.logging.log_report`, as ``torchrl-pc evaluate`` does).
 
     With ``model_error`` the report gains the "Model error" section
     (:func:`~torchrl_pc.evaluation.model_error.run_model_error` on
     :func:`~torchrl_pc.evaluation.model_error.model_error_grid`) and ``metrics.json``
-    its results under ``"model_error"``. ``progress`` (``str -> None``) hears of each
-    scenario and variant as it starts.
+    its results under ``"model_error"``. ``progress(what, done, total)`` hears of each
+    scenario (and each controller on each variant) as it starts, with how many of the
+    ``total`` are done.
     """
     run_dir = Path(run_dir)
     summary = read_run_summary(run_dir)
@@ -453,9 +461,20 @@ def evaluate_run(
         if _learning_curve(run_dir, out / "learning_curve.png"):
             md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
         horizon = resolve_mpc_horizon(plant, mpc_horizon)
-        for name in names:
+        if model_error:
+            me_ctrls = model_error_controllers(ctrls, plant, mpc_horizon=horizon)
+            variants = model_error_grid(plant)
+        total = len(names) + (len(variants) * len(me_ctrls) if model_error else 0)
+        done = 0
+
+        def tick(what: str) -> None:  # a work item starts: `done` of `total` are behind it
+            nonlocal done
             if progress is not None:
-                progress(f"scenario {name}")
+                progress(what, done, total)
+            done += 1
+
+        for name in names:
+            tick(f"scenario {name}")
             sc = all_sc[name]
             tuned = estimator_baselines(plant, sc, horizon=horizon)
             sc_ctrls = {**ctrls, **tuned}
@@ -464,12 +483,9 @@ def evaluate_run(
             zoom = None if (sc.noisy or sc.schedule_steps is not None) else min(sc.steps, 40)
             fig = plot_responses(
                 {c: r["traj"] for c, r in res.items()},
-                dt=plant.dt,
-                time_unit=plant.time_unit,
+                plant=plant,
                 steps=zoom,
                 title=f"{name}: {sc.description}",
-                max_episodes=3,
-                u_bounds=plant.u_bounds,
             )
             fig.savefig(out / f"{name}.png", dpi=90)
             md += [
@@ -502,10 +518,10 @@ def evaluate_run(
             md += ["", f"![{name}]({name}.png)", ""]
         if model_error:
             grid = run_model_error(
-                model_error_controllers(ctrls, plant, mpc_horizon=horizon),
+                me_ctrls,
                 plant,
-                variants=model_error_grid(plant),
-                progress=None if progress is None else (lambda s: progress(f"model error, {s}")),
+                variants=variants,
+                progress=lambda s: tick(f"model error, {s}"),
                 **env_kwargs,
             )
             metrics["model_error"] = grid

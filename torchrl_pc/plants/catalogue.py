@@ -65,6 +65,8 @@ def paper_machine() -> LTIPlant:
         u_bounds=(0.0, 100.0),
         y_bounds=(0.0, 10.0),
         name="paper_machine",
+        u_labels=["steam flow [-]"],
+        y_labels=["moisture [-]"],
     )
 
 
@@ -96,6 +98,8 @@ def distillation_column(tau: float = 75.0, dt: float = 10.0) -> LTIPlant:
         u_bounds=(0.0, 50.0),
         y_bounds=(0.0, 5.0),
         name="distillation_column",
+        u_labels=["reflux L [-]", "boilup V [-]"],
+        y_labels=["top composition y_D [-]", "bottom composition x_B [-]"],
         time_unit="min",
     )
 
@@ -184,6 +188,8 @@ def integrating() -> LTIPlant:
         u_bounds=(-1.0, 1.0),
         y_bounds=(0.0, 10.0),
         name="integrating",
+        u_labels=["net inflow [m^3/min]"],
+        y_labels=["level [m]"],
         time_unit="min",
     )  # the ZOH of 0.2 / s at 1 min: h+ = h + 0.2 u
     return p.with_input_delay(2)
@@ -261,6 +267,8 @@ def unstable(dt: float = 0.05) -> LTIPlant:
         u_bounds=(-10.0, 10.0),
         y_bounds=(-5.0, 5.0),
         name="unstable",
+        u_labels=["coolant temperature - 300 K [K]"],
+        y_labels=["reactor temperature - 350 K [K]"],
         time_unit="min",
     )
     return p.with_input_delay(1)
@@ -298,6 +306,8 @@ def wood_berry() -> LTIPlant:
         u_bounds=(-0.5, 0.5),
         y_bounds=(-2.0, 2.0),
         name="wood_berry",
+        u_labels=["reflux R [lb/min]", "steam S [lb/min]"],
+        y_labels=["top composition x_D [mol %]", "bottom composition x_B [mol %]"],
         time_unit="min",
     )
 
@@ -357,6 +367,8 @@ def _quadruple_tank(point: str, name: str, dt: float) -> LTIPlant:
         u_bounds=(-3.0, 3.0),
         y_bounds=(-2.0, 2.0),
         name=name,
+        u_labels=["pump 1 voltage [V]", "pump 2 voltage [V]"],
+        y_labels=["level 1 sensor [V]", "level 2 sensor [V]"],
     )
 
 

@@ -105,6 +105,23 @@ def _as_matrix(m, name: str) -> np.ndarray:
     return a
 
 
+def _labels(key: str, labels, n: int, symbol: str) -> list[str]:
+    """``n`` axis labels: the given ones (strings, one per channel) or ``u1 [-]``, ..."""
+    if labels is None:
+        return [f"{symbol}{i + 1} [-]" for i in range(n)]
+    labels = [labels] if isinstance(labels, str) else list(labels)
+    if len(labels) != n or not all(isinstance(x, str) and x for x in labels):
+        raise ValidationError(f"{key}={labels!r}: give {n} non-empty strings, one per channel")
+    return labels
+
+
+def _channels(args: dict, key: str) -> int:
+    """Inputs (``u_labels``) or outputs (``y_labels``) of the matrices in ``args``."""
+    if key == "u_labels":
+        return int(np.atleast_2d(np.asarray(args["B"])).shape[1])
+    return int(np.atleast_2d(np.asarray(args["C"])).shape[0])
+
+
 class LTIPlant:
     """A discrete-time state-space plant ``x+ = A x + B u, y = C x + D u``.
 
@@ -122,11 +139,14 @@ class LTIPlant:
         A label for logs and reports.
     time_unit : str, optional
         Unit of ``dt`` for figures and reports (default ``"s"``).
+    u_labels, y_labels : list of str, optional
+        One axis label per input and per output, with its unit, for figures and reports
+        (``["level [m]"]``); default ``u1 [-]``, ``y1 [-]``, ...
 
     Raises
     ------
     ValueError
-        On non-finite entries, mismatched dimensions, ``dt <= 0`` or bad bounds.
+        On non-finite entries, mismatched dimensions, ``dt <= 0``, bad bounds or labels.
 
     Examples
     --------
@@ -150,6 +170,8 @@ class LTIPlant:
         y_bounds=None,
         name: str = "plant",
         time_unit: str = "s",
+        u_labels=None,
+        y_labels=None,
     ):
         A = _as_matrix(A, "A")
         B = _as_matrix(B, "B")
@@ -177,6 +199,9 @@ class LTIPlant:
         self.time_unit = time_unit
         self.u_bounds = None if u_bounds is None else Box(*u_bounds, n_u, name="u")
         self.y_bounds = None if y_bounds is None else Box(*y_bounds, n_y, name="y")
+        #: Axis label (quantity and unit) of each input and output.
+        self.u_labels = _labels("u_labels", u_labels, n_u, "u")
+        self.y_labels = _labels("y_labels", y_labels, n_y, "y")
         eig = np.linalg.eigvals(A) if n_x else np.zeros(0)
         rho = float(max(abs(eig))) if n_x else 0.0
         #: Number of poles at z = 1 (integrators), counted with multiplicity; see
@@ -194,7 +219,8 @@ class LTIPlant:
         """A copy with some constructor arguments changed (validated like a new plant).
 
         ``changes`` takes the constructor's names: ``A``, ``B``, ``C``, ``D``, ``dt``,
-        ``u_bounds``, ``y_bounds`` (as ``(low, high)``), ``name``, ``time_unit``.
+        ``u_bounds``, ``y_bounds`` (as ``(low, high)``), ``name``, ``time_unit``,
+        ``u_labels``, ``y_labels``.
         :attr:`input_delay` is kept (scaling ``B`` and ``D`` of a delayed plant scales
         its gain and keeps its dead time).
 
@@ -216,6 +242,8 @@ class LTIPlant:
             "y_bounds": box(self.y_bounds),
             "name": self.name,
             "time_unit": self.time_unit,
+            "u_labels": self.u_labels,
+            "y_labels": self.y_labels,
         }
         unknown = set(changes) - set(args)
         if unknown:
@@ -223,6 +251,9 @@ class LTIPlant:
                 f"LTIPlant.replace: unknown {sorted(unknown)}; allowed: {sorted(args)}"
             )
         args.update(changes)
+        for key, n in (("u_labels", self.n_u), ("y_labels", self.n_y)):  # new channels: defaults
+            if key not in changes and _channels(args, key) != n:
+                args[key] = None
         out = LTIPlant(args.pop("A"), args.pop("B"), args.pop("C"), args.pop("D"), **args)
         if out.n_u == self.n_u:
             out.input_delay = list(self.input_delay)
@@ -311,6 +342,8 @@ class LTIPlant:
         y_bounds=None,
         name: str | None = None,
         time_unit: str = "s",
+        u_labels=None,
+        y_labels=None,
     ) -> "LTIPlant":
         """Build a plant from a python-control ``TransferFunction`` or ``StateSpace``.
 
@@ -322,7 +355,7 @@ class LTIPlant:
         dt : float, optional
             Sample time. Required for continuous systems; for a discrete system it
             may only repeat the system's own ``dt``.
-        u_bounds, y_bounds, name, time_unit
+        u_bounds, y_bounds, name, time_unit, u_labels, y_labels
             As in :class:`LTIPlant`.
 
         Raises
@@ -388,6 +421,8 @@ class LTIPlant:
             y_bounds=y_bounds,
             name=name or "plant",
             time_unit=time_unit,
+            u_labels=u_labels,
+            y_labels=y_labels,
         )
 
     # ------------------------------------------------------------------ sizes

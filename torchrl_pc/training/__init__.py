@@ -1,32 +1,37 @@
-"""Training: the typed config, builders, the run's phases, the loop, checkpoints, export."""
+"""Training: the typed config, builders, the run's phases, the loop, checkpoints, export.
 
-from torchrl_pc.training.builders import (
-    make_collector,
-    make_environment,
-    make_optimizers,
-    make_plant_from_config,
-    make_replay_buffer,
-)
-from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint
-from torchrl_pc.training.config import TrainConfig, make_config
-from torchrl_pc.training.export import export_policy, load_policy
-from torchrl_pc.training.loop import train
-from torchrl_pc.training.recipe import compose_recipe
-from torchrl_pc.training.run import TrainingRun
+The names below load on first use, so importing one module of this package (the config
+reference of ``torchrl-pc keys``, say) does not import the collectors and the loop.
+"""
 
-__all__ = [
-    "TrainConfig",
-    "make_config",
-    "make_collector",
-    "make_environment",
-    "make_optimizers",
-    "make_plant_from_config",
-    "make_replay_buffer",
-    "atomic_save",
-    "load_checkpoint",
-    "export_policy",
-    "load_policy",
-    "train",
-    "compose_recipe",
-    "TrainingRun",
-]
+from importlib import import_module
+
+#: Public name -> the module that defines it (loaded on first access).
+_LAZY = {
+    "TrainConfig": "torchrl_pc.training.config",
+    "make_config": "torchrl_pc.training.config",
+    "make_collector": "torchrl_pc.training.builders",
+    "make_environment": "torchrl_pc.training.builders",
+    "make_optimizers": "torchrl_pc.training.builders",
+    "make_plant_from_config": "torchrl_pc.training.builders",
+    "make_replay_buffer": "torchrl_pc.training.builders",
+    "atomic_save": "torchrl_pc.training.checkpoint",
+    "load_checkpoint": "torchrl_pc.training.checkpoint",
+    "export_policy": "torchrl_pc.training.export",
+    "load_policy": "torchrl_pc.training.export",
+    "train": "torchrl_pc.training.loop",
+    "compose_recipe": "torchrl_pc.training.recipe",
+    "TrainingRun": "torchrl_pc.training.run",
+}
+
+__all__ = list(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'torchrl_pc.training' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

@@ -52,8 +52,9 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     sample_time}`` the same in state space (``D`` zeros when left out). ``u_bounds`` /
     ``y_bounds`` override or supply the bounds. MIMO: ``num``/``den`` as nested lists
     ``[n_y][n_u][coeffs]``. ``gain_scale`` multiplies the plant's gain (its ``B`` and
-    ``D``): the journal's plant change for online re-learning is ``gain_scale=2``. A plant
-    with a zero steady-state gain in some loop is refused.
+    ``D``): the journal's plant change for online re-learning is ``gain_scale=2``.
+    ``u_labels`` / ``y_labels`` name the channels in figures. A plant with a zero
+    steady-state gain in some loop is refused.
 
     Examples
     --------
@@ -64,6 +65,12 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     if not isinstance(cfg, PlantConfig):
         cfg = make_config({"plant": dict(cfg)}).plant
     plant = _plant_from_config(cfg)
+    labels = {k: getattr(cfg, k) for k in ("u_labels", "y_labels") if getattr(cfg, k)}
+    if labels:
+        try:
+            plant = plant.replace(**labels)
+        except ValueError as err:
+            raise ValidationError(f"plant.{err}") from None
     if cfg.gain_scale != 1.0:
         s = cfg.gain_scale
         plant = plant.replace(B=plant.B * s, D=plant.D * s, name=f"{plant.name} (gain x{s:g})")

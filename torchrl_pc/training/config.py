@@ -185,6 +185,11 @@ class PlantConfig:
     """... or in the plant's time unit, rounded to samples (with a warning if not a multiple)."""
     family: FamilyConfig = field(default_factory=FamilyConfig)
     """Train on a family of plants around this one (model error); unset: the plant alone."""
+    u_labels: Any = None
+    """Axis labels of the inputs, with units, for figures (``["steam flow [kg/s]"]``; default:
+    the catalogue's, or ``u1 [-]`` ...)."""
+    y_labels: Any = None
+    """Axis labels of the outputs, as ``u_labels``."""
 
     def __post_init__(self):
         self.tf = _subsection("plant.tf", self.tf, TransferFunctionConfig, "{num, den, dt}")
@@ -202,6 +207,14 @@ class PlantConfig:
         for key in ("u_bounds", "y_bounds"):
             if getattr(self, key) is not None:
                 check_bounds(f"plant.{key}", getattr(self, key))
+        for key in ("u_labels", "y_labels"):
+            value = getattr(self, key)
+            if isinstance(value, str):
+                setattr(self, key, [value])
+            elif value is not None and not all(isinstance(x, str) and x for x in value):
+                raise ValidationError(
+                    f"plant.{key}={value!r}: must be a list of non-empty strings, one per channel"
+                )
         check_range("plant.gain_scale", self.gain_scale)
         if self.gain_scale == 0:
             raise ValidationError("plant.gain_scale=0: must be finite and non-zero")

@@ -42,19 +42,20 @@ def bad_input_exits() -> Iterator[None]:
 _GROUPS = ("plant", "preset")
 
 
-def compose_recipe(name: str, overrides: Sequence[str] = (), *, config_dir: str | Path):
-    """The config ``python recipes/<name>.py <overrides>`` trains with, as a ``DictConfig``.
+def compose_recipe(
+    name: str, overrides: Sequence[str] = (), *, config_dir: str | Path | None = None
+):
+    """The config ``torchrl-pc train <overrides>`` (``name="ddpg_siso"``) trains with, as a
+    ``DictConfig``.
 
-    For code that trains outside the recipe scripts (benchmarks, sweeps, notebooks):
-    ``config_dir`` is the recipes' ``config`` folder. Inside a running hydra app (a recipe
-    script) hydra's own search path is used instead and ``config_dir`` is not read.
+    For code that trains outside the recipe commands (benchmarks, sweeps, notebooks):
+    ``config_dir`` is a folder of recipe configs, by default the package's own
+    (:data:`torchrl_pc.recipes.CONFIG_DIR`). Inside a running hydra app (a recipe command)
+    hydra's own search path is used instead and ``config_dir`` is not read.
 
     Examples
     --------
-    >>> from pathlib import Path
-    >>> import torchrl_pc
-    >>> config_dir = Path(torchrl_pc.__file__).parents[1] / "recipes" / "config"
-    >>> cfg = compose_recipe("ddpg_siso", ["loss.gamma=0.95"], config_dir=config_dir)
+    >>> cfg = compose_recipe("ddpg_siso", ["loss.gamma=0.95"])
     >>> cfg.loss.gamma, cfg.plant.name
     (0.95, 'paper_machine')
     """
@@ -63,7 +64,10 @@ def compose_recipe(name: str, overrides: Sequence[str] = (), *, config_dir: str 
 
     if GlobalHydra.instance().is_initialized():
         return compose(config_name=name, overrides=list(overrides))
-    with initialize_config_dir(version_base="1.3", config_dir=str(Path(config_dir).resolve())):
+    from torchrl_pc.recipes import CONFIG_DIR
+
+    config_dir = Path(CONFIG_DIR if config_dir is None else config_dir).resolve()
+    with initialize_config_dir(version_base="1.3", config_dir=str(config_dir)):
         return compose(config_name=name, overrides=list(overrides))
 
 
@@ -96,6 +100,12 @@ def default_run_dir(root: str | Path = "outputs") -> Path:
         k += 1
         path = base.with_name(f"{base.name}-{k}")
     return path
+
+
+def _command() -> str:
+    """How this recipe was started: ``torchrl-pc train`` or ``python recipes/<name>.py``."""
+    prog = sys.argv[0]
+    return prog if prog.startswith("torchrl-pc") else f"python {prog}"
 
 
 def run_recipe(cfg) -> dict:
@@ -133,7 +143,7 @@ def run_recipe(cfg) -> dict:
         name = summary["signal"]
         print(
             f"interrupted by {name} at {summary['total_frames']} frames; checkpoint saved. "
-            f"Resume with: python {sys.argv[0]} resume={run_dir}",
+            f"Resume with: {_command()} resume={run_dir}",
             file=sys.stderr,
         )
         raise SystemExit(128 + int(getattr(signal, name)))

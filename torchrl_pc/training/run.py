@@ -481,10 +481,8 @@ class TrainingRun:
         )
         fig = plot_responses(
             {"ddpg": policy_eval["traj"]},
-            dt=self.plant.dt,
-            time_unit=self.plant.time_unit,
+            plant=self.plant,
             title=f"{POLICY_FILE} on the {self.criterion.name} criterion",
-            u_bounds=self.plant.u_bounds,
         )
         fig.savefig(self.run_dir / "response.png", dpi=110)
         summary = self._summary(stop_reason, policy_eval["summary"])
@@ -649,10 +647,8 @@ class TrainingRun:
         if result["solved"] or self.evals % every == 1 or every == 1:
             fig = plot_responses(
                 {"ddpg": result["traj"]},
-                dt=self.plant.dt,
-                time_unit=self.plant.time_unit,
+                plant=self.plant,
                 title=f"frames {self.frames}",
-                u_bounds=self.plant.u_bounds,
             )
             log_figure(self.logger, "eval/response", fig, self.frames, self.run_dir)
 
@@ -687,6 +683,8 @@ class TrainingRun:
                 "C": self.plant.C.tolist(),
                 "D": self.plant.D.tolist(),
                 "input_delay": self.plant.input_delay,
+                "u_labels": self.plant.u_labels,
+                "y_labels": self.plant.y_labels,
                 "u_bounds": [env.u_box.low.tolist(), env.u_box.high.tolist()],
                 "y_bounds": [env.y_box.low.tolist(), env.y_box.high.tolist()],
             },
@@ -702,8 +700,8 @@ class TrainingRun:
 _WATCHED = ("loss_value", "loss_actor", "pred_value_max", "target_value_max")
 
 
-def _misfit(key: str, source, err: Exception, hint: str = "") -> ValueError:
-    return ValueError(
+def _misfit(key: str, source, err: Exception, hint: str = "") -> ValidationError:
+    return ValidationError(
         f"{key}={source}: its checkpoint does not fit this run's observation and action "
         f"layout, network sizes or replay settings (train with the same env, agent and replay "
         f"sections){hint}: {type(err).__name__}: {str(err).splitlines()[0][:300]}"

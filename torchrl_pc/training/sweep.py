@@ -75,10 +75,10 @@ __all__ = [
     "SWEEP_SCHEMA_NAME",
 ]
 
-#: The sweep schema's name in hydra's ConfigStore (``recipes/config/sweep.yaml``).
+#: The sweep schema's name in hydra's ConfigStore (``torchrl_pc/recipes/config/sweep.yaml``).
 SWEEP_SCHEMA_NAME = "sweep_schema"
 
-#: The recipes a sweep can run (config names in ``recipes/config``).
+#: The recipes a sweep can run (config names in :data:`torchrl_pc.recipes.CONFIG_DIR`).
 RECIPES = ("ddpg_siso", "ddpg_mimo")
 
 #: The columns of ``results.csv`` after ``trial``, ``arm``, ``seed`` and the swept keys.
@@ -101,7 +101,7 @@ RESULT_COLUMNS = (
 
 @dataclass
 class SweepConfig:
-    """The ``sweep`` section of ``recipes/config/sweep.yaml``."""
+    """The ``sweep`` section of ``torchrl_pc/recipes/config/sweep.yaml`` (``torchrl-pc sweep``)."""
 
     recipe: str = "ddpg_siso"
     """The recipe config every trial starts from: ``ddpg_siso`` or ``ddpg_mimo``."""
@@ -295,7 +295,9 @@ def _slug(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.=-]+", "_", text).strip("_")[:80] or "defaults"
 
 
-def make_trials(cfg: SweepConfig, *, config_dir: str | Path, out_dir: str | Path) -> list[dict]:
+def make_trials(
+    cfg: SweepConfig, *, out_dir: str | Path, config_dir: str | Path | None = None
+) -> list[dict]:
     """Every trial of the sweep, its recipe config composed and validated.
 
     Returns dicts with ``index``, ``name``, ``arm`` (an :class:`Arm`), ``seed``,
@@ -385,7 +387,10 @@ def _trial(params: dict, *, trials: list[dict], torch_threads: int) -> None:
 
 
 def run_sweep(
-    cfg: SweepConfig | Mapping, *, config_dir: str | Path, out_dir: str | Path | None = None
+    cfg: SweepConfig | Mapping,
+    *,
+    out_dir: str | Path | None = None,
+    config_dir: str | Path | None = None,
 ) -> list[dict]:
     """Run the sweep on Ray Tune; returns the rows written to ``results.csv``.
 
@@ -393,13 +398,20 @@ def run_sweep(
     ----------
     cfg : SweepConfig or mapping
         The ``sweep`` section (validated here).
-    config_dir : path
-        The recipes' config directory (``recipes/config``).
     out_dir : path, optional
         Overrides ``cfg.out_dir``.
+    config_dir : path, optional
+        A folder of recipe configs (default: the package's,
+        :data:`torchrl_pc.recipes.CONFIG_DIR`).
     """
-    import ray
-    from ray import tune
+    try:
+        import ray
+        from ray import tune
+    except ModuleNotFoundError as err:
+        raise ValidationError(
+            f"a sweep runs on Ray Tune, which is not installed ({err}): "
+            "pip install 'torchrl-pc[ray]'"
+        ) from None
 
     cfg = make_sweep_config(cfg)
     if cfg.name is None:

@@ -1,5 +1,5 @@
 # @package _global_
-# The controller recipes/evaluate.py reports (the paper's Fig 4-6): train with output noise
+# The controller torchrl-pc evaluate reports (the paper's Fig 4-6): train with output noise
 # and give the policy the last 8 outputs and the 8 inputs it commanded, so it can estimate the
 # output from its own inputs (the plant forgets its past as 0.6^k) instead of reacting to
 # every noisy sample; run episodes to max_steps (no termination at settle) so that holding
