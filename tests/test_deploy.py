@@ -125,7 +125,9 @@ def test_evaluate_recipe_adds_the_model_error_section(runs):
         capture_output=True, text=True, cwd=ROOT, timeout=900,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "model error, gain x1.4, delay +2: MPC, true plant (oracle)" in out.stdout
+    # the progress bar (stderr) names each item as it starts and ends full
+    assert "model error, gain x1.4, delay +2: MPC, true plant (oracle)" in out.stderr
+    assert "100%" in out.stderr and "done" in out.stderr
     assert "model error, ddpg + trim: worst IAE" in out.stdout
     report = (run / "report" / "report.md").read_text()
     assert "## Model error" in report and "| gain x0.7, delay -1 |" in report
