@@ -111,20 +111,12 @@ def _catalogue() -> str:
 
 
 def entry_point() -> None:
-    """The console script: :func:`main`, bad input as one line and exit status 2 (as the
-    recipes' :func:`~torchrl_pc.training.recipe.bad_input_exits`, without importing torch
-    for ``--help``)."""
-    import os
+    """The console script: :func:`main`, bad input as one line and exit status 2
+    (:func:`~torchrl_pc.validation.bad_input_exits`)."""
+    from torchrl_pc.validation import bad_input_exits
 
-    from torchrl_pc.validation import ValidationError
-
-    try:
+    with bad_input_exits():
         raise SystemExit(main())
-    except ValidationError as e:
-        if os.environ.get("HYDRA_FULL_ERROR") == "1":
-            raise
-        print(f"error: {e}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

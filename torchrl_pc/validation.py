@@ -24,10 +24,15 @@ torchrl_pc.validation.ValidationError: plant.u_bounds=[5, 1]: low must be below 
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
+from collections.abc import Iterator
 
 __all__ = [
     "ValidationError",
+    "bad_input_exits",
     "check_range",
     "check_int",
     "check_choice",
@@ -45,6 +50,21 @@ class ValidationError(ValueError):
     ValueError`` still catches it). The recipes print it as one line and exit with
     status 2; any other exception keeps its traceback.
     """
+
+
+@contextlib.contextmanager
+def bad_input_exits() -> Iterator[None]:
+    """A command's body (the recipes, ``torchrl-pc``): bad input (:class:`ValidationError`)
+    prints one line, ``error: <key>=<value>: <what is allowed>``, on stderr and exits with
+    status 2, without a traceback; ``HYDRA_FULL_ERROR=1`` raises it as it is, with its
+    traceback. Any other exception keeps its traceback (hydra's report)."""
+    try:
+        yield
+    except ValidationError as e:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        print(f"error: {e}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
 
 
 def check_range(

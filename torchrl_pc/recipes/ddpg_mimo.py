@@ -12,7 +12,8 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from torchrl_pc.training.recipe import bad_input_exits, run_recipe
+from torchrl_pc.training.recipe import run_recipe
+from torchrl_pc.validation import bad_input_exits
 
 
 @hydra.main(version_base="1.3", config_path="config", config_name="ddpg_mimo")

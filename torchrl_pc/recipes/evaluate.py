@@ -27,7 +27,7 @@ from torchrl_pc.training.logging import (
     log_report,
     make_logger,
 )
-from torchrl_pc.training.recipe import bad_input_exits
+from torchrl_pc.validation import bad_input_exits
 from torchrl_pc.validation import ValidationError
 
 

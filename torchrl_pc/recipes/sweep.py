@@ -21,7 +21,7 @@ import hydra
 from omegaconf import DictConfig
 
 import torchrl_pc.training.sweep as sweep  # registers the sweep schema with hydra
-from torchrl_pc.training.recipe import bad_input_exits
+from torchrl_pc.validation import bad_input_exits
 
 
 @hydra.main(version_base="1.3", config_path="config", config_name="sweep")

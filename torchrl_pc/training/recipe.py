@@ -3,13 +3,11 @@ train, say where the run is (and how to resume it after a signal)."""
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import signal
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from omegaconf import OmegaConf
@@ -20,22 +18,7 @@ from torchrl_pc.training.loop import train
 from torchrl_pc.training.resume import resumable_keys, resumed_config
 from torchrl_pc.validation import ValidationError
 
-__all__ = ["compose_recipe", "run_recipe", "resume_changes", "default_run_dir", "bad_input_exits"]
-
-
-@contextlib.contextmanager
-def bad_input_exits() -> Iterator[None]:
-    """A recipe's body: bad input (:class:`~torchrl_pc.validation.ValidationError`) prints
-    one line, ``error: <key>=<value>: <what is allowed>``, on stderr and exits with status
-    2, without a traceback; ``HYDRA_FULL_ERROR=1`` raises it as it is, with its traceback.
-    Any other exception keeps its traceback (hydra's report)."""
-    try:
-        yield
-    except ValidationError as e:
-        if os.environ.get("HYDRA_FULL_ERROR") == "1":
-            raise
-        print(f"error: {e}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
+__all__ = ["compose_recipe", "run_recipe", "resume_changes", "default_run_dir"]
 
 
 #: The recipes' config groups (a choice of one is not a key a resume may change).
