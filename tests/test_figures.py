@@ -145,3 +145,16 @@ def test_every_figure_the_report_writes_is_readable(tmp_path):
         name = path.rsplit("/", 1)[1].removesuffix(".png")
         entries = [*metrics[name], "setpoint", "input bounds"] if name in metrics else []
         check_figure(fig, entries=entries)
+
+
+def test_bad_labels_are_refused_naming_the_key():
+    from torchrl_pc.training.builders import make_plant_from_config
+    from torchrl_pc.training.config import make_config
+    from torchrl_pc.validation import ValidationError
+
+    with pytest.raises(ValidationError, match=r"plant\.y_labels=\[3\]: must be a list"):
+        make_config({"plant": {"y_labels": [3]}})
+    with pytest.raises(ValidationError, match=r"plant\.u_labels=\['a', 'b'\]: give 1"):
+        make_plant_from_config({"name": "fopdt", "u_labels": ["a", "b"]})
+    plant = make_plant_from_config({"name": "fopdt", "y_labels": "temperature [C]"})
+    assert plant.y_labels == ["temperature [C]"] and plant.u_labels == ["u1 [-]"]
