@@ -44,6 +44,10 @@ def check_figure(fig: Figure, *, entries=()) -> None:
     for ax in twins:  # two y axes over one plot: each line's colour is its axis label's
         line = ax.get_lines()[0]
         assert ax.yaxis.label.get_color() == line.get_color(), ax.get_ylabel()
+    for ax in fig.axes:  # tick labels side by side, not run into each other
+        ticks = [t.get_window_extent(renderer) for t in ax.get_xticklabels() if t.get_text()]
+        for a, b in zip(ticks, ticks[1:], strict=False):
+            assert not _overlaps(a, b), f"x tick labels overlap: {ax.get_title()!r}"
     legends = [*fig.legends, *[ax.get_legend() for ax in fig.axes if ax.get_legend()]]
     assert legends, "no legend"
     labels = {t.get_text() for lg in legends for t in lg.get_texts()}

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import filelock
 import torch
+from matplotlib.ticker import FuncFormatter
 
 from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
 from torchrl_pc.baselines import (
@@ -231,6 +232,10 @@ def model_error_section(results: dict, out: Path, *, title: str) -> list[str]:
     return md
 
 
+#: Tick labels in thousands (frames: ``50k``).
+_THOUSANDS = FuncFormatter(lambda v, _: f"{v / 1000:g}k" if v else "0")
+
+
 def _learning_curve(run_dir: Path, out: Path) -> bool:
     hist = run_dir / "history.csv"
     if not hist.exists():
@@ -262,6 +267,7 @@ def _learning_curve(run_dir: Path, out: Path) -> bool:
                      bbox_to_anchor=(0.5, -0.18), ncols=2, frameon=False)  # fmt: skip
     for a in ax:
         a.grid(alpha=0.3)
+        a.xaxis.set_major_formatter(_THOUSANDS)  # 200k, not 200000 run into its neighbour
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     return True
