@@ -121,17 +121,11 @@ def test_the_model_error_figure_is_readable(tmp_path):
     check_figure(fig, entries=[f"{c}: median" for c in ctrls] + [f"{c}: worst" for c in ctrls])
 
 
-@pytest.mark.slow
-def test_every_figure_the_report_writes_is_readable(tmp_path):
-    """A short run on the paper machine, its report over one scenario of each kind (a
-    transient, noise, a setpoint schedule, a load): every PNG it writes passes the checks,
-    the response figures naming every controller of the scenario's table."""
+def _report_figures(run_dir):
+    """Evaluate ``run_dir`` over every scenario of its plant, keeping each figure the
+    report saves (path -> figure) beside the metrics."""
     from torchrl_pc.evaluation.report import evaluate_run
-    from torchrl_pc.training import train
 
-    train({"collector": {"total_frames": 1024, "init_random_frames": 256},
-           "eval": {"every_frames": 256}, "logger": {"backend": "none"}},
-          tmp_path, progress=False)  # fmt: skip
     written = {}
     original = Figure.savefig
 
@@ -139,16 +133,64 @@ def test_every_figure_the_report_writes_is_readable(tmp_path):
         written[str(path)] = fig
         return original(fig, path, *args, **kwargs)
 
-    scenarios = ["nominal", "output_noise_0.1", "setpoint_change_inout", "disturbance_step_input"]
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Figure, "savefig", record)
-        metrics = evaluate_run(tmp_path, scenarios=scenarios)
-    pngs = {str(p) for p in (tmp_path / "report").glob("*.png")}
-    assert pngs == set(written) and len(pngs) == len(scenarios) + 1  # + the learning curve
+        metrics = evaluate_run(run_dir)
+    pngs = {str(p) for p in (run_dir / "report").glob("*.png")}
+    assert pngs == set(written) and len(pngs) == len(metrics) + 1  # + the learning curve
     for path, fig in written.items():
         name = path.rsplit("/", 1)[1].removesuffix(".png")
         entries = [*metrics[name], "setpoint", "input bounds"] if name in metrics else []
         check_figure(fig, entries=entries)
+    return metrics
+
+
+@pytest.mark.slow
+def test_every_figure_the_paper_machine_report_writes_is_readable(tmp_path):
+    """A short run on the paper machine, its report over every scenario: every PNG passes
+    the checks, the response figures naming every controller of the scenario's table, and
+    the report states each scenario's table and every controller's tuning."""
+    import json
+
+    from torchrl_pc.evaluation.scenarios import SISO_SCENARIOS
+    from torchrl_pc.training import train
+
+    train({"collector": {"total_frames": 1024, "init_random_frames": 256},
+           "eval": {"every_frames": 256}, "logger": {"backend": "none"}},
+          tmp_path, progress=False)  # fmt: skip
+    metrics = _report_figures(tmp_path)
+    assert list(metrics) == list(SISO_SCENARIOS)
+    rep = tmp_path / "report"
+    assert json.loads((rep / "metrics.json").read_text()).keys() == metrics.keys()
+    assert {"ddpg", "deadbeat"} <= set(metrics["nominal"])
+    for name in SISO_SCENARIOS:  # the estimator baselines, tuned to each scenario's noise
+        assert {"MPC + KF (input d)", "MPC + KF (output d)"} <= set(metrics[name]), name
+        assert "PI (SIMC) + filter" in metrics[name], name
+    text = (rep / "report.md").read_text()
+    assert "| controller |" in text and "![nominal](nominal.png)" in text
+    assert text.count("the best baseline on this scenario") == len(SISO_SCENARIOS)
+    # the tuning of every controller is stated: SIMC on the paper machine's FOPDT fit
+    # (k 0.125, tau 1.89, theta 0.08 s; digital half rule theta + dt/2 = 0.58, tau_c = it:
+    # Kc = 1.89 / (0.125 x 1.16) = 13.1, tau_I = min(1.89, 4 x 1.16) = 1.89)
+    assert "## Controllers and their tuning" in text
+    simc = next(line for line in text.splitlines() if line.startswith("| PI (SIMC) |"))
+    assert "SIMC (tau_c = theta)" in simc and "tau_I 1.89" in simc, simc
+    kc = float(simc.split("Kc ")[1].split()[0])
+    assert kc == pytest.approx(13.1, rel=0.02), simc
+    assert "N = 10" in next(line for line in text.splitlines() if line.startswith("| MPC (N=10) |"))
+
+
+@pytest.mark.slow
+def test_every_figure_the_column_report_writes_is_readable(tmp_path):
+    """The same over the distillation column's scenarios (two outputs, two inputs)."""
+    from torchrl_pc.evaluation.scenarios import MIMO_SCENARIOS
+    from torchrl_pc.training import compose_recipe, train
+
+    cfg = compose_recipe("ddpg_mimo", ["logger.backend=none", "collector.total_frames=2048",
+                                       "collector.init_random_frames=256",
+                                       "eval.every_frames=1024"])  # fmt: skip
+    train(cfg, tmp_path, progress=False)
+    assert list(_report_figures(tmp_path)) == list(MIMO_SCENARIOS)
 
 
 def test_bad_labels_are_refused_naming_the_key():

@@ -330,6 +330,8 @@ def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
 
 @pytest.mark.slow
 def test_evaluate_recipe_writes_the_report(tmp_path):
+    """The two recipes end to end: train, then `recipes/evaluate.py` writes report/ (what a
+    report over every scenario holds: tests/test_figures.py)."""
     run = _recipe(
         "ddpg_siso.py",
         tmp_path,
@@ -339,33 +341,17 @@ def test_evaluate_recipe_writes_the_report(tmp_path):
         "eval.every_frames=1024",
     )
     assert run.returncode == 0, run.stderr[-3000:]
-    ev = _recipe("evaluate.py", tmp_path, f"run={tmp_path}", timeout=600)
+    ev = _recipe("evaluate.py", tmp_path, f"run={tmp_path}", "scenarios=[nominal,unseen_setpoints]",
+                 timeout=600)  # fmt: skip
     assert ev.returncode == 0, ev.stderr[-3000:]
     rep = tmp_path / "report"
-    from torchrl_pc.evaluation.scenarios import SISO_SCENARIOS
-
-    for name in SISO_SCENARIOS:
-        assert (rep / f"{name}.png").is_file(), name
-    for f in ("metrics.json", "report.md", "learning_curve.png"):
+    for f in ("metrics.json", "report.md", "learning_curve.png", "nominal.png",
+              "unseen_setpoints.png"):  # fmt: skip
         assert (rep / f).is_file(), f
     metrics = json.loads((rep / "metrics.json").read_text())
-    assert set(metrics) == set(SISO_SCENARIOS)
-    assert {"ddpg", "deadbeat"} <= set(metrics["nominal"])
-    for name in SISO_SCENARIOS:  # the estimator baselines, tuned to each scenario's noise
-        assert {"MPC + KF (input d)", "MPC + KF (output d)"} <= set(metrics[name]), name
-        assert "PI (SIMC) + filter" in metrics[name], name
+    assert set(metrics) == {"nominal", "unseen_setpoints"}
     text = (rep / "report.md").read_text()
-    assert "| controller |" in text and "![nominal](nominal.png)" in text
-    assert text.count("the best baseline on this scenario") == len(SISO_SCENARIOS)
-    # the tuning of every controller is stated: SIMC on the paper machine's FOPDT fit
-    # (k 0.125, tau 1.89, theta 0.08 s; digital half rule theta + dt/2 = 0.58, tau_c = it:
-    # Kc = 1.89 / (0.125 x 1.16) = 13.1, tau_I = min(1.89, 4 x 1.16) = 1.89)
-    assert "## Controllers and their tuning" in text
-    simc = next(line for line in text.splitlines() if line.startswith("| PI (SIMC) |"))
-    assert "SIMC (tau_c = theta)" in simc and "tau_I 1.89" in simc, simc
-    kc = float(simc.split("Kc ")[1].split()[0])
-    assert kc == pytest.approx(13.1, rel=0.02), simc
-    assert "N = 10" in next(line for line in text.splitlines() if line.startswith("| MPC (N=10) |"))
+    assert "## Controllers and their tuning" in text and "## unseen_setpoints" in text
 
 
 @pytest.mark.slow
