@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.plants.identification import fit_arx
 from torchrl_pc.training import load_policy, make_plant_from_config, train
@@ -74,7 +75,8 @@ def test_model_based_relearning_needs_init_from_and_one_output():
 def test_model_based_relearning_holds_the_criterion_again_within_the_plant_time(make_cfg, tmp_path):
     """The journal's plant change (gain x2): the trained policy fails on the changed plant;
     from 32-frame probes on one plant and training on the identified model, the criterion
-    holds on the changed plant again within 200 plant seconds (README: the table)."""
+    holds on the changed plant again within 200 plant seconds (docs/benchmarks/relearn.md:
+    the table); noise-free the first probe identifies the plant exactly, so one round."""
     base = train(make_cfg("logger.backend=none", "seed=0"), tmp_path / "base", progress=False)
     assert base["solved"]
     plant = make_plant_from_config({"name": "paper_machine", "gain_scale": 2.0})
@@ -88,6 +90,15 @@ def test_model_based_relearning_holds_the_criterion_again_within_the_plant_time(
     assert s["solved"] and s["plant_seconds"] <= 200, s["rounds"]
     rounds = json.loads((tmp_path / "relearn" / "relearn.json").read_text())["rounds"]
     assert rounds[-1]["plant_seconds"] == s["plant_seconds"] == 32 * len(rounds)
-    # the exported policy is the one the check judged, and it holds on the changed plant
-    new = load_policy(tmp_path / "relearn")
-    assert crit.evaluate(new, plant)["solved"]
+    assert len(rounds) == 1, rounds  # the model run deploys what the check judges (the trim)
+    # the exported policy, inside the trim the summary records (the changed plant's own:
+    # it is not one of the paper's plants), holds on the changed plant
+    model_run = json.loads((tmp_path / "relearn" / "round1" / "model" / "summary.json").read_text())
+    assert s["trim"] is not None and model_run["trim"] == s["trim"]
+    fit = rounds[-1]["model"]
+    model = make_plant_from_config({"tf": {"num": fit["num"], "den": fit["den"], "dt": fit["dt"]},
+                                    "u_bounds": [0.0, 100.0], "y_bounds": [0.0, 10.0]})  # fmt: skip
+    env = crit.make_env(plant)
+    new = IntegralTrim(load_policy(tmp_path / "relearn"), env.observation_layout,
+                       **trim_settings(s["trim"], env.y_box, plant=model))  # fmt: skip
+    assert crit.evaluate(new, plant, env=env)["solved"]

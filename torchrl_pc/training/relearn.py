@@ -17,6 +17,11 @@ short *probes* only, and the rest on a model identified from them. Each round:
    criterion, a simulation as every criterion evaluation in this project (the
    model-free re-learning figures and the journal's count no plant time for it either).
 
+The model runs deploy what a run on the changed plant deploys: its ``eval.trim_gain``
+and ``eval.trim_hold`` resolved for that plant (no trim on the paper machine), not the
+ones ``auto`` would give the fitted model (any model not named as one of the paper's
+plants gets a trim), and the check judges the same controller on the plant.
+
 It stops at the first round whose policy holds the criterion on the plant, and writes
 ``relearn.json`` (per round: plant seconds so far, the fitted model and its residual,
 the model run's frames and wall time, the check's metrics), ``summary.json`` and the
@@ -33,6 +38,7 @@ from pathlib import Path
 
 import torch
 
+from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
 from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.plants.identification import fit_arx
 from torchrl_pc.training.builders import make_plant_from_config
@@ -80,6 +86,7 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
 def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
     """The rounds of :func:`relearn` in a claimed ``run_dir``."""
     criterion = criterion_for(plant)
+    trim = cfg.eval.trim_for(plant, band_from=criterion.band_from)  # the plant's own run's
     t0 = time.perf_counter()
     source, probes, rounds, check_env = str(cfg.init_from), [], [], None
     for k in range(1, cfg.relearn.max_rounds + 1):
@@ -90,11 +97,16 @@ def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
             data["observation"], data["action"], data["next", "observation"], layout, dt=plant.dt
         )
         model_dir = run_dir / f"round{k}" / "model"
-        summary = train(_model_config(cfg, plant, fit, options, source, model_dir), model_dir,
-                        progress=False)  # fmt: skip
+        model_cfg = _model_config(cfg, plant, fit, options, source, model_dir, trim)
+        summary = train(model_cfg, model_dir, progress=False)
         source = str(model_dir)
         check_env = check_env or criterion.make_env(plant, **options)  # same every round
-        check = criterion.evaluate(load_policy(model_dir), plant, env=check_env)
+        controller = load_policy(model_dir)
+        if trim is not None:  # the model run's deployed controller: its trim, on its model
+            model = make_plant_from_config(model_cfg["plant"])
+            kwargs = trim_settings(trim, check_env.y_box, plant=model)
+            controller = IntegralTrim(controller, check_env.observation_layout, **kwargs)
+        check = criterion.evaluate(controller, plant, env=check_env)
         rounds.append(
             {
                 "round": k,
@@ -129,6 +141,7 @@ def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
         "rounds": rounds,
         "stop_reason": "solved" if last["solved"] else "max_rounds",
         "policy": {"path": POLICY_FILE, "onnx": ONNX_FILE, "from": source},
+        "trim": trim,
     }
     for name in ("relearn.json", "summary.json"):
         atomic_write_text(run_dir / name, json.dumps(result, indent=1))
@@ -150,9 +163,12 @@ def _probe(cfg: TrainConfig, source: str, probe_dir: Path, k: int):
     return batch, run.env.observation_options, run.env.observation_layout
 
 
-def _model_config(cfg, plant, fit, options, source, model_dir) -> dict:
-    """The recipe's config on the fitted model, observing what the policy observes."""
+def _model_config(cfg, plant, fit, options, source, model_dir, trim) -> dict:
+    """The recipe's config on the fitted model, observing what the policy observes and
+    deploying ``trim`` (the changed plant's, resolved; None: no trim)."""
     d = _started_from(cfg, source, model_dir)
+    d["eval"].update(trim_gain=None if trim is None else trim["gain"],
+                     trim_hold=None if trim is None else trim["hold"])  # fmt: skip
     lo, hi = plant.u_bounds.low.tolist(), plant.u_bounds.high.tolist()
     ylo, yhi = plant.y_bounds.low.tolist(), plant.y_bounds.high.tolist()
     d["plant"] = {
