@@ -37,9 +37,10 @@ report-mimo: $(STAMP)
 	$(PY) recipes/evaluate.py run=runs/mimo
 
 # On every core (pytest-xdist): tests that share a Ray instance or a trained fixture run
-# in one worker (`xdist_group`), the slow ones start first (tests/conftest.py).
+# in one worker (`xdist_group`), the slow ones start first (tests/conftest.py); the 25
+# slowest are printed at the end, so a CI log says where the time goes.
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadgroup $(ARGS)
+	$(PY) -m pytest -q -n auto --dist loadgroup --durations=25 $(ARGS)
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow" $(ARGS)
