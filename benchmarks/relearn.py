@@ -96,13 +96,22 @@ def figure(base: Path, run: Path, path: Path) -> None:
     old, new = load_policy(base), load_policy(run)
     y_set = [4.0, 8.0, 2.0]  # a setpoint sequence, 60 s each
 
-    def closed_loop(policy, plant, y0, steps_each):
+    trim, fit = info.get("trim"), info["rounds"][-1]["model"]
+    model = make_plant_from_config({"tf": {"num": fit["num"], "den": fit["den"], "dt": fit["dt"]},
+                                    "u_bounds": [0.0, 100.0], "y_bounds": [0.0, 10.0]})  # fmt: skip
+
+    def closed_loop(policy, plant, y0, steps_each, trim=None):
         """Setpoint changes every ``steps_each`` s from output ``y0`` (the paper machine's
-        state is its output, so segments join exactly)."""
+        state is its output, so segments join exactly); with ``trim`` the policy runs
+        inside it, as the re-learning's check judged it."""
+        from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
         from torchrl_pc.envs import ProcessControlEnv
         from torchrl_pc.evaluation.criterion import run_episodes
 
         env = ProcessControlEnv(plant, batch_size=[1], settle_steps=0, max_steps=steps_each)
+        if trim is not None:
+            kwargs = trim_settings(trim, env.y_box, plant=model)
+            policy = IntegralTrim(policy, env.observation_layout, **kwargs)
         ys, us = [], []
         for sp in y_set:
             traj = run_episodes(
@@ -116,7 +125,7 @@ def figure(base: Path, run: Path, path: Path) -> None:
     fig, ax = plt.subplots(3, 1, figsize=(10, 8), sharex=False)
     ys0, us0 = closed_loop(old, old_plant, 0.0, 60)
     ys1, us1 = closed_loop(old, new_plant, ys0[-1], 60)
-    ys2, us2 = closed_loop(new, new_plant, ys1[-1], 60)
+    ys2, us2 = closed_loop(new, new_plant, ys1[-1], 60, trim=trim)
     t = range(len(ys0) + len(ys1) + len(ys2))
     ax[0].plot(t, ys0 + ys1 + ys2, label="y")
     ax[0].step(t, [s for s in y_set for _ in range(60)] * 3, "k--", lw=0.8, label="y_set")
@@ -125,7 +134,8 @@ def figure(base: Path, run: Path, path: Path) -> None:
     ax[1].set_ylabel(old_plant.u_labels[0])
     for a in ax[:2]:
         a.axvline(len(ys0), color="r", lw=1, label="gain x2")
-        a.axvline(len(ys0) + len(ys1), color="g", lw=1, label="re-learned")
+        relearned = "re-learned" if trim is None else "re-learned\n(inside its trim)"
+        a.axvline(len(ys0) + len(ys1), color="g", lw=1, label=relearned)
         a.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)  # off the data
     ax[0].set_title(
         "trained policy on the paper machine | gain x2 (red) | re-learned policy (green)"
