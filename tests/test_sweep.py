@@ -107,6 +107,7 @@ def test_two_trial_sweep_runs_on_ray_and_writes_its_tables(tmp_path):
         "sweep.overrides=[" + ",".join(f'"{o}"' for o in TINY) + "]",
         "sweep.scheduler=asha", "sweep.grace_frames=1024", "sweep.verbose=0",
         "sweep.name=test-sweep", f"sweep.out_dir={out}",
+        "sweep.max_concurrent=1",  # one after the other: the second reuses the first's worker
     ]  # fmt: skip
     proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -122,6 +123,16 @@ def test_two_trial_sweep_runs_on_ray_and_writes_its_tables(tmp_path):
             assert int(r["total_frames"]) == summary["total_frames"] == 2048
             assert math.isclose(float(r["final_iae"]), summary["last_eval"]["mean_iae"])
             assert math.isclose(float(mine[-1]["eval_mean_iae"]), float(r["final_iae"]))
+    # a trial in a reused worker gives the numbers of the same run alone, in a fresh process
+    from torchrl_pc.training import train
+
+    second = rows[1]
+    alone = OmegaConf.to_container(OmegaConf.load(Path(second["run_dir"]) / "config.yaml"))
+    alone["collector"]["total_frames"] = 1024
+    train(alone, tmp_path / "alone", progress=False)
+    first_eval = next(c for c in curves if c["trial"] == second["trial"])
+    history = list(csv.DictReader(open(tmp_path / "alone" / "history.csv")))
+    assert float(history[-1]["eval_mean_iae"]) == float(first_eval["eval_mean_iae"])
     best = OmegaConf.to_container(OmegaConf.load(out / "best_config.yaml"))
     assert best["arm"] in {r["arm"] for r in rows}
     assert make_config(best["config"]).agent.exploration == best["arm"].split("=")[1]

@@ -458,7 +458,11 @@ def run_sweep(
             trainable,
             param_space={"trial": tune.grid_search([t["index"] for t in trials])},
             tune_config=tune.TuneConfig(
-                scheduler=scheduler, max_concurrent_trials=cfg.max_concurrent
+                scheduler=scheduler,
+                max_concurrent_trials=cfg.max_concurrent,
+                # Every trial asks for the same resources, so a finished trial's worker
+                # (torch and torchrl imported) runs the next one instead of a new process.
+                reuse_actors=True,
             ),
             run_config=tune.RunConfig(
                 name=cfg.name, storage_path=str(out / "ray"), verbose=cfg.verbose
