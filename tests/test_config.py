@@ -203,22 +203,49 @@ def test_every_section_has_a_command_line_case():
     }
 
 
+# One process runs the recipe's command line once per case (its hydra main with that
+# argv, stderr and the exit status captured), instead of one Python start per case.
+_CLI_DRIVER = """
+import contextlib, io, json, runpy, sys
+recipe = runpy.run_path(sys.argv[1])["main"]
+out = {}
+for override in json.loads(sys.argv[2]):
+    sys.argv = ["ddpg_siso.py", "logger.backend=none", override]
+    err, code = io.StringIO(), 0
+    with contextlib.redirect_stderr(err):
+        try:
+            recipe()
+        except SystemExit as e:
+            code = e.code
+    out[override] = {"stderr": err.getvalue(), "returncode": code}
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def cli_runs(tmp_path_factory):
+    import json
+
+    proc = subprocess.run(
+        [sys.executable, "-c", _CLI_DRIVER, str(ROOT / "recipes" / "ddpg_siso.py"),
+         json.dumps([o for o, _ in CLI_BAD])],
+        capture_output=True, text=True, cwd=tmp_path_factory.mktemp("cli"), timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("override,named", CLI_BAD, ids=[c[0] for c in CLI_BAD])
-def test_recipe_command_line_names_the_bad_key(tmp_path, override, named):
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), "logger.backend=none", override],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        timeout=120,
-    )
-    assert named in out.stderr, out.stderr[-2000:]
-    assert "Traceback" not in out.stderr, out.stderr[-2000:]
-    if out.returncode == 2:  # the project's own check: one line, `error: <key>=<value>: ...`
-        assert out.stderr.startswith("error: ") and out.stderr.strip().count("\n") == 0, out.stderr
+def test_recipe_command_line_names_the_bad_key(cli_runs, override, named):
+    out = cli_runs[override]
+    stderr = out["stderr"]
+    assert named in stderr, stderr[-2000:]
+    assert "Traceback" not in stderr, stderr[-2000:]
+    if out["returncode"] == 2:  # the project's own check: one line, `error: <key>=<value>: ...`
+        assert stderr.startswith("error: ") and stderr.strip().count("\n") == 0, stderr
     else:  # hydra's composition error (a key its schema does not have), its own one line
-        assert out.returncode == 1, out.stderr[-2000:]
+        assert out["returncode"] == 1, stderr[-2000:]
 
 
 @pytest.mark.slow
