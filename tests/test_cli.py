@@ -68,6 +68,20 @@ def test_keys_give_the_schema_default_and_what_the_check_allows():
     assert rows["sweep.scheduler"].allowed == "none | asha"
 
 
+def test_keys_load_neither_torchrl_nor_tensordict():
+    """The config reference reads the schema only: `torchrl-pc keys` imports none of the
+    agent's libraries (torchrl, tensordict, ray), the slow part of a start."""
+    code = (
+        "import sys; from torchrl_pc.cli import main; main(['keys', 'agent']); "
+        "print(sorted(m for m in ('torchrl', 'tensordict', 'ray') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "agent.actor_hidden" in out.stdout
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout[-500:]
+
+
 def test_keys_of_one_section(capsys):
     assert main(["keys", "replay"]) == 0
     out = capsys.readouterr().out

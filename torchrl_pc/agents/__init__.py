@@ -1,34 +1,40 @@
 """Agent parts: networks, the inverted-gradient hook, the DDPG assembly, and the
-integrating setpoint trim for offset-free deployment."""
+integrating setpoint trim for offset-free deployment.
 
-from torchrl_pc.agents.ddpg import (
-    Agent,
-    AgentConfig,
-    NoiseSchedule,
-    ddpg_update,
-    make_agent,
-    make_loss,
-    make_target_updater,
-)
-from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor, auto_trim
-from torchrl_pc.agents.inverting_gradients import InvertGradients, invert_gradients
-from torchrl_pc.agents.networks import ACTION_MODES, ActorNet, CriticNet, ExportedPolicy
+The names below load on first use, so the config (:mod:`torchrl_pc.agents.config`) is
+read without importing torchrl.
+"""
 
-__all__ = [
-    "Agent",
-    "AgentConfig",
-    "NoiseSchedule",
-    "ddpg_update",
-    "make_agent",
-    "make_loss",
-    "make_target_updater",
-    "IntegralTrim",
-    "TrimmedActor",
-    "auto_trim",
-    "InvertGradients",
-    "invert_gradients",
-    "ACTION_MODES",
-    "ActorNet",
-    "CriticNet",
-    "ExportedPolicy",
-]
+from importlib import import_module
+
+#: Public name -> the module that defines it (loaded on first access).
+_LAZY = {
+    "Agent": "torchrl_pc.agents.ddpg",
+    "AgentConfig": "torchrl_pc.agents.config",
+    "NoiseSchedule": "torchrl_pc.agents.ddpg",
+    "ddpg_update": "torchrl_pc.agents.ddpg",
+    "make_agent": "torchrl_pc.agents.ddpg",
+    "make_loss": "torchrl_pc.agents.ddpg",
+    "make_target_updater": "torchrl_pc.agents.ddpg",
+    "IntegralTrim": "torchrl_pc.agents.integral_trim",
+    "TrimmedActor": "torchrl_pc.agents.integral_trim",
+    "auto_trim": "torchrl_pc.agents.integral_trim",
+    "InvertGradients": "torchrl_pc.agents.inverting_gradients",
+    "invert_gradients": "torchrl_pc.agents.inverting_gradients",
+    "ACTION_MODES": "torchrl_pc.agents.networks",
+    "ActorNet": "torchrl_pc.agents.networks",
+    "CriticNet": "torchrl_pc.agents.networks",
+    "ExportedPolicy": "torchrl_pc.agents.networks",
+}
+
+__all__ = list(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'torchrl_pc.agents' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

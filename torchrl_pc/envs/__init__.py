@@ -1,30 +1,37 @@
-"""Environments: the batched TorchRL env, rewards, setpoints, and the gymnasium adapter."""
+"""Environments: the batched TorchRL env, rewards, setpoints, and the gymnasium adapter.
 
-from torchrl_pc.envs.disturbances import LoadDisturbance, RandomWalkLoad
-from torchrl_pc.envs.gym_adapter import GYM_IDS, ProcessControlGymEnv, register_gym_envs
-from torchrl_pc.envs.process_control import ProcessControlEnv, state_history
-from torchrl_pc.envs.rewards import REWARDS, compute_reward
-from torchrl_pc.envs.setpoints import (
-    FiniteSetpoints,
-    ReachableSetpoints,
-    SetpointSchedule,
-    UniformSetpoints,
-    make_sampler,
-)
+The names below load on first use, so the rewards and setpoints are read without
+importing torchrl.
+"""
 
-__all__ = [
-    "ProcessControlEnv",
-    "state_history",
-    "LoadDisturbance",
-    "RandomWalkLoad",
-    "ProcessControlGymEnv",
-    "register_gym_envs",
-    "GYM_IDS",
-    "REWARDS",
-    "compute_reward",
-    "FiniteSetpoints",
-    "UniformSetpoints",
-    "ReachableSetpoints",
-    "SetpointSchedule",
-    "make_sampler",
-]
+from importlib import import_module
+
+#: Public name -> the module that defines it (loaded on first access).
+_LAZY = {
+    "ProcessControlEnv": "torchrl_pc.envs.process_control",
+    "state_history": "torchrl_pc.envs.process_control",
+    "LoadDisturbance": "torchrl_pc.envs.disturbances",
+    "RandomWalkLoad": "torchrl_pc.envs.disturbances",
+    "ProcessControlGymEnv": "torchrl_pc.envs.gym_adapter",
+    "register_gym_envs": "torchrl_pc.envs.gym_adapter",
+    "GYM_IDS": "torchrl_pc.envs.gym_adapter",
+    "REWARDS": "torchrl_pc.envs.rewards",
+    "compute_reward": "torchrl_pc.envs.rewards",
+    "FiniteSetpoints": "torchrl_pc.envs.setpoints",
+    "UniformSetpoints": "torchrl_pc.envs.setpoints",
+    "ReachableSetpoints": "torchrl_pc.envs.setpoints",
+    "SetpointSchedule": "torchrl_pc.envs.setpoints",
+    "make_sampler": "torchrl_pc.envs.setpoints",
+}
+
+__all__ = list(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'torchrl_pc.envs' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

@@ -32,7 +32,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
-from torchrl_pc.agents.ddpg import LOSS_IMPLEMENTATIONS, AgentConfig
+from torchrl_pc.agents.config import LOSS_IMPLEMENTATIONS, AgentConfig
 from torchrl_pc.envs.rewards import REWARDS
 from torchrl_pc.plants.catalogue import PLANTS
 from torchrl_pc.validation import (

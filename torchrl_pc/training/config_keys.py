@@ -2,7 +2,7 @@
 what it means.
 
 The schema's dataclasses (:mod:`torchrl_pc.training.config`,
-:class:`~torchrl_pc.agents.ddpg.AgentConfig`, the sweep's
+:class:`~torchrl_pc.agents.config.AgentConfig`, the sweep's
 :class:`~torchrl_pc.training.sweep.SweepConfig`) hold each key once: its default as the
 field's, its meaning as the docstring written under the field, and what it allows in the
 ``check_choice`` / ``check_range`` / ``check_int`` call of ``__post_init__`` that
