@@ -6,9 +6,8 @@
 ``import torchrl_pc.deploy`` (the plant-side controller) imports no torch.
 """
 
-from importlib import import_module
-
 from torchrl_pc.gym_registry import register_gym_envs
+from torchrl_pc.lazy import lazy_names
 
 __version__ = "0.1.0"  # the package version (pyproject.toml reads it)
 
@@ -27,7 +26,4 @@ _LAZY = {
 __all__ = [*_LAZY, "register_gym_envs", "__version__"]
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'torchrl_pc' has no attribute {name!r}")
+__getattr__, __dir__ = lazy_names(__name__, _LAZY)

@@ -5,7 +5,7 @@ The names below load on first use, so the config (:mod:`torchrl_pc.agents.config
 read without importing torchrl.
 """
 
-from importlib import import_module
+from torchrl_pc.lazy import lazy_names
 
 #: Public name -> the module that defines it (loaded on first access).
 _LAZY = {
@@ -30,11 +30,4 @@ _LAZY = {
 __all__ = list(_LAZY)
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'torchrl_pc.agents' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_LAZY])
+__getattr__, __dir__ = lazy_names(__name__, _LAZY)

@@ -154,7 +154,6 @@ class NoiseSchedule:
         return sigma
 
 
-#: ``loss.implementation`` choices: the swap-free subclass, or TorchRL's own forward.
 def make_loss(agent: Agent, *, gamma: float, loss_function: str, implementation: str) -> DDPGLoss:
     """TorchRL's ``DDPGLoss`` with target actor and target critic, TD(0) targets.
 
