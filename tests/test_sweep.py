@@ -4,6 +4,7 @@ import csv
 import shutil
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -109,7 +110,11 @@ def test_two_trial_sweep_runs_on_ray_and_writes_its_tables(tmp_path):
         "sweep.name=test-sweep", f"sweep.out_dir={out}",
         "sweep.max_concurrent=1",  # one after the other: the second reuses the first's worker
     ]  # fmt: skip
-    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    # no sweep.address: a Ray of its own, though RAY_ADDRESS names a cluster (as it does
+    # where a head node runs), and `ray.init` would otherwise join it
+    env = {**os.environ, "RAY_ADDRESS": "127.0.0.1:1"}
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                          env=env)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert [r["arm"] for r in rows] == ["agent.exploration=ou", "agent.exploration=gaussian"]

@@ -126,7 +126,9 @@ class SweepConfig:
     overrides: list[str] = field(default_factory=list)
     """Recipe overrides for every trial (a budget, ``preset=...``, ``plant=...``)."""
     address: str | None = None
-    """An existing Ray cluster (``ray://host:10001`` or ``auto``); none: start Ray here."""
+    """An existing Ray cluster (``ray://host:10001``, ``host:6379`` or ``auto``); none: start
+    a Ray instance of this sweep's own here, whatever other Ray runs on the machine or
+    ``RAY_ADDRESS`` names."""
     cpus_per_trial: int = 1
     """CPUs Ray gives each trial (trials at once = cores / this)."""
     torch_threads: int = 1
@@ -429,8 +431,9 @@ def run_sweep(
         os.environ.setdefault("RAY_DEDUP_LOGS", "0")
         if cfg.address:  # an existing cluster: its own resources and settings
             ray.init(address=cfg.address, log_to_driver=cfg.verbose > 1)
-        else:
+        else:  # "local": a new instance, never one found running or named by RAY_ADDRESS
             ray.init(
+                address="local",
                 num_cpus=os.cpu_count(),
                 include_dashboard=False,
                 log_to_driver=cfg.verbose > 1,
