@@ -29,15 +29,13 @@ import json
 import statistics
 from pathlib import Path
 
-from torchrl_pc.agents import IntegralTrim
-from torchrl_pc.agents.integral_trim import trim_settings
 from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
 from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
 from torchrl_pc.evaluation.estimators import estimator_baselines
-from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
+from torchrl_pc.evaluation.report import deployed_controller, plant_from_summary
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import PLANTS
-from torchrl_pc.training import compose_recipe, load_policy, train
+from torchrl_pc.training import compose_recipe, train
 
 DEFAULT_PLANTS = [p for p in PLANTS if p not in PAPER_PLANTS]
 
@@ -51,17 +49,11 @@ def evaluate(run_dir: Path) -> dict:
     """IAE of the exported policy, SIMC PI and MPC on each scenario."""
     summary = json.loads((run_dir / "summary.json").read_text())
     plant = plant_from_summary(summary)
-    layout = layout_from_summary(summary)
-    policy = load_policy(run_dir)
     horizon = 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
     decouple = plant.n_y == 1 or not diagonal_pairing_ok(plant)
-    bare = lambda o: policy(o.float())  # noqa: E731
-    trim = summary.get("trim")
     ctrls = {
         # The deployed controller: the policy inside the run's trim (auto: load-rejecting).
-        "ddpg": bare
-        if trim is None
-        else IntegralTrim(bare, layout, **trim_settings(trim, plant.y_bounds, plant=plant)),
+        "ddpg": deployed_controller(run_dir),
         "pi": PIController(plant, tuning="simc", decouple=decouple),
         "mpc": MPCController(plant, horizon=horizon),
     }

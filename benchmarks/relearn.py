@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 from torchrl_pc.evaluation.criterion import criterion_for
+from torchrl_pc.evaluation.report import deployed_controller
 from torchrl_pc.training import compose_recipe, load_policy, make_plant_from_config, train
 from torchrl_pc.training.config import make_config
 from torchrl_pc.training.relearn import relearn
@@ -93,25 +94,19 @@ def figure(base: Path, run: Path, path: Path) -> None:
     old_plant = make_plant_from_config({"name": "paper_machine"})
     new_plant = make_plant_from_config({"name": "paper_machine", "gain_scale": 2.0})
     crit_new = criterion_for(new_plant)
-    old, new = load_policy(base), load_policy(run)
+    # the trained policy, and the re-learned run's deployed controller (inside its trim,
+    # anti-windup on its model, as the re-learning's check judged it)
+    old, new = load_policy(base), deployed_controller(run)
+    trim = info.get("trim")
     y_set = [4.0, 8.0, 2.0]  # a setpoint sequence, 60 s each
 
-    trim, fit = info.get("trim"), info["rounds"][-1]["model"]
-    model = make_plant_from_config({"tf": {"num": fit["num"], "den": fit["den"], "dt": fit["dt"]},
-                                    "u_bounds": [0.0, 100.0], "y_bounds": [0.0, 10.0]})  # fmt: skip
-
-    def closed_loop(policy, plant, y0, steps_each, trim=None):
+    def closed_loop(policy, plant, y0, steps_each):
         """Setpoint changes every ``steps_each`` s from output ``y0`` (the paper machine's
-        state is its output, so segments join exactly); with ``trim`` the policy runs
-        inside it, as the re-learning's check judged it."""
-        from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
+        state is its output, so segments join exactly)."""
         from torchrl_pc.envs import ProcessControlEnv
         from torchrl_pc.evaluation.criterion import run_episodes
 
         env = ProcessControlEnv(plant, batch_size=[1], settle_steps=0, max_steps=steps_each)
-        if trim is not None:
-            kwargs = trim_settings(trim, env.y_box, plant=model)
-            policy = IntegralTrim(policy, env.observation_layout, **kwargs)
         ys, us = [], []
         for sp in y_set:
             traj = run_episodes(
@@ -125,7 +120,7 @@ def figure(base: Path, run: Path, path: Path) -> None:
     fig, ax = plt.subplots(3, 1, figsize=(10, 8), sharex=False)
     ys0, us0 = closed_loop(old, old_plant, 0.0, 60)
     ys1, us1 = closed_loop(old, new_plant, ys0[-1], 60)
-    ys2, us2 = closed_loop(new, new_plant, ys1[-1], 60, trim=trim)
+    ys2, us2 = closed_loop(new, new_plant, ys1[-1], 60)
     t = range(len(ys0) + len(ys1) + len(ys2))
     ax[0].plot(t, ys0 + ys1 + ys2, label="y")
     ax[0].step(t, [s for s in y_set for _ in range(60)] * 3, "k--", lw=0.8, label="y_set")

@@ -75,10 +75,12 @@ def test_compare_pcgym_benchmark_runs():
 
 
 @pytest.mark.slow
-def test_relearn_benchmark_runs():
-    out = _bench("relearn.py", "--seeds", "0", "--probe-frames", "32")
+def test_relearn_benchmark_runs(tmp_path):
+    fig = tmp_path / "relearn.png"  # the figure runs the re-learned run's deployed controller
+    out = _bench("relearn.py", "--seeds", "0", "--probe-frames", "32", "--figure", str(fig))
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| model-based, 32-s probes | " in out.stdout
+    assert fig.stat().st_size > 10_000
 
 
 @pytest.mark.slow

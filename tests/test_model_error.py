@@ -291,8 +291,8 @@ def test_a_family_trained_fopdt_controller_settles_off_its_model(make_cfg, tmp_p
     """preset=robust on fopdt, a CI budget: the deployed controller settles every episode
     of a plant with 0.7 times the gain and of one with two more samples of dead time,
     offset-free and without a limit cycle (the nominal-trained one limit-cycles at +2)."""
-    from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
-    from torchrl_pc.training import load_policy, train
+    from torchrl_pc.evaluation.report import deployed_controller, plant_from_summary
+    from torchrl_pc.training import train
 
     s = train(
         make_cfg(
@@ -301,18 +301,14 @@ def test_a_family_trained_fopdt_controller_settles_off_its_model(make_cfg, tmp_p
             "logger.backend=none",
             "seed=0",
             "collector.total_frames=60000",
+            "eval.max_wall_time_s=null",  # the frames alone: the same run on a loaded machine
         ),  # fmt: skip
         tmp_path,
         progress=False,
     )
     assert s["family"]["delay"] == [[-1, 2]] and s["criterion"] == "siso_scaled_family"
     plant = plant_from_summary(s)
-    policy = load_policy(tmp_path)
-    deployed = IntegralTrim(
-        lambda o: policy(o.float()),
-        layout_from_summary(s),
-        **trim_settings(s["trim"], plant.y_bounds, plant=plant),
-    )
+    deployed = deployed_controller(tmp_path)  # inside the trim its summary records
     out = run_model_error(
         {"deployed": deployed},
         plant,

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
+from torchrl_pc.agents.integral_trim import IntegralTrim
 from torchrl_pc.evaluation.criterion import criterion_for
+from torchrl_pc.evaluation.report import deployed_controller
 from torchrl_pc.plants.identification import fit_arx
 from torchrl_pc.training import load_policy, make_plant_from_config, train
 from torchrl_pc.training.builders import make_environment
@@ -95,10 +96,7 @@ def test_model_based_relearning_holds_the_criterion_again_within_the_plant_time(
     # it is not one of the paper's plants), holds on the changed plant
     model_run = json.loads((tmp_path / "relearn" / "round1" / "model" / "summary.json").read_text())
     assert s["trim"] is not None and model_run["trim"] == s["trim"]
-    fit = rounds[-1]["model"]
-    model = make_plant_from_config({"tf": {"num": fit["num"], "den": fit["den"], "dt": fit["dt"]},
-                                    "u_bounds": [0.0, 100.0], "y_bounds": [0.0, 10.0]})  # fmt: skip
+    new = deployed_controller(tmp_path / "relearn")  # the last model run's, its record's
+    assert isinstance(new, IntegralTrim) and new.gain == s["trim"]["gain"]
     env = crit.make_env(plant)
-    new = IntegralTrim(load_policy(tmp_path / "relearn"), env.observation_layout,
-                       **trim_settings(s["trim"], env.y_box, plant=model))  # fmt: skip
     assert crit.evaluate(new, plant, env=env)["solved"]

@@ -48,6 +48,7 @@ from torchrl_pc.validation import ValidationError
 __all__ = [
     "plant_from_summary",
     "layout_from_summary",
+    "deployed_controller",
     "evaluate_run",
     "read_run_summary",
     "controllers_for",
@@ -95,6 +96,35 @@ def plant_from_summary(summary: dict) -> LTIPlant:
     )
     plant.input_delay = list(p.get("input_delay", plant.input_delay))  # in A, B: a record
     return plant
+
+
+def deployed_controller(run_dir: str | Path, *, key: str = "run_dir"):
+    """The controller a run deploys, as its criterion judged it: the exported actor
+    (``policy.pt2``) inside the trim ``summary.json`` records, its anti-windup at the
+    bounds of the run's own plant (for a model-based re-learning, the last round's model
+    run: ``summary["policy"]["from"]``), or the bare actor where the run has no trim.
+
+    Returns a callable mapping an observation ``[B, obs_dim]`` (any float dtype) to the
+    input ``[B, n_u]``; with a trim it keeps the trim's state across calls and resets it
+    at each new episode, as :class:`~torchrl_pc.agents.IntegralTrim` does.
+
+    Raises ``ValueError`` naming ``key`` when ``run_dir`` is not a finished run.
+
+    Examples
+    --------
+    >>> ctrl = deployed_controller("runs/fopdt")  # doctest: +SKIP
+    >>> u = ctrl(obs)  # doctest: +SKIP
+    """
+    summary = read_run_summary(run_dir, key=key)
+    if "plant" not in summary and summary.get("policy", {}).get("from"):
+        return deployed_controller(summary["policy"]["from"], key=f"{key} (its policy's run)")
+    policy = load_policy(run_dir)
+    actor = lambda obs: policy(obs.float())  # noqa: E731  (the export takes float32)
+    if summary.get("trim") is None:
+        return actor
+    plant = plant_from_summary(summary)
+    kwargs = trim_settings(summary["trim"], plant.y_bounds, plant=plant)
+    return IntegralTrim(actor, layout_from_summary(summary), **kwargs)
 
 
 def resolve_mpc_horizon(plant: LTIPlant, mpc_horizon: int | None) -> int:

@@ -38,13 +38,13 @@ from pathlib import Path
 
 import torch
 
-from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
 from torchrl_pc.evaluation.criterion import criterion_for
+from torchrl_pc.evaluation.report import deployed_controller
 from torchrl_pc.plants.identification import fit_arx
 from torchrl_pc.training.builders import make_plant_from_config
 from torchrl_pc.training.checkpoint import atomic_save, atomic_write_text
 from torchrl_pc.training.config import TrainConfig, make_config
-from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE, load_policy
+from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE
 from torchrl_pc.training.loop import train
 from torchrl_pc.training.run import TrainingRun
 from torchrl_pc.training.run_dir import RunDirectory
@@ -101,11 +101,7 @@ def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
         summary = train(model_cfg, model_dir, progress=False)
         source = str(model_dir)
         check_env = check_env or criterion.make_env(plant, **options)  # same every round
-        controller = load_policy(model_dir)
-        if trim is not None:  # the model run's deployed controller: its trim, on its model
-            model = make_plant_from_config(model_cfg["plant"])
-            kwargs = trim_settings(trim, check_env.y_box, plant=model)
-            controller = IntegralTrim(controller, check_env.observation_layout, **kwargs)
+        controller = deployed_controller(model_dir)  # its trim, anti-windup on its model
         check = criterion.evaluate(controller, plant, env=check_env)
         rounds.append(
             {
