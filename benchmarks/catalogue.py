@@ -32,9 +32,10 @@ from pathlib import Path
 from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
 from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
 from torchrl_pc.evaluation.estimators import estimator_baselines
-from torchrl_pc.evaluation.report import deployed_controller, plant_from_summary
+from torchrl_pc.evaluation.report import deployed_controller
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import PLANTS
+from torchrl_pc.run_record import RunRecord
 from torchrl_pc.training import compose_recipe, train
 
 DEFAULT_PLANTS = [p for p in PLANTS if p not in PAPER_PLANTS]
@@ -47,8 +48,8 @@ def scenario_names(n_y: int) -> list[str]:
 
 def evaluate(run_dir: Path) -> dict:
     """IAE of the exported policy, SIMC PI and MPC on each scenario."""
-    summary = json.loads((run_dir / "summary.json").read_text())
-    plant = plant_from_summary(summary)
+    record = RunRecord.read(run_dir)
+    summary, plant = record.summary, record.plant
     horizon = 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
     decouple = plant.n_y == 1 or not diagonal_pairing_ok(plant)
     ctrls = {

@@ -17,7 +17,6 @@ worst IAE over the grid, the nominal price of robustness and the training times.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -65,28 +64,25 @@ def evaluate(plant_name: str, seeds: list[int], out: Path, names=None) -> dict:
     from torchrl_pc.evaluation.model_error import model_error_grid, run_model_error
     from torchrl_pc.evaluation.report import (
         controllers_for,
-        layout_from_summary,
         model_error_controllers,
-        plant_from_summary,
         resolve_mpc_horizon,
     )
-    from torchrl_pc.training import load_policy
+    from torchrl_pc.run_record import RunRecord
 
     torch.set_num_threads(1)
     results: dict = {"runs": {}, "baselines": None}
     for seed in seeds:
         for kind in KINDS:
             run = out / f"{plant_name}_{kind}_s{seed}"
-            s = json.loads((run / "summary.json").read_text())
-            plant = plant_from_summary(s)
-            policy = load_policy(run)
+            record = RunRecord.read(run)
+            s, plant, policy = record.summary, record.plant, record.policy()
             horizon = resolve_mpc_horizon(plant, None)
             ctrls = controllers_for(
                 plant,
                 lambda o, p=policy: p(o.float()),
                 mpc_horizon=horizon,
-                trim=s.get("trim"),
-                layout=layout_from_summary(s),
+                trim=record.trim,
+                layout=record.layout,
             )
             cols = model_error_controllers(ctrls, plant, mpc_horizon=horizon)
             learned = next(iter(cols))

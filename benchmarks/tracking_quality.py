@@ -19,35 +19,25 @@ trained with ``eval.trim_gain`` gets a ``ddpg + trim`` row beside the bare actor
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import statistics
 import tempfile
 from pathlib import Path
 
 from torchrl_pc.evaluation.estimators import estimator_baselines
-from torchrl_pc.evaluation.report import (
-    controllers_for,
-    layout_from_summary,
-    plant_from_summary,
-    resolve_mpc_horizon,
-)
+from torchrl_pc.evaluation.report import controllers_for, resolve_mpc_horizon
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
-from torchrl_pc.training import compose_recipe, load_policy, train
+from torchrl_pc.run_record import RunRecord
+from torchrl_pc.training import compose_recipe, train
 
 SISO = ["nominal", "unseen_setpoints", "output_noise_0.1", "output_noise_0.3", "input_noise_0.1"]
 
 
 def evaluate(run_dir: Path, scenarios: list[str], baselines: bool) -> dict[str, dict]:
-    summary = json.loads((run_dir / "summary.json").read_text())
-    plant = plant_from_summary(summary)
-    kw = summary.get("eval_env", {})
-    policy = load_policy(run_dir)
+    record = RunRecord.read(run_dir)
+    plant, kw, policy = record.plant, record.eval_env, record.policy()
     ctrls = controllers_for(
-        plant,
-        lambda obs: policy(obs.float()),
-        trim=summary.get("trim"),
-        layout=layout_from_summary(summary),
+        plant, lambda obs: policy(obs.float()), trim=record.trim, layout=record.layout
     )
     if not baselines:
         ctrls = {c: f for c, f in ctrls.items() if c.startswith("ddpg")}

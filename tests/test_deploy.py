@@ -13,10 +13,9 @@ from torchrl_pc.agents import IntegralTrim
 from torchrl_pc.agents.integral_trim import trim_settings
 from torchrl_pc.deploy import Controller
 from torchrl_pc.evaluation.metrics import tracking_error
-from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.training import train
-from torchrl_pc.training.export import ONNX_FILE, OnnxPolicy
+from torchrl_pc.run_record import ONNX_FILE, OnnxPolicy, RunRecord
 from torchrl_pc.training.run_dir import LOCK_FILE
 
 from conftest import ROOT
@@ -81,14 +80,15 @@ def _deployed_iae(ctrl: Controller, scenario, plant, env_kwargs):
 @pytest.mark.parametrize("scenario", ["nominal", "disturbance_step_input"])
 def test_deployed_controller_equals_the_env_evaluation(runs, kind, scenario):
     run = runs[kind]
-    summary = json.loads((run / "summary.json").read_text())
+    record = RunRecord.read(run)
+    summary = record.summary
     assert summary["policy"]["controller"] == "controller.onnx" and summary["trim"] is not None
-    plant = plant_from_summary(summary)
+    plant = record.plant
     onnx = OnnxPolicy(run / ONNX_FILE)
     bare = lambda o: onnx(o.float())  # noqa: E731
     evaluated = IntegralTrim(
         bare,
-        layout_from_summary(summary),
+        record.layout,
         **trim_settings(summary["trim"], plant.y_bounds, plant=plant),  # fmt: skip
     )
     sc = scenarios_for(plant)[scenario]

@@ -291,7 +291,8 @@ def test_a_family_trained_fopdt_controller_settles_off_its_model(make_cfg, tmp_p
     """preset=robust on fopdt, a CI budget: the deployed controller settles every episode
     of a plant with 0.7 times the gain and of one with two more samples of dead time,
     offset-free and without a limit cycle (the nominal-trained one limit-cycles at +2)."""
-    from torchrl_pc.evaluation.report import deployed_controller, plant_from_summary
+    from torchrl_pc.evaluation.report import deployed_controller
+    from torchrl_pc.run_record import RunRecord
     from torchrl_pc.training import train
 
     s = train(
@@ -307,7 +308,7 @@ def test_a_family_trained_fopdt_controller_settles_off_its_model(make_cfg, tmp_p
         progress=False,
     )
     assert s["family"]["delay"] == [[-1, 2]] and s["criterion"] == "siso_scaled_family"
-    plant = plant_from_summary(s)
+    plant = RunRecord.read(tmp_path).plant
     deployed = deployed_controller(tmp_path)  # inside the trim its summary records
     out = run_model_error(
         {"deployed": deployed},

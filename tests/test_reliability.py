@@ -372,7 +372,8 @@ def test_a_failed_start_leaves_no_directory(tmp_path):
 _SLOW_WRITE = """
 import sys, time
 import torch
-from torchrl_pc.training.checkpoint import atomic_save, load_checkpoint
+from torchrl_pc.atomic import atomic_save
+from torchrl_pc.training.checkpoint import load_checkpoint
 
 path = sys.argv[1]
 state = load_checkpoint(path)

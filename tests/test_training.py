@@ -470,22 +470,21 @@ def test_a_catalogue_plant_learns_with_the_recipe_defaults(make_cfg, tmp_path):
     assert s["eval_env"]["history_u"] == 3
     assert s["solved"] and s["policy"]["metrics"]["settled_fraction"] == 1.0, s["last_eval"]
     from torchrl_pc.agents import IntegralTrim, auto_trim
-    from torchrl_pc.agents.integral_trim import trim_settings
     from torchrl_pc.baselines import PIController
     from torchrl_pc.evaluation.criterion import criterion_for
-    from torchrl_pc.evaluation.report import layout_from_summary, plant_from_summary
+    from torchrl_pc.evaluation.report import deployed_controller
+    from torchrl_pc.run_record import RunRecord
     from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 
-    plant = plant_from_summary(s)
+    plant = RunRecord.read(tmp_path).plant
     assert s["trim"] == {
         **auto_trim(plant, band_from=criterion_for(plant).band_from),
         "window": 0.1,
     }
     policy = load_policy(tmp_path)
     bare = lambda o: policy(o.float())  # noqa: E731
-    deployed = IntegralTrim(
-        bare, layout_from_summary(s), **trim_settings(s["trim"], plant.y_bounds, plant=plant)
-    )
+    deployed = deployed_controller(tmp_path)
+    assert isinstance(deployed, IntegralTrim)
     load = scenarios_for(plant)["disturbance_step_input"]
     iae = {
         name: run_scenario(load, ctrl, plant, **s["eval_env"])["summary"]["mean_dist_iae"]

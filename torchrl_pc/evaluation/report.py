@@ -42,15 +42,12 @@ from torchrl_pc.evaluation.model_error import (
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants.lti import LTIPlant
-from torchrl_pc.training.export import POLICY_FILE, load_policy
+from torchrl_pc.run_record import POLICY_FILE, RunRecord
 from torchrl_pc.validation import ValidationError
 
 __all__ = [
-    "plant_from_summary",
-    "layout_from_summary",
     "deployed_controller",
     "evaluate_run",
-    "read_run_summary",
     "controllers_for",
     "resolve_mpc_horizon",
     "best_baseline",
@@ -73,31 +70,6 @@ REPORT_METRICS = (
 )
 
 
-def layout_from_summary(summary: dict) -> dict[str, slice]:
-    """The run's observation layout (block name -> slice) from ``summary.json``."""
-    return {k: slice(*v) for k, v in summary.get("observation_layout", {}).items()}
-
-
-def plant_from_summary(summary: dict) -> LTIPlant:
-    """Rebuild the run's plant from the matrices ``summary.json`` records."""
-    p = summary["plant"]
-    plant = LTIPlant(
-        p["A"],
-        p["B"],
-        p["C"],
-        p["D"],
-        dt=p["dt"],
-        u_bounds=tuple(p["u_bounds"]),
-        y_bounds=tuple(p["y_bounds"]),
-        name=p.get("name", "plant"),
-        time_unit=p.get("time_unit", "s"),
-        u_labels=p.get("u_labels"),  # runs before the labels: u1 [-], ...
-        y_labels=p.get("y_labels"),
-    )
-    plant.input_delay = list(p.get("input_delay", plant.input_delay))  # in A, B: a record
-    return plant
-
-
 def deployed_controller(run_dir: str | Path, *, key: str = "run_dir"):
     """The controller a run deploys, as its criterion judged it: the exported actor
     (``policy.pt2``) inside the trim ``summary.json`` records, its anti-windup at the
@@ -115,16 +87,14 @@ def deployed_controller(run_dir: str | Path, *, key: str = "run_dir"):
     >>> ctrl = deployed_controller("runs/fopdt")  # doctest: +SKIP
     >>> u = ctrl(obs)  # doctest: +SKIP
     """
-    summary = read_run_summary(run_dir, key=key)
-    if "plant" not in summary and summary.get("policy", {}).get("from"):
-        return deployed_controller(summary["policy"]["from"], key=f"{key} (its policy's run)")
-    policy = load_policy(run_dir)
+    record = RunRecord.read(run_dir, key=key).policy_run(key=key)
+    policy = record.policy()
     actor = lambda obs: policy(obs.float())  # noqa: E731  (the export takes float32)
-    if summary.get("trim") is None:
+    if record.trim is None:
         return actor
-    plant = plant_from_summary(summary)
-    kwargs = trim_settings(summary["trim"], plant.y_bounds, plant=plant)
-    return IntegralTrim(actor, layout_from_summary(summary), **kwargs)
+    plant = record.plant
+    kwargs = trim_settings(record.trim, plant.y_bounds, plant=plant)
+    return IntegralTrim(actor, record.layout, **kwargs)
 
 
 def resolve_mpc_horizon(plant: LTIPlant, mpc_horizon: int | None) -> int:
@@ -388,29 +358,6 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
     return rows
 
 
-def read_run_summary(run_dir: str | Path, *, key: str = "run_dir") -> dict:
-    """The ``summary.json`` of a training run's directory, or a ``ValueError`` naming
-    ``key`` and what the path is instead (missing, a file, a run not finished)."""
-    p = Path(run_dir)
-    what = "give the directory of a training run (it holds summary.json and policy.pt2)"
-    if not p.exists():
-        raise ValidationError(f"{key}={p}: no such directory; {what}")
-    if not p.is_dir():
-        raise ValidationError(f"{key}={p}: is a file, not a run directory; {what}")
-    try:
-        summary = json.loads((p / "summary.json").read_text())
-    except FileNotFoundError:
-        raise ValidationError(
-            f"{key}={p}: has no summary.json, so no finished run (a run writes it when it "
-            f"stops; resume a killed one with resume={p}); {what}"
-        ) from None
-    except ValueError as err:
-        raise ValidationError(f"{key}={p}: summary.json cannot be read ({err})") from None
-    if not (p / POLICY_FILE).is_file():
-        raise ValidationError(f"{key}={p}: has no {POLICY_FILE}; {what}")
-    return summary
-
-
 @contextlib.contextmanager
 def _report_lock(out: Path, run_dir: Path):
     """The report directory's lock: one evaluation writes a run's ``report/`` at a time
@@ -450,21 +397,17 @@ def evaluate_run(
     ``total`` are done.
     """
     run_dir = Path(run_dir)
-    summary = read_run_summary(run_dir)
+    record = RunRecord.read(run_dir)
+    summary = record.summary
     if isinstance(scenarios, str):
         scenarios = [scenarios]
-    plant = plant_from_summary(summary)
-    env_kwargs = summary.get("eval_env", {})
-    policy = load_policy(run_dir / POLICY_FILE)
+    plant = record.plant
+    env_kwargs = record.eval_env
+    policy = record.policy()
     _check_policy_fits(policy, summary, plant, run_dir)
     pol = lambda obs: policy(obs.float())  # noqa: E731
-    ctrls = controllers_for(
-        plant,
-        pol,
-        mpc_horizon=mpc_horizon,
-        trim=summary.get("trim"),
-        layout=layout_from_summary(summary),
-    )
+    ctrls = controllers_for(plant, pol, mpc_horizon=mpc_horizon, trim=record.trim,
+                            layout=record.layout)  # fmt: skip
     if env_kwargs.get("include_setpoint", True) is False:
         raise ValidationError(
             "the baselines read [y, y_set] from the observation: the run must include the setpoint"

@@ -20,7 +20,8 @@ import hydra
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from torchrl_pc.evaluation.report import evaluate_run, read_run_summary
+from torchrl_pc.evaluation.report import evaluate_run
+from torchrl_pc.run_record import RunRecord
 from torchrl_pc.training.logging import (
     existing_wandb_id,
     finish_logger,
@@ -43,7 +44,7 @@ def evaluate(cfg: DictConfig) -> None:
     if not isinstance(cfg.model_error, bool):
         raise ValidationError(f"model_error={cfg.model_error!r}: must be true or false")
     run_dir = Path(cfg.run)
-    read_run_summary(run_dir, key="run")  # a missing run, or a file, named before any work
+    RunRecord.read(run_dir, key="run")  # a missing run, or a file, named before any work
     # With wandb, figures and tables join the training run's own wandb run (same id).
     logger = make_logger(
         OmegaConf.to_container(cfg.logger), run_dir, wandb_id=existing_wandb_id(run_dir)

@@ -8,36 +8,14 @@ and generator, the collector's carried tensordict, the RNGs and counters).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import torch
+
+from torchrl_pc.atomic import atomic_save
 from torchrl_pc.validation import ValidationError
 
-__all__ = ["atomic_save", "atomic_write_text", "save_checkpoint", "load_checkpoint"]
-
-
-def atomic_save(obj, path: str | Path, *, saver=torch.save) -> None:
-    """Write ``obj`` to ``path`` through a temporary file and an atomic rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}"
-    )
-    os.close(fd)
-    try:
-        saver(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and an atomic rename."""
-    atomic_save(text, path, saver=lambda t, tmp: Path(tmp).write_text(t))
+__all__ = ["save_checkpoint", "load_checkpoint"]
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> None:

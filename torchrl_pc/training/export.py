@@ -13,8 +13,9 @@
 
 Every ONNX file holds its weights itself (no external data file beside it).
 
-Both take any batch size. :func:`load_policy` loads either, or a run directory's
-``policy.pt2``, as a callable ``obs -> action``.
+Both take any batch size. :func:`torchrl_pc.run_record.load_policy` loads either, or a
+run directory's ``policy.pt2``, as a callable ``obs -> action``; the file names are the
+run record's (:mod:`torchrl_pc.run_record`).
 """
 
 from __future__ import annotations
@@ -23,30 +24,14 @@ import copy
 import logging
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from torchrl_pc.agents.deployed import DeployedController
 from torchrl_pc.agents.networks import ActorNet, ExportedPolicy
-from torchrl_pc.training.checkpoint import atomic_save
-from torchrl_pc.validation import ValidationError
+from torchrl_pc.atomic import atomic_save
+from torchrl_pc.run_record import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE
 
-__all__ = [
-    "export_policy",
-    "export_controller",
-    "load_policy",
-    "OnnxPolicy",
-    "POLICY_FILE",
-    "ONNX_FILE",
-    "CONTROLLER_FILE",
-]
-
-#: The exported program a run directory holds ...
-POLICY_FILE = "policy.pt2"
-#: ... and the same policy in ONNX ...
-ONNX_FILE = "policy.onnx"
-#: ... and the deployed controller, its state in and out.
-CONTROLLER_FILE = "controller.onnx"
+__all__ = ["export_policy", "export_controller"]
 
 
 def export_policy(
@@ -144,52 +129,3 @@ def _save_onnx(program, args: tuple, path: Path, *, inputs: list, outputs: list)
         )
     finally:
         onnx_logger.setLevel(level)
-
-
-def load_policy(path: str | Path):
-    """Load an exported policy: a run directory, a ``policy.pt2`` or a ``policy.onnx``.
-
-    Returns a callable mapping a ``float32`` observation ``[B, obs_dim]`` (a tensor;
-    for ONNX also a numpy array) to the action ``[B, n_u]`` in engineering units.
-    Raises ``ValueError`` naming the path when there is no policy there or the file
-    is not one.
-    """
-    path = Path(path)
-    if path.is_dir():
-        path = path / POLICY_FILE
-    if not path.is_file():
-        raise ValidationError(
-            f"policy {path}: no such file (a run directory holds {POLICY_FILE} and {ONNX_FILE})"
-        )
-    try:
-        if path.suffix == ".onnx":
-            return OnnxPolicy(path)
-        return torch.export.load(str(path)).module()
-    except Exception as err:
-        first = str(err).splitlines()[0][:200] if str(err) else ""
-        raise ValidationError(
-            f"policy {path}: not an exported policy ({type(err).__name__}: {first})"
-        ) from err
-
-
-class OnnxPolicy:
-    """``policy.onnx`` on onnxruntime's CPU provider, called like the torch policy.
-
-    Examples
-    --------
-    >>> import numpy as np  # doctest: +SKIP
-    >>> policy = OnnxPolicy("runs/siso/policy.onnx")  # doctest: +SKIP
-    >>> policy(np.array([[3.0, 7.0]], dtype=np.float32))  # doctest: +SKIP
-    array([[57.3]], dtype=float32)
-    """
-
-    def __init__(self, path: str | Path):
-        import onnxruntime
-
-        self.session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-
-    def __call__(self, obs):
-        if isinstance(obs, torch.Tensor):
-            out = self.session.run(None, {"observation": obs.detach().float().cpu().numpy()})
-            return torch.from_numpy(out[0])
-        return self.session.run(None, {"observation": np.asarray(obs, dtype=np.float32)})[0]

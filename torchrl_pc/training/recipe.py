@@ -13,7 +13,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from torchrl_pc.training.config import make_config
-from torchrl_pc.training.export import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE
+from torchrl_pc.run_record import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE
 from torchrl_pc.training.loop import train
 from torchrl_pc.training.resume import resumable_keys, resumed_config
 from torchrl_pc.validation import ValidationError

@@ -42,9 +42,9 @@ from torchrl_pc.evaluation.criterion import criterion_for
 from torchrl_pc.evaluation.report import deployed_controller
 from torchrl_pc.plants.identification import fit_arx
 from torchrl_pc.training.builders import make_plant_from_config
-from torchrl_pc.training.checkpoint import atomic_save, atomic_write_text
+from torchrl_pc.atomic import atomic_save, atomic_write_text
 from torchrl_pc.training.config import TrainConfig, make_config
-from torchrl_pc.training.export import ONNX_FILE, POLICY_FILE
+from torchrl_pc.run_record import ONNX_FILE, POLICY_FILE, write_summary
 from torchrl_pc.training.loop import train
 from torchrl_pc.training.run import TrainingRun
 from torchrl_pc.training.run_dir import RunDirectory
@@ -139,8 +139,8 @@ def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
         "policy": {"path": POLICY_FILE, "onnx": ONNX_FILE, "from": source},
         "trim": trim,
     }
-    for name in ("relearn.json", "summary.json"):
-        atomic_write_text(run_dir / name, json.dumps(result, indent=1))
+    atomic_write_text(run_dir / "relearn.json", json.dumps(result, indent=1))
+    write_summary(run_dir, result)
     return result
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import json
 import math
 import time
 from pathlib import Path
@@ -48,10 +47,12 @@ from torchrl_pc.training.builders import (
     make_plant_from_config,
     make_replay_buffer,
 )
-from torchrl_pc.training.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from torchrl_pc.atomic import atomic_write_text
+from torchrl_pc.training.checkpoint import load_checkpoint, save_checkpoint
 from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.history import History
-from torchrl_pc.training.export import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE, export_policy
+from torchrl_pc.run_record import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE, write_summary
+from torchrl_pc.training.export import export_policy
 from torchrl_pc.training.logging import finish_logger, log_figure, make_logger
 from torchrl_pc.training.resume import check_resume_dir
 from torchrl_pc.training.run_dir import RunDirectory
@@ -454,7 +455,7 @@ class TrainingRun:
                 "controller": CONTROLLER_FILE,
                 **self.solve.kept,
             }
-        _write_json(self.run_dir / "summary.json", summary)
+        write_summary(self.run_dir, summary)
         return summary
 
     def finish(self, stop_reason: str, *, signal: str | None = None) -> dict:
@@ -488,7 +489,7 @@ class TrainingRun:
         summary = self._summary(stop_reason, policy_eval["summary"])
         if signal is not None:
             summary["signal"] = signal
-        _write_json(self.run_dir / "summary.json", summary)
+        write_summary(self.run_dir, summary)
         if self.logger is not None:
             for k in ("solved", "wall_time_s", "frames", "updates"):
                 self.logger.log_scalar(f"summary/{k}", float(summary[k]), self.frames)
@@ -706,13 +707,3 @@ def _misfit(key: str, source, err: Exception, hint: str = "") -> ValidationError
         f"layout, network sizes or replay settings (train with the same env, agent and replay "
         f"sections){hint}: {type(err).__name__}: {str(err).splitlines()[0][:300]}"
     )
-
-
-def _write_json(path: Path, obj: dict) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, default=_json))
-
-
-def _json(o):
-    if isinstance(o, torch.Tensor):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")

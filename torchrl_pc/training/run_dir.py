@@ -39,7 +39,7 @@ from pathlib import Path
 
 import filelock
 
-from torchrl_pc.training.checkpoint import atomic_write_text
+from torchrl_pc.atomic import atomic_write_text
 from torchrl_pc.validation import ValidationError
 
 __all__ = ["RunDirectory", "RunDirectoryBusy", "LOCK_FILE", "OWNER_FILE", "RUN_FILES"]
