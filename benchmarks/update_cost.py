@@ -40,6 +40,7 @@ from torchrl_pc.agents.ddpg import ddpg_update, make_loss, make_target_updater
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import paper_machine
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
+from torchrl_pc.training.config import ReplayConfig
 from torchrl_pc.training.run import REPLAY_KEYS
 
 NETS = {
@@ -63,9 +64,7 @@ def _setup(cfg: AgentConfig, batch: int, *, before: bool = False):
     loss = make_loss(agent, gamma=GAMMA, loss_function="l2", implementation=impl)
     updater = make_target_updater(loss, kind="soft", tau=TAU, hard_every=1, implementation=impl)
     opt_a, opt_c = make_optimizers(loss, actor_lr=LR, critic_lr=LR, critic_weight_decay=0.0)
-    rb = make_replay_buffer(
-        size=100_000, batch_size=batch, prioritized=True, alpha=0.6, beta=0.4, seed=0
-    )
+    rb = make_replay_buffer(ReplayConfig(size=100_000, batch_size=batch), seed=0)
     with torch.no_grad():
         data = env.rollout(98, agent.policy, break_when_any_done=False)
     rb.extend(data.reshape(-1).select(*REPLAY_KEYS))

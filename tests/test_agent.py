@@ -15,6 +15,7 @@ from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import distillation_column, paper_machine
 from torchrl_pc.training import export_policy, load_policy
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
+from torchrl_pc.training.config import ReplayConfig
 from torchrl_pc.training.run import REPLAY_KEYS
 
 
@@ -27,9 +28,7 @@ def _setup(kind="soft", tau=0.1, hard_every=3, prioritized=True, plant=None, **a
         loss, kind=kind, tau=tau, hard_every=hard_every, implementation="direct"
     )
     opt_a, opt_c = make_optimizers(loss, actor_lr=1e-2, critic_lr=1e-2, critic_weight_decay=0.0)
-    rb = make_replay_buffer(
-        size=1000, batch_size=64, prioritized=prioritized, alpha=0.6, beta=0.4, seed=0
-    )
+    rb = make_replay_buffer(ReplayConfig(size=1000, batch_size=64, prioritized=prioritized), seed=0)
     data = env.rollout(20, RandomPolicy(env.action_spec), break_when_any_done=False)
     rb.extend(data.reshape(-1).select(*REPLAY_KEYS))
     return env, agent, loss, updater, opt_a, opt_c, rb

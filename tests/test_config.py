@@ -72,24 +72,31 @@ def test_defaults_live_in_the_schema(make_cfg):
     assert (schema["eval"]["every_frames"], schema["env"]["epsilon"]) == (1024, 0.01)
 
 
-def test_the_env_section_and_the_env_agree_on_every_default():
+def test_the_env_takes_every_default_the_env_section_has_from_it():
     """A benchmark that builds ``ProcessControlEnv`` directly measures the env the recipe
-    trains: every ``env.*`` key the env takes has the same default in both."""
+    trains: every ``env.*`` key the env takes has its default written once, in
+    ``EnvConfig``, and the env's signature reads it from there (``ENV_DEFAULTS.<key>``,
+    checked in the source: a second literal fails here even when it agrees)."""
+    import ast
     import inspect
+    import textwrap
 
     from torchrl_pc.envs import ProcessControlEnv
-    from torchrl_pc.training.config import EnvConfig
+    from torchrl_pc.envs.config import ENV_DEFAULTS, EnvConfig
 
     params = inspect.signature(ProcessControlEnv.__init__).parameters
-    schema = EnvConfig()
     shared = [f.name for f in dataclasses.fields(EnvConfig) if f.name in params]
     assert len(shared) >= 15, shared
-    differ = {
-        k: (params[k].default, getattr(schema, k))
+    tree = ast.parse(textwrap.dedent(inspect.getsource(ProcessControlEnv.__init__)))
+    args = tree.body[0].args
+    defaults = dict(zip((a.arg for a in args.kwonlyargs), args.kw_defaults, strict=True))
+    written = {
+        k: ast.unparse(defaults[k])
         for k in shared
-        if params[k].default != getattr(schema, k)
+        if ast.unparse(defaults[k]) != f"ENV_DEFAULTS.{k}"
     }
-    assert not differ, f"env default vs config default: {differ}"
+    assert not written, f"env defaults not read from EnvConfig: {written}"
+    assert all(params[k].default == getattr(ENV_DEFAULTS, k) for k in shared)
 
 
 # One bad value per section (and the run-level keys), and what the message must name.

@@ -265,7 +265,7 @@ def test_history_holds_commanded_inputs_and_noisy_rest_samples():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"reward": "square"}, "unknown reward"),
+        ({"reward": "square"}, r"env.reward='square': choose one of \('paper'"),
         ({"u_bounds": (5.0, 1.0)}, "low < high"),
         ({"y_bounds": (0.0, 0.0)}, "low < high"),
         ({"setpoints": [1.0, 12.0]}, "outside the output bounds"),
@@ -273,9 +273,11 @@ def test_history_holds_commanded_inputs_and_noisy_rest_samples():
         ({"max_steps": 0}, "max_steps"),
         ({"output_noise_var": -1.0}, "output_noise_var"),
         ({"reward_on": "oracle"}, "reward_on"),
-        ({"reward_precision": 1.5}, "reward_precision must be in"),
-        ({"reward_precision": float("nan")}, "reward_precision must be in"),
-        ({"reward": "l1", "reward_precision": 0.5}, "applies to reward 'paper' only"),
+        ({"reward_precision": 1.5}, r"reward_precision=1.5: must be in \[0.0, 1.0\]"),
+        ({"reward_precision": float("nan")}, "reward_precision=nan: must be in"),
+        ({"reward": "l1", "reward_precision": 0.5}, "applies to env.reward=paper only"),
+        ({"max_steps": 200.5}, "max_steps=200.5: must be an integer >= 1"),
+        ({"trip": "sometimes"}, "trip='sometimes': must be null, auto or a number > 0"),
     ],
 )
 def test_bad_construction_raises(kwargs, match):
@@ -358,5 +360,5 @@ def test_an_unstable_plant_trips_its_interlock_instead_of_running_away():
     assert not td["terminated"][1, 0] and (y[:, 1] == 0).all()  # the copy at rest stays put
     td = env.reset_to(y0, torch.zeros(2, 1, dtype=torch.float64))
     assert not td["terminated"].any() and td["y"][0, 0] == 1.0
-    with pytest.raises(ValueError, match="trip=0: must be a number > 0"):
+    with pytest.raises(ValueError, match=r"trip=0: must be in \(0.0, inf\]"):
         ProcessControlEnv(p, trip=0)

@@ -14,6 +14,7 @@ from torchrl_pc.agents import make_agent
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import paper_machine
 from torchrl_pc.training.builders import make_collector, make_replay_buffer
+from torchrl_pc.training.config import ReplayConfig
 from torchrl_pc.training.torchrl_state import (
     TorchRLLayoutError,
     collector_carrier,
@@ -26,9 +27,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "torchrl_pc"
 
 
 def _buffer(prioritized=True):
-    return make_replay_buffer(
-        size=64, batch_size=8, prioritized=prioritized, alpha=0.6, beta=0.4, seed=3
-    )
+    return make_replay_buffer(ReplayConfig(size=64, batch_size=8, prioritized=prioritized), seed=3)
 
 
 def _roundtrip(state):

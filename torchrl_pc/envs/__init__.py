@@ -9,6 +9,7 @@ from torchrl_pc.lazy import lazy_names
 #: Public name -> the module that defines it (loaded on first access).
 _LAZY = {
     "ProcessControlEnv": "torchrl_pc.envs.process_control",
+    "EnvConfig": "torchrl_pc.envs.config",
     "state_history": "torchrl_pc.envs.process_control",
     "LoadDisturbance": "torchrl_pc.envs.disturbances",
     "RandomWalkLoad": "torchrl_pc.envs.disturbances",

@@ -43,8 +43,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from torchrl_pc.envs.config import ENV_DEFAULTS, EnvConfig
 from torchrl_pc.envs.disturbances import LoadDisturbance
-from torchrl_pc.envs.rewards import REWARDS, compute_reward
+from torchrl_pc.envs.rewards import compute_reward
 from torchrl_pc.envs.setpoints import (
     FiniteSetpoints,
     SetpointError,
@@ -143,6 +144,9 @@ class ProcessControlEnv(EnvBase):
 
     Keyword Arguments
     -----------------
+    The options the recipe's ``env`` section also sets take that section's defaults
+    (:class:`~torchrl_pc.envs.config.EnvConfig`, given once there).
+
     batch_size : int or sequence of one int
         Number of plant copies ``N`` (default 1).
     u_bounds, y_bounds : (low, high), optional
@@ -152,10 +156,10 @@ class ProcessControlEnv(EnvBase):
     reward : {"paper", "l1", "polar"}
         ``paper`` is eq (1) of the paper.
     reward_c, epsilon : float
-        In-band reward ``c`` and band half-width ``epsilon`` (default 5, 0.01: the
-        journal's band, the recipe's ``env.epsilon``).
+        In-band reward ``c`` and band half-width ``epsilon`` (the journal's band by
+        default).
     reward_precision : float in [0, 1]
-        Slope of the in-band reward of ``paper`` (default 0: eq (1) exactly);
+        Slope of the in-band reward of ``paper`` (0: eq (1) exactly);
         see :func:`torchrl_pc.envs.rewards.compute_reward`.
     reward_on : {"measured", "noise_free"}
         Whether the reward sees the noisy measurement (as a real plant would)
@@ -164,12 +168,12 @@ class ProcessControlEnv(EnvBase):
         Move suppression, an MPC's input-rate weight in reward form: subtracts
         ``move_penalty * sum_j |u_j[t] - u_j[t-1]| / (u_high_j - u_low_j)`` from the
         reward, ``u`` the input the plant receives (the clipped command, plus any
-        input noise; at a reset, the input holding the plant at rest). Default 0: the
-        reward alone.
+        input noise; at a reset, the input holding the plant at rest); 0: the reward
+        alone.
     max_steps : int
-        Episode truncation (default 200).
+        Episode truncation.
     settle_steps : int
-        Terminate after this many consecutive in-band steps (default 5; 0 disables).
+        Terminate after this many consecutive in-band steps (0 disables).
     setpoints, initial_outputs : sampler spec, optional
         Where reset draws ``y_set`` and ``y_0`` (see
         :func:`torchrl_pc.envs.setpoints.make_sampler`). Defaults: integers in
@@ -234,27 +238,27 @@ class ProcessControlEnv(EnvBase):
         batch_size=1,
         u_bounds=None,
         y_bounds=None,
-        reward: str = "paper",
-        reward_c: float = 5.0,
-        epsilon: float = 0.01,
-        reward_precision: float = 0.0,
-        reward_on: str = "measured",
-        max_steps: int = 200,
-        settle_steps: int = 5,
-        setpoints=None,
+        reward: str = ENV_DEFAULTS.reward,
+        reward_c: float = ENV_DEFAULTS.reward_c,
+        epsilon: float = ENV_DEFAULTS.epsilon,
+        reward_precision: float = ENV_DEFAULTS.reward_precision,
+        reward_on: str = ENV_DEFAULTS.reward_on,
+        max_steps: int = ENV_DEFAULTS.max_steps,
+        settle_steps: int = ENV_DEFAULTS.settle_steps,
+        setpoints=ENV_DEFAULTS.setpoints,
         initial_outputs=None,
         schedule: SetpointSchedule | None = None,
-        include_setpoint: bool = True,
-        include_error: bool = False,
-        history_y: int = 0,
-        history_u: int = 0,
-        output_noise_var: float = 0.0,
-        input_noise_var: float = 0.0,
-        move_penalty: float = 0.0,
+        include_setpoint: bool = ENV_DEFAULTS.include_setpoint,
+        include_error: bool = ENV_DEFAULTS.include_error,
+        history_y: int = ENV_DEFAULTS.history_y,
+        history_u: int = ENV_DEFAULTS.history_u,
+        output_noise_var: float = ENV_DEFAULTS.output_noise_var,
+        input_noise_var: float = ENV_DEFAULTS.input_noise_var,
+        move_penalty: float = ENV_DEFAULTS.move_penalty,
         disturbance=None,
         family: PlantFamily | None = None,
         members: dict | None = None,
-        trip="auto",
+        trip=ENV_DEFAULTS.trip,
         trip_discount: float = 1.0,
         seed: int | None = None,
         device="cpu",
@@ -266,36 +270,14 @@ class ProcessControlEnv(EnvBase):
         batch_size = torch.Size(batch_size)
         if len(batch_size) != 1 or batch_size[0] < 1:
             raise ValidationError(f"batch_size must be [N] with N >= 1, got {list(batch_size)}")
-        if reward not in REWARDS:
-            raise ValidationError(f"unknown reward {reward!r}; choose one of {REWARDS}")
-        if reward_on not in ("measured", "noise_free"):
-            raise ValidationError(
-                f"reward_on must be 'measured' or 'noise_free', got {reward_on!r}"
-            )
-        for name, val, lo in (
-            ("max_steps", max_steps, 1),
-            ("settle_steps", settle_steps, 0),
-            ("history_y", history_y, 0),
-            ("history_u", history_u, 0),
-        ):
-            if int(val) != val or val < lo:
-                raise ValidationError(f"{name} must be an integer >= {lo}, got {val}")
-        for name, val in (
-            ("epsilon", epsilon),
-            ("output_noise_var", output_noise_var),
-            ("input_noise_var", input_noise_var),
-            ("move_penalty", move_penalty),
-        ):
-            if not math.isfinite(val) or val < 0:
-                raise ValidationError(f"{name} must be finite and >= 0, got {val}")
-        if not 0.0 <= reward_precision <= 1.0:  # also False for NaN
-            raise ValidationError(f"reward_precision must be in [0, 1], got {reward_precision}")
-        if reward_precision and reward != "paper":
-            raise ValidationError(
-                f"reward_precision applies to reward 'paper' only, got reward {reward!r}"
-            )
-        if not math.isfinite(reward_c):
-            raise ValidationError(f"reward_c must be finite, got {reward_c}")
+        # The options the recipe's env section shares: its checks, written once there.
+        EnvConfig(
+            num_envs=batch_size[0], reward=reward, reward_c=reward_c, epsilon=epsilon,
+            reward_precision=reward_precision, reward_on=reward_on, move_penalty=move_penalty,
+            max_steps=max_steps, settle_steps=settle_steps, history_y=history_y,
+            history_u=history_u, output_noise_var=output_noise_var,
+            input_noise_var=input_noise_var, trip=trip,
+        )  # fmt: skip
         super().__init__(device=device, batch_size=batch_size)
 
         self.plant = plant
@@ -306,17 +288,8 @@ class ProcessControlEnv(EnvBase):
         self.reward_on = reward_on
         self.move_penalty = float(move_penalty)
         self.max_steps, self.settle_steps = int(max_steps), int(settle_steps)
-        if isinstance(trip, str) and trip == "auto":
+        if isinstance(trip, str) and trip == "auto":  # checked above: auto, None or > 0
             trip = 1.0 if plant.unstable else None
-        if trip is not None and (
-            isinstance(trip, bool)
-            or not isinstance(trip, (int, float))
-            or not math.isfinite(trip)
-            or trip <= 0
-        ):
-            raise ValidationError(
-                f"trip={trip!r}: must be a number > 0 (output ranges), None or 'auto'"
-            )
         self.trip = None if trip is None else float(trip)
         if not (isinstance(trip_discount, (int, float)) and 0 < trip_discount <= 1):
             raise ValidationError(f"trip_discount={trip_discount!r}: must be in (0, 1]")

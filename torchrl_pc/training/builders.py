@@ -29,7 +29,7 @@ from torchrl_pc.envs.setpoints import SetpointError
 from torchrl_pc.plants.catalogue import make_plant
 from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import LTIPlant
-from torchrl_pc.training.config import EnvConfig, PlantConfig, make_config
+from torchrl_pc.training.config import EnvConfig, PlantConfig, ReplayConfig, make_config
 from torchrl_pc.validation import ValidationError
 
 __all__ = [
@@ -251,35 +251,27 @@ def make_collector(env: ProcessControlEnv, policy, *, frames_per_batch: int) -> 
     )
 
 
-def make_replay_buffer(
-    *,
-    size: int,
-    batch_size: int,
-    prioritized: bool,
-    alpha: float,
-    beta: float,
-    seed: int,
-):
-    """``TensorDictPrioritizedReplayBuffer`` (or a uniform one) over a ``LazyTensorStorage``.
+def make_replay_buffer(cfg: ReplayConfig, *, seed: int):
+    """``TensorDictPrioritizedReplayBuffer`` (or a uniform one) over a ``LazyTensorStorage``,
+    as the ``replay`` section configures it (checked when the section is made).
 
     Sampling draws from the buffer's own ``torch.Generator`` seeded with ``seed``:
     without one, TorchRL's prioritized sampler falls back to
     NumPy's global generator on the CPU and runs are not reproducible.
+
+    Examples
+    --------
+    >>> rb = make_replay_buffer(ReplayConfig(size=1000, batch_size=64), seed=0)
+    >>> type(rb).__name__
+    'TensorDictPrioritizedReplayBuffer'
     """
-    if size < batch_size:
-        raise ValidationError(
-            f"replay.size={size}: must be at least replay.batch_size={batch_size}"
-        )
-    storage = LazyTensorStorage(int(size))
+    storage = LazyTensorStorage(int(cfg.size))
     gen = torch.Generator().manual_seed(int(seed))
-    if prioritized:
-        if not (0 <= alpha <= 1 and 0 <= beta <= 1):
-            raise ValidationError(
-                f"replay.alpha={alpha}, replay.beta={beta}: both must be in [0, 1]"
-            )
+    batch_size = cfg.batch_size
+    if cfg.prioritized:
         return TensorDictPrioritizedReplayBuffer(
-            alpha=alpha,
-            beta=beta,
+            alpha=cfg.alpha,
+            beta=cfg.beta,
             storage=storage,
             batch_size=batch_size,
             priority_key="td_error",

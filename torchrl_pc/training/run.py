@@ -157,15 +157,7 @@ class TrainingRun:
             critic_lr=cfg.optim.critic_lr,
             critic_weight_decay=cfg.optim.critic_weight_decay,
         )
-        r = cfg.replay
-        self.replay = make_replay_buffer(
-            size=r.size,
-            batch_size=r.batch_size,
-            prioritized=r.prioritized,
-            alpha=r.alpha,
-            beta=r.beta,
-            seed=cfg.seed,
-        )
+        self.replay = make_replay_buffer(cfg.replay, seed=cfg.seed)
         self.noise_schedule = NoiseSchedule(self.agent.noise, cfg.agent)
         self.criterion = (
             criterion_for(self.plant) if self.family is None else FamilyCriterion(self.family)
