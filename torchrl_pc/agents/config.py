@@ -33,16 +33,19 @@ class AgentConfig:
     """
 
     actor_hidden: list[int] = field(default_factory=lambda: [64, 64])
-    """Actor hidden widths; small nets update 2-3x faster than the paper's 400-300 on a CPU."""
+    """Actor hidden widths; smaller than the paper's 400-300, which update slower on a CPU
+    (docs/benchmarks/update_cost.md)."""
     critic_hidden: list[int] = field(default_factory=lambda: [64, 64])
     """Critic hidden widths."""
     actor_batch_norm: bool = False
-    """Batch-normalise the actor (the paper does; it prevents learning here, notebooks/)."""
+    """Batch-normalise the actor (the paper does; it prevents learning here:
+    docs/benchmarks/ablations.md)."""
     critic_batch_norm: bool = False
     """Batch-normalise the critic's layers before the action joins (DDPG); needs
     ``critic_action_layer >= 1``."""
     critic_action_layer: int = 0
-    """Hidden layer the action joins the critic at: 0 (input) solves 3x faster than DDPG's 1."""
+    """Hidden layer the action joins the critic at: 0 (input) or DDPG's 1; 0 learns faster
+    here (docs/benchmarks/ablations.md)."""
     action_mode: str = "invert"
     """How the actor meets the bounds: ``invert`` (eq 5), ``tanh``, ``clip`` or ``none``."""
     invert_margin: float = 0.1

@@ -18,5 +18,5 @@ env:
                              # setpoint barely enters the data
 
 eval:
-  stop_when_solved: false    # train all of collector.total_frames (200k, ~2 min) ...
+  stop_when_solved: false    # train all of collector.total_frames (200k) ...
   keep: best_solved          # ... and keep the solved evaluation with the lowest IAE
