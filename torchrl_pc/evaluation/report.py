@@ -358,6 +358,47 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
     return rows
 
 
+def _render_scenario(name: str, sc, res: dict, tuned: dict, plant: LTIPlant, out: Path):
+    """One scenario's part of the report from its computed results ``res`` (controller ->
+    ``run_scenario``'s output): the response figure ``<out>/<name>.png`` and the markdown
+    lines (description, the controller x metric table, the learned controller against the
+    best baseline)."""
+    zoom = None if (sc.noisy or sc.schedule_steps is not None) else min(sc.steps, 40)
+    fig = plot_responses(
+        {c: r["traj"] for c, r in res.items()},
+        plant=plant,
+        steps=zoom,
+        title=f"{name}: {sc.description}",
+    )
+    fig.savefig(out / f"{name}.png", dpi=90)
+    metrics = {c: r["summary"] for c, r in res.items()}
+    md = [
+        f"## {name}",
+        "",
+        sc.description + f" ({sc.y0.shape[0]} episodes x "
+        f"{len(sc.noise_seeds)} seeds, {sc.steps} steps)",
+        "",
+        "Estimator baselines tuned to this scenario's stated noise: "
+        + describe_tuning(tuned)
+        + ".",
+        "",
+        "| controller | " + " | ".join(h for _, h in REPORT_METRICS) + " | IAE range |",
+        "|---" * (len(REPORT_METRICS) + 2) + "|",
+    ]
+    for c, s in metrics.items():
+        cells = [f"{s[k]:.3g}" for k, _ in REPORT_METRICS]
+        spread = f"{s['iae_seed_min']:.3g}-{s['iae_seed_max']:.3g}"
+        md.append(f"| {c} | " + " | ".join(cells) + f" | {spread} |")
+    best, best_iae = best_baseline(metrics)
+    md += [""] + [
+        f"`{c}` IAE {s['mean_iae']:.3g} = {s['mean_iae'] / best_iae:.2f}x the best "
+        f"baseline on this scenario, `{best}` ({best_iae:.3g})."
+        for c, s in metrics.items()
+        if c.startswith("ddpg")
+    ]
+    return md + ["", f"![{name}]({name}.png)", ""]
+
+
 @contextlib.contextmanager
 def _report_lock(out: Path, run_dir: Path):
     """The report directory's lock: one evaluation writes a run's ``report/`` at a time
@@ -459,42 +500,7 @@ def evaluate_run(
             sc_ctrls = {**ctrls, **tuned}
             res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in sc_ctrls.items()}
             metrics[name] = {c: r["summary"] for c, r in res.items()}
-            zoom = None if (sc.noisy or sc.schedule_steps is not None) else min(sc.steps, 40)
-            fig = plot_responses(
-                {c: r["traj"] for c, r in res.items()},
-                plant=plant,
-                steps=zoom,
-                title=f"{name}: {sc.description}",
-            )
-            fig.savefig(out / f"{name}.png", dpi=90)
-            md += [
-                f"## {name}",
-                "",
-                sc.description + f" ({sc.y0.shape[0]} episodes x "
-                f"{len(sc.noise_seeds)} seeds, {sc.steps} steps)",
-                "",
-                "Estimator baselines tuned to this scenario's stated noise: "
-                + describe_tuning(tuned)
-                + ".",
-                "",
-                "| controller | " + " | ".join(h for _, h in REPORT_METRICS) + " | IAE range |",
-                "|---" * (len(REPORT_METRICS) + 2) + "|",
-            ]
-            for c, s in metrics[name].items():
-                cells = [f"{s[k]:.3g}" for k, _ in REPORT_METRICS]
-                md.append(
-                    f"| {c} | "
-                    + " | ".join(cells)
-                    + f" | {s['iae_seed_min']:.3g}-{s['iae_seed_max']:.3g} |"
-                )
-            best, best_iae = best_baseline(metrics[name])
-            md += [""] + [
-                f"`{c}` IAE {s['mean_iae']:.3g} = {s['mean_iae'] / best_iae:.2f}x the best "
-                f"baseline on this scenario, `{best}` ({best_iae:.3g})."
-                for c, s in metrics[name].items()
-                if c.startswith("ddpg")
-            ]
-            md += ["", f"![{name}]({name}.png)", ""]
+            md += _render_scenario(name, sc, res, tuned, plant, out)
         if model_error:
             grid = run_model_error(
                 me_ctrls,
