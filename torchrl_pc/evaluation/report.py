@@ -92,9 +92,13 @@ def deployed_controller(run_dir: str | Path, *, key: str = "run_dir"):
     actor = lambda obs: policy(obs.float())  # noqa: E731  (the export takes float32)
     if record.trim is None:
         return actor
-    plant = record.plant
-    kwargs = trim_settings(record.trim, plant.y_bounds, plant=plant)
-    return IntegralTrim(actor, record.layout, **kwargs)
+    return _inside_trim(actor, record.trim, record.layout, record.plant)
+
+
+def _inside_trim(actor, trim: dict, layout: dict, plant: LTIPlant) -> IntegralTrim:
+    """``actor`` inside the recorded ``trim``, its anti-windup at ``plant``'s bounds: the
+    controller a trimmed run is judged as."""
+    return IntegralTrim(actor, layout, **trim_settings(trim, plant.y_bounds, plant=plant))
 
 
 def resolve_mpc_horizon(plant: LTIPlant, mpc_horizon: int | None) -> int:
@@ -148,9 +152,7 @@ def controllers_for(
     if trim is not None:
         if layout is None:
             raise ValidationError("a trimmed policy needs the observation layout")
-        ctrls["ddpg + trim"] = IntegralTrim(
-            policy, layout, **trim_settings(trim, plant.y_bounds, plant=plant)
-        )
+        ctrls["ddpg + trim"] = _inside_trim(policy, trim, layout, plant)
     if plant.name in PAPER_PLANTS or pi_lambda is not None:
         ctrls[f"PI (IMC, lambda={lam:g})"] = PIController(plant, lam)
     ctrls.update(
@@ -358,11 +360,13 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
     return rows
 
 
-def _render_scenario(name: str, sc, res: dict, tuned: dict, plant: LTIPlant, out: Path):
+def _render_scenario(
+    name: str, sc, res: dict, metrics: dict, tuned: dict, plant: LTIPlant, out: Path
+):
     """One scenario's part of the report from its computed results ``res`` (controller ->
-    ``run_scenario``'s output): the response figure ``<out>/<name>.png`` and the markdown
-    lines (description, the controller x metric table, the learned controller against the
-    best baseline)."""
+    ``run_scenario``'s output) and their ``metrics`` (controller -> summary): the response
+    figure ``<out>/<name>.png`` and the markdown lines (description, the controller x
+    metric table, the learned controller against the best baseline)."""
     zoom = None if (sc.noisy or sc.schedule_steps is not None) else min(sc.steps, 40)
     fig = plot_responses(
         {c: r["traj"] for c, r in res.items()},
@@ -371,7 +375,6 @@ def _render_scenario(name: str, sc, res: dict, tuned: dict, plant: LTIPlant, out
         title=f"{name}: {sc.description}",
     )
     fig.savefig(out / f"{name}.png", dpi=90)
-    metrics = {c: r["summary"] for c, r in res.items()}
     md = [
         f"## {name}",
         "",
@@ -500,7 +503,7 @@ def evaluate_run(
             sc_ctrls = {**ctrls, **tuned}
             res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in sc_ctrls.items()}
             metrics[name] = {c: r["summary"] for c, r in res.items()}
-            md += _render_scenario(name, sc, res, tuned, plant, out)
+            md += _render_scenario(name, sc, res, metrics[name], tuned, plant, out)
         if model_error:
             grid = run_model_error(
                 me_ctrls,
