@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "$(TORCH_SPEC)"
-	$(PY) -m pip install --quiet -e ".[dev,docs,ray,sb3]"
+	$(PY) -m pip install --quiet -e ".[dev,docs,ray,sb3,pcgym]"
 	touch $(STAMP)
 
 train: $(STAMP)

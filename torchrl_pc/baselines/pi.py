@@ -209,7 +209,11 @@ def loop_fits(plant: LTIPlant, *, decouple: bool | None = None) -> list[dict]:
     """The low-order model of each loop an engineer tunes from: :func:`fopdt_fit` for a
     stable plant (``kind`` ``"fopdt"``), :func:`integrating_fit` for an integrating one,
     :func:`unstable_fit` for an open-loop unstable one. Every dict has ``kind``, ``k``
-    and ``theta``; ``tau`` where the model has a time constant."""
+    and ``theta``; ``tau`` where the model has a time constant. A nonlinear plant's loops
+    are fitted on its linearisation at the operating point."""
+    from torchrl_pc.baselines.operating_point import design_model
+
+    plant = design_model(plant)
     if plant.integrating:
         return integrating_fit(plant)
     if plant.unstable:

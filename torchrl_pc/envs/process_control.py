@@ -1,4 +1,4 @@
-"""A batched TorchRL environment over one discretised LTI plant.
+"""A batched TorchRL environment over one discretised LTI plant or a nonlinear process.
 
 ``ProcessControlEnv(plant, batch_size=[N])`` steps N copies of the plant in one
 tensor operation. Each copy tracks its own setpoint; episodes follow the
@@ -56,6 +56,7 @@ from torchrl_pc.envs.setpoints import (
 )
 from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import Box, LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
 from torchrl_pc.validation import check_int
 from torchrl_pc.validation import ValidationError
 
@@ -112,6 +113,13 @@ def _reachable_outputs(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> tuple[f
         ends = torch.stack([y_bounds.low, y_bounds.high])
         held = ~_unreachable(plant, u_bounds, ends)
         reach = [float(ends[0, 0]), float(ends[1, 0])] if held.all() else [0.0, 0.0]
+    elif isinstance(plant, NonlinearPlant):  # its rest outputs over the input box
+        reach = list(plant.output_range()) if plant.n_u == 1 else [0.0, 0.0]
+        if plant.n_u > 1:
+            raise ValidationError(
+                f"plant {plant.name!r}: a one-output nonlinear plant needs one input, it has "
+                f"{plant.n_u}"
+            )
     else:
         g = plant.dc_gain[0]  # each input at whichever end lowers, then raises, the output
         reach = [
@@ -263,8 +271,10 @@ class ProcessControlEnv(EnvBase):
         seed: int | None = None,
         device="cpu",
     ):
-        if not isinstance(plant, LTIPlant):
-            raise TypeError(f"plant must be an LTIPlant, got {type(plant).__name__}")
+        if not isinstance(plant, (LTIPlant, NonlinearPlant)):
+            raise TypeError(
+                f"plant must be an LTIPlant or a NonlinearPlant, got {type(plant).__name__}"
+            )
         if isinstance(batch_size, int):
             batch_size = [batch_size]
         batch_size = torch.Size(batch_size)
@@ -302,7 +312,10 @@ class ProcessControlEnv(EnvBase):
             self.setpoint_sampler = _default_sampler(plant, self.u_box, self.y_box)
         else:
             self.setpoint_sampler = _setpoint_sampler(setpoints, plant, self.u_box, self.y_box)
-        if initial_outputs is None:
+        if initial_outputs is None and isinstance(plant, NonlinearPlant) and plant.n_y == 1:
+            low, high = _reachable_outputs(plant, self.u_box, self.y_box)  # at rest, held
+            initial_outputs = {"kind": "range", "low": low, "high": high}
+        elif initial_outputs is None:
             initial_outputs = "range" if plant.n_y == 1 else "reachable"
         self.initial_sampler = make_sampler(initial_outputs, plant, self.u_box, self.y_box)
         if self.initial_sampler.n_y != plant.n_y:
@@ -331,15 +344,23 @@ class ProcessControlEnv(EnvBase):
         self._dist_out = [d for d in disturbance if d.where == "output"]
 
         dev = self.device
-        self._A_T = plant.A.T.contiguous().to(dev)
-        self._B_T = plant.B.T.contiguous().to(dev)
-        self._C_T = plant.C.T.contiguous().to(dev)
-        self._D_T = plant.D.T.contiguous().to(dev)
-        self._has_d = bool((plant.D != 0).any())
-        # Rest state and input for a wanted output (LTIPlant.rest, linear in y), precomputed
-        # once for fast resets: row i holds the rest point of y = e_i.
-        y_to_x, y_to_u = plant.rest(torch.eye(plant.n_y, dtype=_F64))
-        self._y_to_x, self._y_to_u = y_to_x.to(dev), y_to_u.to(dev)  # [n_y, n_x], [n_y, n_u]
+        self._nonlinear = isinstance(plant, NonlinearPlant)
+        if self._nonlinear:  # stepped by its integrator, rest points by Newton at each reset
+            if str(dev) != "cpu":
+                raise ValidationError(
+                    f"device={dev}: a nonlinear plant's env runs on the CPU (its model and "
+                    "rest-point solver are plain torch functions on CPU tensors)"
+                )
+        else:
+            self._A_T = plant.A.T.contiguous().to(dev)
+            self._B_T = plant.B.T.contiguous().to(dev)
+            self._C_T = plant.C.T.contiguous().to(dev)
+            self._D_T = plant.D.T.contiguous().to(dev)
+            self._has_d = bool((plant.D != 0).any())
+            # Rest state and input for a wanted output (LTIPlant.rest, linear in y),
+            # precomputed once for fast resets: row i holds the rest point of y = e_i.
+            y_to_x, y_to_u = plant.rest(torch.eye(plant.n_y, dtype=_F64))
+            self._y_to_x, self._y_to_u = y_to_x.to(dev), y_to_u.to(dev)  # [n_y, n_x], [n_y, n_u]
         self._u_low, self._u_high = self.u_box.low.to(dev), self.u_box.high.to(dev)
         self._u_span = self._u_high - self._u_low
         self._y_low, self._y_high = self.y_box.low.to(dev), self.y_box.high.to(dev)
@@ -351,6 +372,12 @@ class ProcessControlEnv(EnvBase):
 
         n = batch_size[0]
         self.n_envs = n
+        if family is not None and self._nonlinear:
+            raise ValidationError(
+                f"plant.family: plant {plant.name!r} is nonlinear; families (model error) are "
+                "built for LTI plants only so far: train on the plant alone, or on its "
+                "linearisation (plant.linearize()) with a family"
+            )
         if family is not None:
             if not isinstance(family, PlantFamily):
                 raise TypeError(f"family must be a PlantFamily, got {type(family).__name__}")
@@ -642,7 +669,10 @@ class ProcessControlEnv(EnvBase):
                 if y_set is None
                 else self._check_targets(y_set, "y_set0", check_box=True)[idx]
             )
-            if self._m is None:
+            if self._nonlinear:
+                x0, u_rest = self.plant.rest(new_y0)
+                y_true = self.plant.output(x0)
+            elif self._m is None:
                 u_rest = new_y0 @ self._y_to_u
                 x0 = new_y0 @ self._y_to_x
                 y_true = x0 @ self._C_T + u_rest @ self._D_T
@@ -708,7 +738,10 @@ class ProcessControlEnv(EnvBase):
         for d in self._dist_in:
             u_p = u_p + d.value(st.t, n_envs=n)
         x_prev = st.x
-        if self._m is None:
+        if self._nonlinear:
+            st.x = self.plant.step(st.x, u_p)[0]
+            y = self.plant.output(st.x)
+        elif self._m is None:
             st.x = torch.addmm(u_p @ self._B_T, st.x, self._A_T)
             y = st.x @ self._C_T
             if self._has_d:
@@ -916,6 +949,9 @@ def _resolve_box(given, default: Box | None, n: int, name: str) -> Box:
 def _unreachable(plant: LTIPlant, u_box: Box, values: torch.Tensor) -> torch.Tensor:
     """``[K]`` mask of setpoints no constant input in the box holds at steady state."""
     x, u = plant.rest(values)  # [K, n_x], [K, n_u]: least squares where no rest point holds
+    if isinstance(plant, NonlinearPlant):
+        held = plant.rest_miss(x, u, values) <= 1e-6
+        return ~(held & u_box.contains(u, atol=1e-6 * float(u_box.range.max())))
     miss = torch.cat(
         [x @ plant.C.T + u @ plant.D.T - values, x - x @ plant.A.T - u @ plant.B.T], -1
     )

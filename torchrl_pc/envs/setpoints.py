@@ -111,7 +111,10 @@ class ReachableSetpoints(SetpointSampler):
     def __init__(
         self, plant: LTIPlant, u_bounds: Box, y_bounds: Box, *, max_spread: float | None = None
     ):
-        self.gain = plant.dc_gain
+        # the rest output of a constant input: y = G(1) u, or a nonlinear plant's rest point
+        self.steady_output = getattr(plant, "steady_output", None) or (
+            lambda u, g=plant.dc_gain: u @ g.T
+        )
         self.u_bounds, self.y_bounds = u_bounds, y_bounds
         self.max_spread = max_spread
         self.n_y = plant.n_y
@@ -134,7 +137,7 @@ class ReachableSetpoints(SetpointSampler):
                 + torch.rand(m, self.u_bounds.n, generator=generator, dtype=torch.float64)
                 * self.u_bounds.range
             )
-            y = u @ self.gain.T
+            y = self.steady_output(u)
             y = y[self._accept(y)][: n - filled]
             out[filled : filled + y.shape[0]] = y
             filled += y.shape[0]

@@ -9,6 +9,12 @@ output time ``t >= 20`` and the mean ``|e|`` over the last 100 steps is at most
 **MIMO (distillation column)**: 12 reachable setpoint pairs (``|y1 - y2| <= 0.5``)
 and 3 initial steady states, drawn with seed 2017; 200 steps; settled when every
 output stays within 0.1 of its setpoint over the last 50 steps; solved: all 36.
+
+**One-output nonlinear plants** (:func:`wide_range_criterion`): the SISO episodes laid
+over the outputs a bounded input holds at rest (11 setpoints from 5 % to 95 % of that
+range, from its bottom, middle and top), the band and final tolerance 1 % and 0.2 % of the
+output box (the paper's 0.1 and 0.02 of its box of 10), so every episode crosses the
+operating range where the local gain changes.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.envs.setpoints import ReachableSetpoints
 from torchrl_pc.evaluation.metrics import aggregate, episode_metrics, tracking_error
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
 from torchrl_pc.validation import ValidationError
 
 __all__ = [
@@ -31,6 +38,7 @@ __all__ = [
     "SolvedCriterion",
     "siso_criterion",
     "mimo_criterion",
+    "wide_range_criterion",
     "criterion_for",
     "scaled_criterion",
     "mpc_horizon_for",
@@ -163,6 +171,27 @@ def siso_criterion(y_bounds=(0.0, 10.0)) -> SolvedCriterion:
     )
 
 
+def wide_range_criterion(plant: NonlinearPlant) -> SolvedCriterion:
+    """A one-output nonlinear plant's episodes (see the module docstring)."""
+    lo, hi = plant.output_range()
+    span = hi - lo
+    box = float(plant.y_bounds.range[0])
+    sets = torch.linspace(lo + 0.05 * span, hi - 0.05 * span, 11, dtype=torch.float64)
+    starts = sets[[0, 5, 10]]
+    y0 = starts.repeat_interleave(sets.numel()).unsqueeze(-1)
+    ys = sets.repeat(starts.numel()).unsqueeze(-1)
+    return SolvedCriterion(
+        y0,
+        ys,
+        steps=200,
+        band=0.01 * box,
+        band_from=20,
+        final_window=100,
+        final_tol=0.002 * box,
+        name="wide_range",
+    )
+
+
 def mimo_criterion(
     plant: LTIPlant,
     *,
@@ -200,7 +229,10 @@ def criterion_for(plant: LTIPlant, y_bounds=None) -> SolvedCriterion:
     so the final window still follows. "Solved" then means as settled as a good
     model-based controller gets, on any plant. Cached per plant.
     """
-    if plant.n_y == 1:
+    nonlinear = isinstance(plant, NonlinearPlant)
+    if plant.n_y == 1 and nonlinear:
+        base = wide_range_criterion(plant)
+    elif plant.n_y == 1:
         yb = y_bounds or (float(plant.y_bounds.low[0]), float(plant.y_bounds.high[0]))
         base = siso_criterion(yb)
     else:
@@ -208,13 +240,24 @@ def criterion_for(plant: LTIPlant, y_bounds=None) -> SolvedCriterion:
     if plant.name in PAPER_PLANTS:
         return base
     key = (
-        b"".join(
-            t.numpy().tobytes()
-            for t in (plant.A, plant.B, plant.C, plant.D, plant.u_bounds.low, plant.u_bounds.high)
+        repr((repr(plant), y_bounds)).encode()
+        if nonlinear
+        else (
+            b"".join(
+                t.numpy().tobytes()
+                for t in (
+                    plant.A,
+                    plant.B,
+                    plant.C,
+                    plant.D,
+                    plant.u_bounds.low,
+                    plant.u_bounds.high,
+                )
+            )
+            + repr(
+                (plant.dt, y_bounds, plant.y_bounds.low.tolist(), plant.y_bounds.high.tolist())
+            ).encode()
         )
-        + repr(
-            (plant.dt, y_bounds, plant.y_bounds.low.tolist(), plant.y_bounds.high.tolist())
-        ).encode()
     )
     if key not in _SCALED:
         _SCALED[key] = scaled_criterion(plant, base)
@@ -241,6 +284,7 @@ def scaled_criterion(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
     with the plant's model (never before ``base.band_from``), the episodes lengthened so
     the final window follows."""
     from torchrl_pc.baselines.mpc import MPCController
+    from torchrl_pc.baselines.operating_point import on_plant
     from torchrl_pc.envs.process_control import _unreachable
 
     keep = ~_unreachable(plant, plant.u_bounds, base.y_set)
@@ -256,7 +300,8 @@ def scaled_criterion(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
         )
     steps = base.steps * 3  # room to settle a slow plant; trimmed below
     env = ProcessControlEnv(plant, batch_size=[y0.shape[0]], settle_steps=0, max_steps=steps)
-    mpc = MPCController(plant, horizon=mpc_horizon_for(plant))
+    horizon = mpc_horizon_for(plant)
+    mpc = on_plant(lambda model: MPCController(model, horizon=horizon), plant)
     traj = run_episodes(mpc, env, y0=y0, y_set=y_set, steps=steps)
     settle = int(trajectory_metrics(traj, env, band=base.band)["settling_step"].max())
     band_from = max(base.band_from, math.ceil(1.2 * settle))

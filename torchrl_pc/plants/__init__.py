@@ -1,4 +1,5 @@
-"""Plants: discretised LTI systems, the paper's two, and a catalogue of textbook loops."""
+"""Plants: discretised LTI systems, the paper's two, a catalogue of textbook loops, and
+nonlinear processes (batched ODEs) with their linearisations."""
 
 from torchrl_pc.plants.catalogue import (
     DISTILLATION_GAINS,
@@ -20,10 +21,25 @@ from torchrl_pc.plants.catalogue import (
     quadruple_tank_nmp,
 )
 from torchrl_pc.plants.lti import Box, LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant, OperatingPoint
+from torchrl_pc.plants.nonlinear_catalogue import (
+    NONLINEAR_PLANTS,
+    PCGYM_CSTR_TASK,
+    cstr,
+    four_tank,
+    four_tank_nmp,
+)
 
 __all__ = [
     "Box",
     "LTIPlant",
+    "NonlinearPlant",
+    "OperatingPoint",
+    "cstr",
+    "four_tank",
+    "four_tank_nmp",
+    "NONLINEAR_PLANTS",
+    "PCGYM_CSTR_TASK",
     "paper_machine",
     "distillation_column",
     "fopdt",

@@ -1,0 +1,284 @@
+"""Nonlinear plants: the integrator, rest points, linearisation, the env and the linear
+baselines designed at one operating point."""
+
+import importlib.util
+import math
+
+import control
+import numpy as np
+import pytest
+import scipy.integrate
+import torch
+
+from torchrl_pc.baselines import MPCController, PIController
+from torchrl_pc.baselines.operating_point import AtOperatingPoint, design_model, on_plant
+from torchrl_pc.envs import ProcessControlEnv
+from torchrl_pc.evaluation.criterion import criterion_for
+from torchrl_pc.plants import (
+    EXOTHERMIC_CSTR,
+    PCGYM_CSTR_TASK,
+    LTIPlant,
+    NonlinearPlant,
+    cstr,
+    fopdt,
+    four_tank,
+    four_tank_nmp,
+)
+from torchrl_pc.validation import ValidationError
+
+F64 = torch.float64
+
+
+def test_rk4_is_fourth_order_on_a_linear_ode():
+    """x' = a x + b u from x0 under a constant u: x(t) = x_ss + (x0 - x_ss) e^{a t}; the
+    error over one sample falls 16-fold (order 4) when the substeps double."""
+    a, b, u, x0 = -1.5, 2.0, 0.7, 0.3
+    exact = -b * u / a + (x0 + b * u / a) * math.exp(a * 1.0)
+    errors = []
+    for n in (4, 8, 16, 32):
+        plant = NonlinearPlant(
+            lambda x, v: a * x + b * v, [0], x_op=[0.0], u_op=[0.0], dt=1.0, substeps=50,
+            u_bounds=(0.0, 1.0), y_bounds=(0.0, 4.0),
+        )  # fmt: skip
+        x = plant._advance(torch.tensor([[x0]], dtype=F64), torch.tensor([[u]], dtype=F64), n)
+        errors.append(abs(float(x) - exact))
+    orders = [math.log2(errors[i] / errors[i + 1]) for i in range(3)]
+    assert all(3.9 < q < 4.3 for q in orders), orders
+
+
+def test_simulation_matches_an_independent_integrator_on_the_cstr():
+    """The batched RK4 against scipy's adaptive Radau (tight tolerances), zero-order hold
+    on a varying input sequence, through the CSTR's fast, strongly nonlinear kinetics."""
+    plant = cstr()
+    p = EXOTHERMIC_CSTR
+    u = torch.tensor([296.0, 301.5, 299.0, 302.0, 295.0, 300.0] * 4, dtype=F64).unsqueeze(-1)
+    x0 = torch.tensor([0.8, 330.0], dtype=F64)  # pc-gym's start, off the rest point
+    xs, ys = plant.simulate(u, x0)
+
+    def rhs(t, x, tc):
+        k = p["k0"] * math.exp(-p["EoverR"] / x[1]) * x[0]
+        return [
+            p["q"] / p["V"] * (p["Caf"] - x[0]) - k,
+            p["q"] / p["V"] * (p["Tf"] - x[1])
+            + p["mdelH"] / (p["rho"] * p["Cp"]) * k
+            + p["UA"] / (p["rho"] * p["Cp"] * p["V"]) * (tc - x[1]),
+        ]
+
+    x, ref = x0.numpy(), []
+    for tc in u[:, 0].tolist():
+        ref.append(x)
+        x = scipy.integrate.solve_ivp(
+            rhs, (0.0, plant.dt), x, args=(tc,), method="Radau", rtol=1e-11, atol=1e-12
+        ).y[:, -1]
+    ref = np.array(ref)
+    np.testing.assert_allclose(xs.numpy(), ref, rtol=1e-6)
+    np.testing.assert_allclose(ys[:, 0].numpy(), ref[:, 0], rtol=1e-6)
+
+
+def test_linearisation_matches_finite_differences_and_the_zero_order_hold():
+    plant = cstr()
+    op = plant.operating_point
+    eps = 1e-6
+    fx = np.zeros((2, 2))
+    fu = np.zeros((2, 1))
+    for i in range(2):
+        d = torch.zeros(2, dtype=F64)
+        d[i] = eps * float(plant.x_scale[i])
+        hi = plant.f((op.x + d).unsqueeze(0), op.u.unsqueeze(0))[0]
+        lo = plant.f((op.x - d).unsqueeze(0), op.u.unsqueeze(0))[0]
+        fx[:, i] = ((hi - lo) / (2 * d[i])).numpy()
+    du = torch.tensor([eps * 300.0], dtype=F64)
+    hi = plant.f(op.x.unsqueeze(0), (op.u + du).unsqueeze(0))[0]
+    lo = plant.f(op.x.unsqueeze(0), (op.u - du).unsqueeze(0))[0]
+    fu[:, 0] = ((hi - lo) / (2 * du)).numpy()
+    ref = LTIPlant.from_control(control.ss(fx, fu, [[1.0, 0.0]], [[0.0]]), dt=plant.dt)
+    lin = plant.linear
+    np.testing.assert_allclose(lin.A.numpy(), ref.A.numpy(), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(lin.B.numpy(), ref.B.numpy(), rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(lin.C.numpy(), [[1.0, 0.0]])
+    # deviation variables: the boxes shifted by the operating point
+    assert lin.u_bounds.low.tolist() == [295.0 - float(op.u[0])]
+    assert torch.allclose(lin.y_bounds.high, plant.y_bounds.high - op.y)
+
+
+def test_linearising_a_linear_ode_gives_its_lti_model():
+    ac = np.array([[-0.2, 0.1], [0.0, -0.05]])
+    bc = np.array([[0.0], [0.3]])
+    plant = NonlinearPlant(
+        lambda x, u: x @ torch.as_tensor(ac).T + u @ torch.as_tensor(bc).T,
+        lambda x: x[:, :1] + 0.5 * x[:, 1:],
+        x_op=[0.0, 0.0], u_op=[0.0], dt=2.0, u_bounds=(-1, 1), y_bounds=(-5, 5),
+    )  # fmt: skip
+    ref = LTIPlant.from_control(control.ss(ac, bc, [[1.0, 0.5]], [[0.0]]), dt=2.0)
+    lin = plant.linear
+    for m in "ABC":
+        np.testing.assert_allclose(getattr(lin, m).numpy(), getattr(ref, m).numpy(), atol=1e-12)
+    # and its simulation is the LTI model's, to the integrator's accuracy
+    u = torch.linspace(-1, 1, 30, dtype=F64).unsqueeze(-1)
+    np.testing.assert_allclose(plant.simulate(u)[1], ref.simulate(u)[1], atol=1e-8)
+
+
+def test_rest_points_and_steady_states_agree():
+    plant = cstr()
+    y = torch.tensor([[0.84], [0.88], [0.92]], dtype=F64)
+    x, u = plant.rest(y)
+    assert float(plant.rest_miss(x, u, y).max()) < 1e-10
+    torch.testing.assert_close(plant.output(x), y)
+    x2, y2 = plant.steady_state(u)
+    torch.testing.assert_close(x2, x)
+    assert (u[1:] < u[:-1]).all()  # more cooling (lower Tc), less conversion, higher Ca
+    lo, hi = plant.output_range()
+    assert 0.83 < lo < 0.84 and 0.92 < hi < 0.93  # Tc 302 K and 295 K on the low branch
+
+
+def test_the_cstr_local_gain_changes_severalfold_over_the_input_box():
+    """What makes it a wide-range problem: the local gain at the hot end of the box is
+    several times the cold end's."""
+    plant = cstr()
+    gains = []
+    for tc in (295.0, 302.0):
+        x, _ = plant.steady_state(torch.tensor([tc], dtype=F64))
+        lin = plant.linearize(x, [tc])
+        gains.append(abs(float(lin.dc_gain[0, 0])))
+    assert gains[1] > 3 * gains[0]
+
+
+def test_bad_models_are_refused_with_the_reason():
+    box = {"dt": 1.0, "u_bounds": (0.0, 1.0), "y_bounds": (0.0, 4.0)}
+    with pytest.raises(ValidationError, match=r"dx/dt of shape \[N, n_x\]"):
+        NonlinearPlant(lambda x, u: x[:, :1], [0], x_op=[1.0, 1.0], u_op=[0.0], **box)
+    with pytest.raises(ValidationError, match="non-finite derivatives"):
+        NonlinearPlant(lambda x, u: x / 0.0, [0], x_op=[1.0], u_op=[0.0], **box)
+    with pytest.raises(ValidationError, match=r"not a rest point: f\(x_op, u_op\)"):
+        NonlinearPlant(lambda x, u: u - x, [0], x_op=[0.0], u_op=[0.5], **box)
+    with pytest.raises(ValidationError, match=r"plant.substeps=1 is too coarse"):
+        NonlinearPlant(lambda x, u: -40.0 * x + u, [0], x_op=[0.0], u_op=[0.0], substeps=1,
+                       **box)  # fmt: skip
+    with pytest.raises(ValidationError, match="state indices"):
+        NonlinearPlant(lambda x, u: u - x, [3], x_op=[0.5], u_op=[0.5], **box)
+    with pytest.raises(ValidationError, match="cannot linearise"):
+        cstr().linearize([0.8, 330.0], [300.0])
+
+
+def test_at_rest_solves_the_operating_point():
+    plant = NonlinearPlant.at_rest(
+        lambda x, u: u - 0.5 * torch.sqrt(x), [0], u_op=[0.5], x_guess=[3.0], dt=1.0,
+        u_bounds=(0.1, 1.0), y_bounds=(0.0, 4.0),
+    )  # fmt: skip
+    assert abs(float(plant.operating_point.x[0]) - 1.0) < 1e-10
+    with pytest.raises(ValidationError, match="no rest point found"):
+        NonlinearPlant.at_rest(
+            lambda x, u: 1.0 + x**2 + 0 * u, [0], u_op=[0.5], x_guess=[3.0], dt=1.0,
+            u_bounds=(0.1, 1.0), y_bounds=(0.0, 4.0),
+        )  # fmt: skip
+
+
+def test_env_on_the_cstr_starts_at_rest_and_steps_the_plant():
+    plant = cstr()
+    env = ProcessControlEnv(plant, batch_size=[6], seed=3, settle_steps=0)
+    lo, hi = plant.output_range()
+    td = env.reset()
+    y0 = td["observation"][:, 0].double()
+    assert ((y0 > lo - 1e-6) & (y0 < hi + 1e-6)).all()  # started at rest, held by an input
+    y_set = td["observation"][:, 1].double()
+    assert ((y_set > lo - 1e-6) & (y_set < hi + 1e-6)).all()
+    # holding the rest input keeps the output still; another input moves it as simulate does
+    _, u_rest = plant.rest(y0.unsqueeze(-1))
+    td["action"] = u_rest.float()
+    out = env.step(td)["next"]
+    torch.testing.assert_close(out["observation"][:, 0].double(), y0, atol=2e-4, rtol=0)
+    env.reset_to(y0=torch.full((6, 1), 0.88, dtype=F64))
+    u = torch.full((6, 1), 301.0)
+    td = env.reset_to(y0=torch.full((6, 1), 0.88, dtype=F64))
+    ys = []
+    for _ in range(5):
+        td["action"] = u
+        td = env.step(td)["next"]
+        ys.append(float(td["observation"][0, 0]))
+    x0 = plant.rest_state(torch.tensor([0.88], dtype=F64))
+    ref = plant.simulate(u[:1].double().expand(6, 1), x0)[1][1:, 0]
+    np.testing.assert_allclose(ys[:5], ref.numpy()[:5], rtol=1e-6)
+
+
+def test_env_on_the_four_tank_draws_reachable_targets():
+    plant = four_tank()
+    env = ProcessControlEnv(plant, batch_size=[16], seed=0)
+    td = env.reset()
+    y_set = td["observation"][:, 2:4].double()
+    x, u = plant.rest(y_set)
+    assert float(plant.rest_miss(x, u, y_set).max()) < 1e-8
+    assert plant.u_bounds.contains(u, atol=1e-6).all()
+
+
+def test_families_of_a_nonlinear_plant_are_refused_naming_the_key():
+    from torchrl_pc.plants.family import PlantFamily
+
+    fam = PlantFamily(fopdt(), gain=(0.7, 1.4))
+    with pytest.raises(ValidationError, match="plant.family"):
+        ProcessControlEnv(cstr(), batch_size=[2], family=fam)
+
+
+def test_linear_baselines_at_the_operating_point_settle_the_wide_range_steps():
+    """SIMC PI and MPC + Kalman filter designed on the linearisation at Tc = 298.5 K, run
+    on the nonlinear CSTR over the whole reachable range (the engineer's deployment)."""
+    plant = cstr()
+    crit = criterion_for(plant)
+    assert crit.name == "wide_range_scaled" and crit.band == pytest.approx(0.003)
+    model = design_model(plant)
+    assert isinstance(model, LTIPlant) and model.operating_point is not None
+    for factory in (
+        lambda m: PIController(m, tuning="simc"),
+        lambda m: MPCController(m, horizon=10),
+    ):
+        ctrl = on_plant(factory, plant)
+        assert isinstance(ctrl, AtOperatingPoint)
+        res = crit.evaluate(ctrl, plant)
+        assert res["summary"]["settled_fraction"] == 1.0, res["summary"]
+    assert on_plant(lambda m: PIController(m, tuning="simc"), fopdt()).plant.name == "fopdt"
+
+
+def test_the_non_minimum_phase_four_tank_has_its_negative_rga():
+    g = four_tank_nmp().dc_gain
+    rga11 = float(g[0, 0] * g[1, 1] / (g[0, 0] * g[1, 1] - g[0, 1] * g[1, 0]))
+    assert rga11 < 0
+    g = four_tank().dc_gain
+    assert float(g[0, 0] * g[1, 1] / (g[0, 0] * g[1, 1] - g[0, 1] * g[1, 0])) > 1
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("pcgym") is None,
+    reason="pc-gym is not installed (pip install -e '.[pcgym]'): the agreement with its "
+    "cstr env is not checked",
+)
+def test_the_cstr_agrees_with_pcgym_on_the_same_inputs():
+    """pc-gym's own cstr env (CasADi integrator) and this project's plant, driven by the
+    same coolant sequence from pc-gym's start, give the same concentrations to 1e-4."""
+    from pcgym import make_env
+
+    n = PCGYM_CSTR_TASK["N"]
+    low, high = PCGYM_CSTR_TASK["u_bounds"]
+    env = make_env(
+        {
+            "N": n,
+            "tsim": PCGYM_CSTR_TASK["tsim"],
+            "SP": {"Ca": [0.85] * n},
+            "o_space": {"low": np.array([0.0, 250.0, 0.0]), "high": np.array([2.0, 450.0, 2.0])},
+            "a_space": {"low": np.array([low]), "high": np.array([high])},
+            "x0": np.array([*PCGYM_CSTR_TASK["x0"], 0.85]),
+            "model": "cstr",
+            "normalise_a": False,
+            "normalise_o": False,
+            "noise": False,
+            "integration_method": "casadi",
+        }
+    )
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    tc = rng.uniform(low, high, size=n - 1)  # a pc-gym episode: N - 1 steps
+    ca_pcgym = []
+    for v in tc:
+        obs = env.step(np.array([v]))[0]
+        ca_pcgym.append(float(obs[0]))
+    u = torch.tensor(np.append(tc, tc[-1])).unsqueeze(-1)  # one more: y[t + 1] after u[t]
+    _, y = cstr().simulate(u, torch.tensor(PCGYM_CSTR_TASK["x0"]))
+    np.testing.assert_allclose(y[1:, 0].numpy(), np.array(ca_pcgym), rtol=1e-4)
