@@ -67,6 +67,7 @@ nav:
       - The catalogue: benchmarks/catalogue.md
       - Integrating and unstable plants: integrating_unstable.md
       - The quadruple tank: quadruple_tank.md
+      - Nonlinear plants: nonlinear.md
       - Re-learning: benchmarks/relearn.md
       - Ablations: benchmarks/ablations.md
   - Benchmarks:

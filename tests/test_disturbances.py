@@ -4,11 +4,12 @@ the plant-scaled criterion hold for the baselines on every catalogue plant."""
 import pytest
 import torch
 
-from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
+from torchrl_pc.baselines import PIController, diagonal_pairing_ok
 from torchrl_pc.envs import LoadDisturbance, ProcessControlEnv
 from torchrl_pc.evaluation.criterion import criterion_for, mpc_horizon_for, run_episodes
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
-from torchrl_pc.plants import PLANTS, paper_machine
+from torchrl_pc.baselines.operating_point import design_model, linear_mpc, on_plant
+from torchrl_pc.plants import PLANTS, LTIPlant, paper_machine
 
 
 def _hold(u):
@@ -55,19 +56,21 @@ def test_ramp_and_per_episode_sizes_and_bad_settings():
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(PLANTS))
 def test_scaled_criterion_is_met_by_mpc_and_pi_rejects_loads(name):
-    """On every catalogue plant: the MPC with the plant's model meets the plant-scaled
-    criterion, and SIMC PI brings the output back after both load steps."""
+    """On every catalogue plant: the MPC with the plant's model (a nonlinear plant's
+    linearisation) meets the plant-scaled criterion, and SIMC PI brings the output back
+    after both load steps."""
     plant = PLANTS[name]()
     crit = criterion_for(plant)
     horizon = 10 if name in ("paper_machine", "distillation_column") else mpc_horizon_for(plant)
-    res = crit.evaluate(MPCController(plant, horizon=horizon), plant)
+    res = crit.evaluate(linear_mpc(plant, horizon=horizon), plant)
     assert res["solved"], (name, res["summary"])
     assert crit.steps >= crit.band_from + crit.final_window
     sc = scenarios_for(plant)
     for where in ("input", "output"):
-        decouple = plant.n_y == 1 or not diagonal_pairing_ok(plant)
-        pi = PIController(plant, tuning="simc", decouple=decouple)
+        decouple = plant.n_y == 1 or not diagonal_pairing_ok(design_model(plant))
+        pi = on_plant(lambda m, d=decouple: PIController(m, tuning="simc", decouple=d), plant)
         s = run_scenario(sc[f"disturbance_step_{where}"], pi, plant)
         m = s["summary"]
-        assert m["mean_dist_peak"] > 0.05, (name, where, m)  # the load moved the output ...
+        moved = 0.05 if isinstance(plant, LTIPlant) else 0.005 * float(plant.y_bounds.range.max())
+        assert m["mean_dist_peak"] > moved, (name, where, m)  # the load moved the output ...
         assert m["mean_dist_recovery"] < sc[f"disturbance_step_{where}"].steps - 20, (name, m)

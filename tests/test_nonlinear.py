@@ -282,3 +282,89 @@ def test_the_cstr_agrees_with_pcgym_on_the_same_inputs():
     u = torch.tensor(np.append(tc, tc[-1])).unsqueeze(-1)  # one more: y[t + 1] after u[t]
     _, y = cstr().simulate(u, torch.tensor(PCGYM_CSTR_TASK["x0"]))
     np.testing.assert_allclose(y[1:, 0].numpy(), np.array(ca_pcgym), rtol=1e-4)
+
+
+def test_nmpc_with_the_true_model_beats_the_linearised_mpc_across_the_range():
+    """The oracle: on wide steps across the cstr's range (where the local gain differs
+    severalfold from the operating point's) the NMPC on the true model tracks with a lower
+    IAE than the MPC designed on the linearisation, both settling."""
+    from torchrl_pc.baselines.nmpc import NMPCController
+    from torchrl_pc.baselines.operating_point import linear_mpc
+    from torchrl_pc.evaluation.criterion import run_episodes, trajectory_metrics
+
+    plant = cstr()
+    lo, hi = plant.output_range()
+    y0 = torch.tensor([[lo + 0.1 * (hi - lo)], [hi - 0.1 * (hi - lo)]], dtype=F64)
+    y_set = y0.flip(0)
+    iae = {}
+    for name, ctrl in (("nmpc", NMPCController(plant, horizon=8, max_iter=10)),
+                       ("mpc", linear_mpc(plant, horizon=8))):  # fmt: skip
+        env = ProcessControlEnv(plant, batch_size=[2], settle_steps=0, max_steps=25)
+        traj = run_episodes(ctrl, env, y0=y0, y_set=y_set, steps=25)
+        m = trajectory_metrics(traj, env, band=0.003)
+        assert float((traj["y"][:, -5:] - traj["y_set"][:, -5:]).abs().max()) < 1e-3, name
+        iae[name] = float(m["iae"].mean())
+    assert iae["nmpc"] < iae["mpc"], iae
+    with pytest.raises(ValidationError, match="needs a NonlinearPlant"):
+        NMPCController(fopdt())
+
+
+def test_a_recipe_builds_a_nonlinear_plant_by_name_or_import_path_and_a_run_rebuilds_it():
+    from torchrl_pc.envs import ProcessControlEnv as Env
+    from torchrl_pc.run_record import plant_from_summary, plant_record
+    from torchrl_pc.training import make_plant_from_config
+
+    by_name = make_plant_from_config({"name": "cstr", "y_bounds": [0.75, 0.98]})
+    by_path = make_plant_from_config({"model": "torchrl_pc.plants.nonlinear_catalogue:cstr",
+                                      "kwargs": {"tc_op": 300.0}})  # fmt: skip
+    assert by_name.y_bounds.low.tolist() == [0.75] and by_name.source["factory"] == "cstr"
+    assert float(by_path.operating_point.u[0]) == 300.0
+    env = Env(by_path, batch_size=[2])
+    record = plant_record(by_path, env.u_box, env.y_box)
+    assert record["nonlinear"]["kwargs"] == {"tc_op": 300.0}
+    again = plant_from_summary({"plant": record})
+    assert isinstance(again, NonlinearPlant)
+    torch.testing.assert_close(again.operating_point.x, by_path.operating_point.x)
+    for cfg, key in (
+        ({"model": "no_such_module:f"}, "plant.model='no_such_module:f' does not import"),
+        ({"model": "torchrl_pc.plants"}, "plant.model='torchrl_pc.plants': give"),
+        ({"model": "torchrl_pc.plants:PLANTS"}, "is a dict, not a factory"),
+        ({"name": "cstr", "gain_scale": 2.0}, "plant.gain_scale: not supported"),
+        ({"name": "cstr", "delay": 2}, "plant.delay: not supported"),
+        ({"name": "cstr", "family": {"gain": [0.7, 1.4]}}, "plant.family: not supported"),
+    ):
+        with pytest.raises(ValidationError, match=key.replace("(", r"\(")):
+            make_plant_from_config(cfg)
+
+
+def test_an_ignition_trips_the_interlock_instead_of_a_nan():
+    """An input load past the fold (coolant 302 + 6 K) ignites the CSTR: the runaway is
+    faster than the fixed RK4 step follows, and the interlock (on by default on a nonlinear
+    plant) stops the copy with a finite observation and the penalty of staying there."""
+    from torchrl_pc.envs import LoadDisturbance
+
+    plant = cstr()
+    env = ProcessControlEnv(
+        plant, batch_size=[2], settle_steps=0, max_steps=200,
+        disturbance=LoadDisturbance("input", size=[6.0], at=1),
+    )  # fmt: skip
+    assert env.trip == 1.0
+    td = env.reset_to(y0=torch.full((2, 1), 0.86, dtype=F64))
+    done, rewards = False, []
+    for _ in range(200):
+        td["action"] = torch.full((2, 1), 302.0)
+        out = env.step(td)["next"]
+        assert torch.isfinite(out["observation"]).all()
+        rewards.append(float(out["reward"].min()))
+        td = out
+        if bool(out["terminated"].all()):
+            done = True
+            break
+    assert done and min(rewards) < -1.0  # tripped, with the penalty of the runaway
+    with pytest.raises(ValidationError, match="integrator diverged"):
+        env = ProcessControlEnv(plant, batch_size=[1], settle_steps=0, trip=None,
+                                disturbance=LoadDisturbance("input", size=[6.0], at=1))  # fmt: skip
+        td = env.reset_to(y0=torch.full((1, 1), 0.86, dtype=F64))
+        for _ in range(200):
+            td["action"] = torch.full((1, 1), 302.0)
+            td = env.step(td)["next"]

@@ -495,3 +495,39 @@ def test_a_catalogue_plant_learns_with_the_recipe_defaults(make_cfg, tmp_path):
         ]
     }
     assert iae["deployed"] < iae["pi"] and iae["deployed"] < iae["bare"] / 3, iae
+
+
+@pytest.mark.slow
+def test_the_nonlinear_cstr_learns_with_the_recipe_defaults(make_cfg, tmp_path):
+    """plant=cstr (pc-gym's reactor, states [Ca, T], coolant temperature in [295, 302] K)
+    with every default: the policy meets the wide-range criterion (11 setpoints across the
+    concentrations the box holds, band 1 % of the output box) inside its trim (measured:
+    solved at 10,240 frames in 27 s), the run directory rebuilds the nonlinear plant, and
+    the torch-free controller runs it."""
+    s = train(
+        make_cfg("plant=cstr", "logger.backend=none", "seed=0", "collector.total_frames=40000"),
+        tmp_path,
+        progress=False,
+    )
+    assert s["criterion"] == "wide_range_scaled"
+    assert s["plant"]["nonlinear"]["factory"] == "cstr"
+    assert s["solved"] and s["policy"]["metrics"]["settled_fraction"] == 1.0, s["last_eval"]
+    from torchrl_pc.deploy import Controller
+    from torchrl_pc.evaluation.criterion import criterion_for
+    from torchrl_pc.evaluation.report import deployed_controller
+    from torchrl_pc.plants import NonlinearPlant
+    from torchrl_pc.run_record import RunRecord
+
+    plant = RunRecord.read(tmp_path).plant
+    assert isinstance(plant, NonlinearPlant) and plant.name == "cstr"
+    res = criterion_for(plant).evaluate(deployed_controller(tmp_path), plant, **s["eval_env"])
+    assert res["solved"], res["summary"]
+    ctrl = Controller.load(tmp_path)  # numpy + onnxruntime on the true plant, from rest
+    y0 = 0.86
+    x, u0 = plant.rest(torch.tensor([[y0]], dtype=torch.float64))
+    ctrl.reset([y0], u0=u0[0].numpy())
+    for _ in range(60):
+        y = plant.output(x)
+        u = ctrl.step(y[0].numpy(), [0.91])
+        x, _ = plant.step(x, torch.as_tensor(u, dtype=torch.float64).reshape(1, 1))
+    assert abs(float(plant.output(x)) - 0.91) < 0.003

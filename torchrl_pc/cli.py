@@ -86,7 +86,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _catalogue() -> str:
     """The catalogue as a table: name, channels, sample time, dead time, what it is."""
-    from torchrl_pc.plants.catalogue import PLANTS
+    from torchrl_pc.plants.registry import PLANTS
 
     rows = [("plant=", "u x y", "dt", "dead time", "what it is")]
     for name, factory in PLANTS.items():

@@ -61,6 +61,10 @@ class Controller:
         gain = C @ np.linalg.solve(np.eye(A.shape[0]) - A, B) + D  # the model's G(1)
         self._y_to_u = np.linalg.pinv(gain)
         self.n_y, self.n_u = C.shape[0], B.shape[1]
+        # a nonlinear plant records its linearisation at an operating point: deviations
+        op = p.get("nonlinear") or {}
+        self._y_op = np.asarray(op.get("y_op", np.zeros(self.n_y)), dtype=np.float64)
+        self._u_op = np.asarray(op.get("u_op", np.zeros(self.n_u)), dtype=np.float64)
         env = summary.get("eval_env", {})
         self.history_y, self.history_u = int(env.get("history_y", 0)), int(env.get("history_u", 0))
         self.state: dict[str, np.ndarray] | None = None
@@ -92,10 +96,15 @@ class Controller:
 
     def reset(self, y0, u0=None) -> None:
         """Start the loops at rest: output ``y0`` under input ``u0`` (default: the model's
-        input that holds ``y0``, clipped to the bounds). ``y0 [n_y]`` or ``[B, n_y]``."""
+        input that holds ``y0``, clipped to the bounds; on a nonlinear plant its
+        linearisation's estimate, so pass the input at rest where it is known).
+        ``y0 [n_y]`` or ``[B, n_y]``."""
         y0 = self._rows(y0, self.n_y, "y0")
         b = y0.shape[0]
-        u0 = y0 @ self._y_to_u.T if u0 is None else self._rows(u0, self.n_u, "u0")
+        if u0 is None:  # the model's rest input (a nonlinear plant's: its linearisation's)
+            u0 = self._u_op + (y0 - self._y_op) @ self._y_to_u.T
+        else:
+            u0 = self._rows(u0, self.n_u, "u0")
         u0 = np.clip(np.broadcast_to(u0, (b, self.n_u)), self.u_low, self.u_high)
         f32 = np.float32
         state = {

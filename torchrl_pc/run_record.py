@@ -32,6 +32,8 @@ import torch
 
 from torchrl_pc.atomic import atomic_write_text
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
+from torchrl_pc.plants.registry import build_plant
 from torchrl_pc.validation import ValidationError
 
 __all__ = [
@@ -40,6 +42,7 @@ __all__ = [
     "load_policy",
     "OnnxPolicy",
     "plant_from_summary",
+    "plant_record",
     "layout_from_summary",
     "SUMMARY_FILE",
     "POLICY_FILE",
@@ -121,8 +124,8 @@ class RunRecord:
         return RunRecord.read(source, key=f"{key} (its policy's run)").policy_run(key=key)
 
     @property
-    def plant(self) -> LTIPlant:
-        """The run's plant, from the matrices and bounds the record holds."""
+    def plant(self) -> LTIPlant | NonlinearPlant:
+        """The run's plant, from what the record holds (:func:`plant_from_summary`)."""
         if "plant" not in self.summary:
             raise ValidationError(
                 f"run {self.path}: its {SUMMARY_FILE} records no plant (a re-learning: "
@@ -155,9 +158,51 @@ def layout_from_summary(summary: dict) -> dict[str, slice]:
     return {k: slice(*v) for k, v in summary.get("observation_layout", {}).items()}
 
 
-def plant_from_summary(summary: dict) -> LTIPlant:
-    """Rebuild the run's plant from the matrices ``summary.json`` records."""
+def plant_record(plant, u_box, y_box) -> dict:
+    """What ``summary.json`` records of the run's plant (``u_box``/``y_box`` the env's):
+    the matrices of an LTI plant; for a nonlinear one its source (catalogue name or import
+    path, and the factory's arguments), its operating point and the matrices of its
+    linearisation there (what a torch-free deployment reads), under ``"nonlinear"``."""
+    out = {"name": plant.name, "dt": plant.dt, "time_unit": plant.time_unit}
+    model = plant.linear if isinstance(plant, NonlinearPlant) else plant
+    out.update({k: getattr(model, k).tolist() for k in ("A", "B", "C", "D")})
+    out.update(
+        input_delay=plant.input_delay,
+        u_labels=plant.u_labels,
+        y_labels=plant.y_labels,
+        u_bounds=[u_box.low.tolist(), u_box.high.tolist()],
+        y_bounds=[y_box.low.tolist(), y_box.high.tolist()],
+    )
+    if isinstance(plant, NonlinearPlant):
+        if plant.source is None:
+            raise ValidationError(
+                f"plant {plant.name!r}: a nonlinear plant a run directory can rebuild comes "
+                "from the catalogue (plant.name) or an import path (plant.model)"
+            )
+        op = plant.operating_point
+        out["nonlinear"] = {
+            **plant.source,
+            "substeps": plant.substeps,
+            "x_op": op.x.tolist(),
+            "u_op": op.u.tolist(),
+            "y_op": op.y.tolist(),
+        }
+    return out
+
+
+def plant_from_summary(summary: dict):
+    """Rebuild the run's plant from what ``summary.json`` records (:func:`plant_record`)."""
     p = summary["plant"]
+    if "nonlinear" in p:
+        nl = p["nonlinear"]
+        plant = build_plant(nl["factory"], nl.get("kwargs"), key="summary.json plant")
+        return plant.replace(
+            substeps=nl["substeps"],
+            u_bounds=tuple(p["u_bounds"]),
+            y_bounds=tuple(p["y_bounds"]),
+            u_labels=p["u_labels"],
+            y_labels=p["y_labels"],
+        )
     plant = LTIPlant(
         p["A"],
         p["B"],

@@ -56,6 +56,11 @@ class MPCController:
         ``Q = output_weight * I``.
     move_penalty : float
         ``R = move_penalty * I`` on input moves (default 1e-3).
+    scaled : bool
+        Weigh each output error and input move relative to its box,
+        ``Q = output_weight diag(1 / y_range^2)``, ``R = move_penalty diag(1 / u_range^2)``
+        (default False: in engineering units, as the LTI catalogue's boxes of similar size
+        allow); for plants whose units differ by orders (a reactor's K and mol/L).
     disturbance_model : {"output", "input"}, optional
         Where the estimator's disturbance state enters. Default ``"output"``, and
         ``"input"`` on an integrating plant: there an output disturbance and the
@@ -77,6 +82,7 @@ class MPCController:
         horizon: int = 10,
         output_weight: float = 1.0,
         move_penalty: float = 1e-3,
+        scaled: bool = False,
         meas_noise_var: float = 1e-2,
         disturbance_var: float = 1e-3,
         state_noise_var: float = 1e-6,
@@ -143,8 +149,15 @@ class MPCController:
         S = np.eye(N * n_u) - np.eye(N * n_u, k=-n_u)  # Delta U = S U - E u_prev
         E = np.zeros((N * n_u, n_u))
         E[:n_u] = np.eye(n_u)
-        Qb = output_weight * np.eye(N * n_y)
-        Rb = move_penalty * np.eye(N * n_u)
+        q_w, r_w = np.ones(n_y), np.ones(n_u)
+        if scaled:
+            if plant.y_bounds is None:
+                raise ValidationError("scaled=True needs the plant's output bounds")
+            q_w = 1.0 / plant.y_bounds.range.numpy() ** 2
+            r_w = 1.0 / plant.u_bounds.range.numpy() ** 2
+        self.scaled = bool(scaled)
+        Qb = output_weight * np.diag(np.tile(q_w, N))
+        Rb = move_penalty * np.diag(np.tile(r_w, N))
         self.phi, self.gamma, self.S, self.E, self.Qb, self.Rb = phi, gamma, S, E, Qb, Rb
         self.H = 2 * (gamma.T @ Qb @ gamma + S.T @ Rb @ S)
         self.H = (self.H + self.H.T) / 2

@@ -15,7 +15,7 @@ import torch
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.plants.nonlinear import NonlinearPlant
 
-__all__ = ["AtOperatingPoint", "design_model", "on_plant"]
+__all__ = ["AtOperatingPoint", "design_model", "on_plant", "unwrap", "linear_mpc"]
 
 
 def design_model(plant) -> LTIPlant:
@@ -78,3 +78,20 @@ def on_plant(factory, plant):
     model = plant.linear
     op = model.operating_point
     return AtOperatingPoint(factory(model), op.y, op.u)
+
+
+def unwrap(controller):
+    """The controller inside an :class:`AtOperatingPoint` (itself otherwise): what its
+    tuning is read from."""
+    return controller.controller if isinstance(controller, AtOperatingPoint) else controller
+
+
+def linear_mpc(plant, **kwargs):
+    """The MPC + Kalman filter of ``plant`` (``kwargs`` as
+    :class:`~torchrl_pc.baselines.mpc.MPCController`'s): on a nonlinear plant designed on
+    its linearisation, with weights relative to the boxes (``scaled=True``: a reactor's
+    kelvins and mol/L differ by orders), and run at the operating point."""
+    from torchrl_pc.baselines.mpc import MPCController
+
+    scaled = isinstance(plant, NonlinearPlant)
+    return on_plant(lambda model: MPCController(model, scaled=scaled, **kwargs), plant)

@@ -60,8 +60,8 @@ class EnvConfig:
     """Variance of the process noise added to the applied input."""
     trip: Any = "auto"
     """Interlock: an output this many output ranges outside its box ends the episode with
-    the reward of staying there to its end (``auto``: 1.0 on an open-loop unstable plant,
-    off on any other; null: off)."""
+    the reward of staying there to its end (``auto``: 1.0 on an open-loop unstable plant
+    and on a nonlinear one, off on any other; null: off)."""
 
     def __post_init__(self):
         check_int("env.num_envs", self.num_envs, low=1)

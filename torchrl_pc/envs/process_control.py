@@ -219,7 +219,11 @@ class ProcessControlEnv(EnvBase):
         left (this one included) with ``g = trip_discount``, so running away never pays;
         the tripped copy's plant then holds still until its reset, so an evaluation
         episode that runs on stays finite. ``"auto"`` (default): 1.0 on an open-loop
-        unstable plant (:attr:`LTIPlant.unstable`), no interlock (None) on any other.
+        unstable plant (:attr:`LTIPlant.unstable`) and on a nonlinear one (a reactor can
+        ignite away from its operating point, whatever its stability there), no
+        interlock (None) on any other. On a nonlinear plant a copy whose integration
+        turns non-finite (a runaway faster than the fixed RK4 step follows, as the CSTR's
+        ignition) trips too, held at its last finite state.
     trip_discount : float in (0, 1]
         The discount of that penalty: the learner's own (the recipe passes ``loss.gamma``)
         keeps it on the scale of the values the critic learns; default 1 (the plain sum).
@@ -299,7 +303,7 @@ class ProcessControlEnv(EnvBase):
         self.move_penalty = float(move_penalty)
         self.max_steps, self.settle_steps = int(max_steps), int(settle_steps)
         if isinstance(trip, str) and trip == "auto":  # checked above: auto, None or > 0
-            trip = 1.0 if plant.unstable else None
+            trip = 1.0 if plant.unstable or isinstance(plant, NonlinearPlant) else None
         self.trip = None if trip is None else float(trip)
         if not (isinstance(trip_discount, (int, float)) and 0 < trip_discount <= 1):
             raise ValidationError(f"trip_discount={trip_discount!r}: must be in (0, 1]")
@@ -738,8 +742,21 @@ class ProcessControlEnv(EnvBase):
         for d in self._dist_in:
             u_p = u_p + d.value(st.t, n_envs=n)
         x_prev = st.x
+        diverged = None
         if self._nonlinear:
             st.x = self.plant.step(st.x, u_p)[0]
+            if not bool(torch.isfinite(st.x).all()):  # a runaway the fixed step cannot follow
+                diverged = ~torch.isfinite(st.x).all(-1, keepdim=True) & ~st.tripped
+                if self.trip is None and bool(diverged.any()):
+                    raise ValidationError(
+                        f"plant {self.plant.name!r}: the integrator diverged (non-finite "
+                        f"states) from {x_prev[diverged.squeeze(-1)][:2].tolist()} under the "
+                        f"inputs {u_p[diverged.squeeze(-1)][:2].tolist()}: the plant ran "
+                        f"away faster than plant.substeps={self.plant.substeps} can follow; "
+                        "keep env.trip on (the interlock stops such a copy) or raise "
+                        "plant.substeps"
+                    )
+                st.x = torch.where(diverged | st.tripped, x_prev, st.x)
             y = self.plant.output(st.x)
         elif self._m is None:
             st.x = torch.addmm(u_p @ self._B_T, st.x, self._A_T)
@@ -754,6 +771,13 @@ class ProcessControlEnv(EnvBase):
             st.x = torch.where(st.tripped, x_prev, st.x)
             y = torch.where(st.tripped, st.y, y)
             out = ((y < self._trip_low) | (y > self._trip_high)).any(-1, keepdim=True)
+            if diverged is not None:  # held at its last state, and stopped by the interlock
+                out = out | diverged
+            if self._nonlinear:  # a runaway stops where it crossed the interlock's box
+                new = out & ~st.tripped
+                st.x = torch.where(new, x_prev, st.x)
+                y = torch.where(new, torch.minimum(torch.maximum(y, self._trip_low),
+                                                   self._trip_high), y)  # fmt: skip
             trips, st.tripped = out & ~st.tripped, st.tripped | out
         u_prev = st.u
         st.y, st.u = y, u_c

@@ -283,8 +283,7 @@ def scaled_criterion(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
     reachable episodes, the band from 1.2x the worst settling step of a bounded-input MPC
     with the plant's model (never before ``base.band_from``), the episodes lengthened so
     the final window follows."""
-    from torchrl_pc.baselines.mpc import MPCController
-    from torchrl_pc.baselines.operating_point import on_plant
+    from torchrl_pc.baselines.operating_point import linear_mpc
     from torchrl_pc.envs.process_control import _unreachable
 
     keep = ~_unreachable(plant, plant.u_bounds, base.y_set)
@@ -300,8 +299,7 @@ def scaled_criterion(plant: LTIPlant, base: SolvedCriterion) -> SolvedCriterion:
         )
     steps = base.steps * 3  # room to settle a slow plant; trimmed below
     env = ProcessControlEnv(plant, batch_size=[y0.shape[0]], settle_steps=0, max_steps=steps)
-    horizon = mpc_horizon_for(plant)
-    mpc = on_plant(lambda model: MPCController(model, horizon=horizon), plant)
+    mpc = linear_mpc(plant, horizon=mpc_horizon_for(plant))
     traj = run_episodes(mpc, env, y0=y0, y_set=y_set, steps=steps)
     settle = int(trajectory_metrics(traj, env, band=base.band)["settling_step"].max())
     band_from = max(base.band_from, math.ceil(1.2 * settle))

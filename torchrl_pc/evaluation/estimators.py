@@ -41,6 +41,7 @@ from __future__ import annotations
 import dataclasses
 
 from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
+from torchrl_pc.baselines.operating_point import design_model, linear_mpc, on_plant, unwrap
 from torchrl_pc.plants.lti import LTIPlant
 
 __all__ = [
@@ -100,9 +101,9 @@ def _mpc(plant: LTIPlant, scenario, where: str, horizon: int) -> MPCController:
         "input_noise_var": noise["input_noise_var"],
     }
     if where == "input" and noise["load_walk_var"] is not None:
-        return MPCController(plant, disturbance_var=max(noise["load_walk_var"]), **kw)
+        return linear_mpc(plant, disturbance_var=max(noise["load_walk_var"]), **kw)
     rng = float((plant.u_bounds if where == "input" else plant.y_bounds).range.max())
-    cands = {f: MPCController(plant, disturbance_var=(f * rng) ** 2, **kw) for f in LOAD_DRIFTS}
+    cands = {f: linear_mpc(plant, disturbance_var=(f * rng) ** 2, **kw) for f in LOAD_DRIFTS}
     return _lowest_iae(plant, scenario, cands)[1]
 
 
@@ -123,8 +124,10 @@ def tune_pi_filter(plant: LTIPlant, scenario, *, taus=FILTER_TAUS) -> float:
 
 
 def _pi(plant: LTIPlant, filter_tau: float) -> PIController:
-    decouple = plant.n_y == 1 or not diagonal_pairing_ok(plant)
-    return PIController(plant, tuning="simc", decouple=decouple, filter_tau=filter_tau)
+    decouple = plant.n_y == 1 or not diagonal_pairing_ok(design_model(plant))
+    return on_plant(
+        lambda m: PIController(m, tuning="simc", decouple=decouple, filter_tau=filter_tau), plant
+    )
 
 
 def estimator_baselines(plant: LTIPlant, scenario, *, horizon: int) -> dict:
@@ -142,6 +145,7 @@ def describe_tuning(controllers: dict) -> str:
     """One line stating what the estimator baselines in ``controllers`` were tuned to."""
     parts = []
     for name, c in controllers.items():
+        c = unwrap(c)
         if isinstance(c, MPCController) and name.startswith("MPC + KF"):
             parts.append(f"{name}: V = {c.meas_noise_var:.3g}, W_d = {c.disturbance_var:.3g}")
         elif isinstance(c, PIController) and name == "PI (SIMC) + filter":

@@ -41,7 +41,9 @@ from torchrl_pc.evaluation.model_error import (
 )
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
+from torchrl_pc.baselines.operating_point import design_model, linear_mpc, on_plant, unwrap
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
 from torchrl_pc.run_record import POLICY_FILE, RunRecord
 from torchrl_pc.validation import ValidationError
 
@@ -154,16 +156,17 @@ def controllers_for(
             raise ValidationError("a trimmed policy needs the observation layout")
         ctrls["ddpg + trim"] = _inside_trim(policy, trim, layout, plant)
     if plant.name in PAPER_PLANTS or pi_lambda is not None:
-        ctrls[f"PI (IMC, lambda={lam:g})"] = PIController(plant, lam)
+        ctrls[f"PI (IMC, lambda={lam:g})"] = on_plant(lambda m: PIController(m, lam), plant)
+    decouple = plant.n_y == 1 or not diagonal_pairing_ok(design_model(plant))
     ctrls.update(
         {
-            "PI (SIMC)": PIController(
-                plant, tuning="simc", decouple=plant.n_y == 1 or not diagonal_pairing_ok(plant)
+            "PI (SIMC)": on_plant(
+                lambda m: PIController(m, tuning="simc", decouple=decouple), plant
             ),
-            f"MPC (N={mpc_horizon})": MPCController(plant, horizon=mpc_horizon),
+            f"MPC (N={mpc_horizon})": linear_mpc(plant, horizon=mpc_horizon),
         }
     )
-    if (plant.n_x, plant.n_u, plant.n_y) == (1, 1, 1):
+    if isinstance(plant, LTIPlant) and (plant.n_x, plant.n_u, plant.n_y) == (1, 1, 1):
         ctrls["deadbeat"] = DeadbeatController(plant)
     return ctrls
 
@@ -321,6 +324,8 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
     unit = plant.time_unit
     rows = ["| controller | tuning |", "|---|---|"]
     for name, c in ctrls.items():
+        linearised = c is not unwrap(c)
+        c = unwrap(c)
         if isinstance(c, PIController):
             rule = "SIMC (tau_c = theta)" if c.tuning == "simc" else f"IMC (lambda = {c.lam:g})"
             ti = ", ".join(f"{v:.3g}" for v in c.ti.tolist())
@@ -338,8 +343,14 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
             if plant.n_y > 1:
                 text += "; static decoupler G(1)^-1" if c.decoupled else "; diagonal pairing"
         elif isinstance(c, MPCController):
+            weights = (
+                f"Q = {c.Qb[0, 0]:.3g}, R = {c.Rb[0, 0]:.3g} on moves (1 and 0.001 over the "
+                "squared box ranges)"
+                if c.scaled
+                else f"Q = {c.Qb[0, 0]:g} I, R = {c.Rb[0, 0]:g} I on moves"
+            )
             text = (
-                f"N = {c.N}, Q = {c.Qb[0, 0]:g} I, R = {c.Rb[0, 0]:g} I on moves, input "
+                f"N = {c.N}, {weights}, input "
                 f"bounds; the plant's model ({c.n_x} state{'s' if c.n_x > 1 else ''}, any dead "
                 f"time included); "
                 f"{c.disturbance_model} disturbance in a Kalman filter, V = "
@@ -356,8 +367,18 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
             text = "the model's one-step inverse, clipped to the input bounds (no tuning)"
         else:
             text = "the learned policy (exported actor), bare"
+        if linearised:
+            op = design_model(plant).operating_point
+            text += (
+                f"; designed on the linearisation at u = {_vec(op.u)}, y = {_vec(op.y)} "
+                "(deviation variables)"
+            )
         rows.append(f"| {name} | {text} |")
     return rows
+
+
+def _vec(v: torch.Tensor) -> str:
+    return ", ".join(f"{x:.4g}" for x in v.tolist())
 
 
 def _render_scenario(
@@ -446,6 +467,12 @@ def evaluate_run(
     if isinstance(scenarios, str):
         scenarios = [scenarios]
     plant = record.plant
+    if model_error and isinstance(plant, NonlinearPlant):
+        raise ValidationError(
+            f"model_error=true: the model-error grid perturbs an LTI model's gain, time "
+            f"constants and dead time; plant {plant.name!r} is nonlinear (its linear "
+            "baselines already run off their model, on the true plant)"
+        )
     env_kwargs = record.eval_env
     policy = record.policy()
     _check_policy_fits(policy, summary, plant, run_dir)

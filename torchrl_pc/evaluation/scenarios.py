@@ -18,6 +18,12 @@ scenario                   episodes
                              noise (every plant): estimation is not free
 =========================  ==========================================================
 
+On a one-output nonlinear plant the same scenarios are laid over the outputs a bounded
+input holds (the wide-range criterion's), and each noise variance is scaled from the
+paper machine's output box of 10 to the plant's, ``var x (range / 10)^2`` (input noise by
+the input box), so the names keep their meaning: ``output_noise_0.1`` is noise of the same
+size relative to the box.
+
 The last two are where an estimator must trade tracking against noise; the
 noise-tuned estimator baselines of :mod:`torchrl_pc.evaluation.estimators` read each
 scenario's stated variances (``output_noise_var``, ``input_noise_var``,
@@ -40,6 +46,7 @@ from torchrl_pc.evaluation.criterion import criterion_for, run_episodes, traject
 from torchrl_pc.envs.disturbances import LoadDisturbance, RandomWalkLoad
 from torchrl_pc.evaluation.metrics import aggregate, tracking_error
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
 
 __all__ = ["Scenario", "scenarios_for", "run_scenario", "SISO_SCENARIOS", "MIMO_SCENARIOS"]
 
@@ -122,9 +129,26 @@ class Scenario:
         )
 
 
+def _noise_scales(plant) -> tuple[float, float]:
+    """Output and input noise variance factors: 1 on an LTI plant (the paper's absolute
+    variances), ``(box range / 10)^2`` on a nonlinear one."""
+    if not isinstance(plant, NonlinearPlant):
+        return 1.0, 1.0
+    return (float(plant.y_bounds.range[0]) / 10) ** 2, (float(plant.u_bounds.range[0]) / 10) ** 2
+
+
+def _scaled(var: float, scale: float) -> float:
+    """``var * scale`` to three significant figures (a variance a description states)."""
+    return float(f"{var * scale:.3g}")
+
+
 def _siso(plant: LTIPlant) -> dict[str, Scenario]:
     base = criterion_for(plant)
-    lo, hi = float(plant.y_bounds.low[0]), float(plant.y_bounds.high[0])
+    if isinstance(plant, NonlinearPlant):  # the outputs a bounded input holds
+        lo, hi = float(base.y_set.min()), float(base.y_set.max())
+    else:
+        lo, hi = float(plant.y_bounds.low[0]), float(plant.y_bounds.high[0])
+    ys, us = _noise_scales(plant)
     seeds = [0, 1, 2, 3, 4]
     out = {
         "nominal": Scenario(
@@ -141,18 +165,18 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
             base.y0,
             base.y_set,
             steps=base.steps,
-            output_noise_var=var,
+            output_noise_var=_scaled(var, ys),
             noise_seeds=seeds,
-            description=f"measurement noise of variance {var}",
+            description=f"measurement noise of variance {_scaled(var, ys)}",
         )
     out["input_noise_0.1"] = Scenario(
         "input_noise_0.1",
         base.y0,
         base.y_set,
         steps=base.steps,
-        input_noise_var=0.1,
+        input_noise_var=_scaled(0.1, us),
         noise_seeds=seeds,
-        description="input noise variance 0.1",
+        description=f"input noise variance {_scaled(0.1, us)}",
     )
     span = hi - lo
     plans = torch.tensor([[0.2, 0.8, 0.5], [0.8, 0.3, 0.6], [0.5, 0.9, 0.1]], dtype=torch.float64)
@@ -161,6 +185,7 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
     vals = (lo + span * plans).repeat(starts.numel(), 1)  # [E, K]
     sched_vals = vals.T.unsqueeze(-1).contiguous()  # [K, E, 1]
     for name, ov, iv in (("setpoint_change_out", 0.1, 0.0), ("setpoint_change_inout", 0.1, 0.1)):
+        ov, iv = _scaled(ov, ys), _scaled(iv, us)
         out[name] = Scenario(
             name,
             y0,
@@ -174,7 +199,11 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
             f"{ov}, input noise {iv}",
         )
     g = torch.Generator().manual_seed(6)
-    halves = torch.arange(lo + 0.5, hi, 1.0, dtype=torch.float64)
+    if isinstance(plant, NonlinearPlant):  # between the criterion's setpoints
+        levels = torch.unique(base.y_set)
+        halves, what = 0.5 * (levels[1:] + levels[:-1]), "levels half-way between"
+    else:
+        halves, what = torch.arange(lo + 0.5, hi, 1.0, dtype=torch.float64), "half-integers"
     rand = lo + span * torch.rand(10, generator=g, dtype=torch.float64)
     sets = torch.cat([halves, rand])
     out.update(_disturbance_scenarios(plant, base))
@@ -182,7 +211,7 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
         "unseen_setpoints",
         starts.repeat_interleave(sets.numel()).unsqueeze(-1),
         sets.repeat(starts.numel()).unsqueeze(-1),
-        description="setpoints never shown in training: half-integers and 10 random values",
+        description=f"setpoints never shown in training: {what} and 10 random values",
     )
     return out
 
@@ -225,9 +254,15 @@ def _disturbance_scenarios(plant: LTIPlant, base) -> dict[str, Scenario]:
     size_u = torch.zeros(n, plant.n_u, dtype=torch.float64)
     size_u[:, 0] = 0.1 * ub.range[0] * torch.where(u_rest[:, 0] > ub.center[0], 1.0, -1.0)
     size_y = torch.zeros(n, plant.n_y, dtype=torch.float64)
-    size_y[:, 0] = 0.1 * yb.range[0] * torch.where(y_set[:, 0] > yb.center[0], 1.0, -1.0)
+    # towards the side with room: of the box, or of the held outputs on a nonlinear plant
+    mid = (
+        0.5 * (y_set[:, 0].min() + y_set[:, 0].max())
+        if isinstance(plant, NonlinearPlant)
+        else yb.center[0]
+    )
+    size_y[:, 0] = 0.1 * yb.range[0] * torch.where(y_set[:, 0] > mid, 1.0, -1.0)
     family = "siso" if plant.n_y == 1 else "mimo"
-    noise, seeds = LOAD_NOISE_VAR[family], [0, 1, 2]
+    noise, seeds = _scaled(LOAD_NOISE_VAR[family], _noise_scales(plant)[0]), [0, 1, 2]
     out = {}
     for where, size in (("input", size_u), ("output", size_y)):
         name = f"disturbance_step_{where}"

@@ -4,7 +4,7 @@ nonlinear processes (batched ODEs) with their linearisations."""
 from torchrl_pc.plants.catalogue import (
     DISTILLATION_GAINS,
     EXOTHERMIC_CSTR,
-    PLANTS,
+    LTI_PLANTS,
     WOOD_BERRY,
     delay_dominant,
     distillation_column,
@@ -12,7 +12,6 @@ from torchrl_pc.plants.catalogue import (
     integrating,
     inverse_response,
     lag_dominant,
-    make_plant,
     paper_machine,
     sopdt,
     unstable,
@@ -29,6 +28,7 @@ from torchrl_pc.plants.nonlinear_catalogue import (
     four_tank,
     four_tank_nmp,
 )
+from torchrl_pc.plants.registry import PLANTS, build_plant, make_plant
 
 __all__ = [
     "Box",
@@ -53,7 +53,9 @@ __all__ = [
     "quadruple_tank",
     "quadruple_tank_nmp",
     "make_plant",
+    "build_plant",
     "PLANTS",
+    "LTI_PLANTS",
     "DISTILLATION_GAINS",
     "WOOD_BERRY",
     "EXOTHERMIC_CSTR",

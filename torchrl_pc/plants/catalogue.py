@@ -28,8 +28,7 @@ __all__ = [
     "quadruple_tank_nmp",
     "integrating",
     "unstable",
-    "make_plant",
-    "PLANTS",
+    "LTI_PLANTS",
     "DISTILLATION_GAINS",
     "WOOD_BERRY",
     "QUADRUPLE_TANK",
@@ -407,8 +406,9 @@ def quadruple_tank_nmp(dt: float = 10.0) -> LTIPlant:
     return _quadruple_tank("non_minimum_phase", "quadruple_tank_nmp", dt)
 
 
-#: Catalogue of named plants: name -> factory.
-PLANTS = {
+#: The LTI catalogue: name -> factory (:data:`torchrl_pc.plants.registry.PLANTS` adds the
+#: nonlinear processes).
+LTI_PLANTS = {
     "paper_machine": paper_machine,
     "distillation_column": distillation_column,
     "fopdt": fopdt,
@@ -422,14 +422,3 @@ PLANTS = {
     "quadruple_tank": quadruple_tank,
     "quadruple_tank_nmp": quadruple_tank_nmp,
 }
-
-
-def make_plant(name: str, **kwargs) -> LTIPlant:
-    """Build a catalogue plant by name (see :data:`PLANTS`)."""
-    try:
-        factory = PLANTS[name]
-    except KeyError:
-        raise ValidationError(
-            f"unknown plant {name!r}; the catalogue has {sorted(PLANTS)}"
-        ) from None
-    return factory(**kwargs)

@@ -124,6 +124,14 @@ class NonlinearPlant:
         u_labels=None,
         y_labels=None,
     ):
+        self._args = {
+            "f": f, "h": h, "x_op": x_op, "u_op": u_op, "dt": dt, "substeps": substeps,
+            "u_bounds": u_bounds, "y_bounds": y_bounds, "x_scale": x_scale, "name": name,
+            "time_unit": time_unit, "u_labels": u_labels, "y_labels": y_labels,
+        }  # fmt: skip
+        #: Where the plant came from, for a run directory to rebuild it (``{"factory",
+        #: "kwargs"}``, set by :func:`~torchrl_pc.plants.registry.build_plant`), or None.
+        self.source = None
         if not callable(f):
             raise TypeError(f"f must be callable (x, u) -> dx/dt, got {type(f).__name__}")
         if not callable(h):
@@ -212,6 +220,24 @@ class NonlinearPlant:
                 f"(Newton stopped at {x[0].tolist()}); give a closer guess"
             )
         return cls(f, h, x_op=x[0], u_op=u, **kwargs)
+
+    def replace(self, **changes) -> "NonlinearPlant":
+        """A copy with some constructor arguments changed (validated like a new plant):
+        ``u_bounds``, ``y_bounds``, ``name``, ``u_labels``, ``y_labels``, ``substeps``,
+        ``time_unit``, ``x_scale``; :attr:`source` is kept."""
+        allowed = {"u_bounds", "y_bounds", "name", "u_labels", "y_labels", "substeps",
+                   "time_unit", "x_scale"}  # fmt: skip
+        unknown = set(changes) - allowed
+        if unknown:
+            raise ValidationError(
+                f"NonlinearPlant.replace: unknown {sorted(unknown)}; allowed: {sorted(allowed)}"
+            )
+        args = {**self._args, **changes}
+        op = self.operating_point
+        args["x_op"], args["u_op"] = op.x, op.u
+        out = NonlinearPlant(args.pop("f"), args.pop("h"), **args)
+        out.source = self.source
+        return out
 
     # ------------------------------------------------------------------ model calls
     def _select(self, x: torch.Tensor) -> torch.Tensor:

@@ -26,9 +26,10 @@ from torchrl.data import (
 
 from torchrl_pc.envs.process_control import ProcessControlEnv, state_history
 from torchrl_pc.envs.setpoints import SetpointError
-from torchrl_pc.plants.catalogue import make_plant
+from torchrl_pc.plants.registry import build_plant
 from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
 from torchrl_pc.training.config import EnvConfig, PlantConfig, ReplayConfig, make_config
 from torchrl_pc.validation import ValidationError
 
@@ -65,6 +66,8 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     if not isinstance(cfg, PlantConfig):
         cfg = make_config({"plant": dict(cfg)}).plant
     plant = _plant_from_config(cfg)
+    if isinstance(plant, NonlinearPlant):
+        return _nonlinear_from_config(plant, cfg)
     labels = {k: getattr(cfg, k) for k in ("u_labels", "y_labels") if getattr(cfg, k)}
     if labels:
         try:
@@ -78,6 +81,32 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     delay = _delay_samples(cfg, plant)
     if any(delay):
         plant = plant.with_input_delay(delay)
+    return plant
+
+
+def _nonlinear_from_config(plant: NonlinearPlant, cfg: PlantConfig) -> NonlinearPlant:
+    """A nonlinear plant's overrides: labels (bounds are applied with the plant); the keys
+    that edit an LTI model refused, naming each."""
+    unsupported = {
+        "plant.gain_scale": cfg.gain_scale != 1.0,
+        "plant.delay": any(cfg.delay) if isinstance(cfg.delay, (list, tuple)) else cfg.delay,
+        "plant.dead_time": cfg.dead_time is not None,
+        "plant.family": cfg.family.is_set,
+    }
+    bad = [k for k, v in unsupported.items() if v]
+    if bad:
+        raise ValidationError(
+            f"{', '.join(bad)}: not supported for the nonlinear plant {plant.name!r} yet "
+            "(they edit an LTI model: scale its gain, add dead time, draw a family); write "
+            "them into the model's balances (plant.model, plant.kwargs) instead"
+        )
+    labels = {k: getattr(cfg, k) for k in ("u_labels", "y_labels") if getattr(cfg, k)}
+    if labels:
+        try:
+            plant = plant.replace(**labels)
+        except ValueError as err:
+            raise ValidationError(f"plant.{err}") from None
+    _check_gain(plant, "plant.model" if cfg.model else "plant.name")
     return plant
 
 
@@ -166,9 +195,12 @@ def _plant_from_config(cfg: PlantConfig) -> LTIPlant:
             else:
                 sys = control.tf(tf.num, tf.den)
                 plant = LTIPlant.from_control(sys, dt=float(tf.sample_time), name="custom")
+    elif cfg.model is not None:
+        with _named("plant.model", cfg.model):
+            plant = build_plant(cfg.model, cfg.kwargs)
     else:
         with _named("plant.kwargs", cfg.kwargs):
-            plant = make_plant(cfg.name, **cfg.kwargs)
+            plant = build_plant(cfg.name, cfg.kwargs, key="plant.name")
     for key, value in (("u_bounds", ub), ("y_bounds", yb)):
         if value is not None:
             with _named(f"plant.{key}", value):

@@ -34,7 +34,7 @@ from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
 from torchrl_pc.agents.config import LOSS_IMPLEMENTATIONS, AgentConfig
 from torchrl_pc.envs.config import EnvConfig
-from torchrl_pc.plants.catalogue import PLANTS
+from torchrl_pc.plants.registry import PLANTS
 from torchrl_pc.validation import (
     check_bounds,
     check_choice,
@@ -162,10 +162,14 @@ class PlantConfig:
     """The ``plant`` section: a catalogue plant, or your own transfer function or state space."""
 
     name: str = "paper_machine"
-    """Catalogue entry (``torchrl_pc.plants.PLANTS``), used when neither ``tf`` nor ``ss``
-    is given."""
+    """Catalogue entry (``torchrl_pc.plants.PLANTS``: LTI plants and nonlinear processes
+    such as ``cstr``), used when none of ``model``, ``tf`` and ``ss`` is given."""
+    model: str | None = None
+    """Your own plant by import path, ``package.module:factory``: a callable (given
+    ``kwargs``) returning an ``LTIPlant`` or a ``NonlinearPlant``."""
     kwargs: dict[str, Any] = field(default_factory=dict)
-    """Arguments of the catalogue factory, e.g. ``{tau: 75.0, dt: 10.0}`` for the column."""
+    """Arguments of the catalogue factory (or of ``model``), e.g. ``{tau: 75.0, dt: 10.0}``
+    for the column."""
     tf: Any = None
     """Your own plant: ``{num, den, dt}`` (discrete) or ``{num, den, sample_time}``
     (a :class:`TransferFunctionConfig`; typed ``Any`` so hydra can set it from the command line)."""
@@ -194,12 +198,21 @@ class PlantConfig:
     def __post_init__(self):
         self.tf = _subsection("plant.tf", self.tf, TransferFunctionConfig, "{num, den, dt}")
         self.ss = _subsection("plant.ss", self.ss, StateSpaceConfig, "{A, B, C, D, dt}")
-        if self.tf is not None and self.ss is not None:
-            raise ValidationError("give plant.tf (a transfer function) or plant.ss, not both")
+        given = [k for k in ("model", "tf", "ss") if getattr(self, k) is not None]
+        if len(given) > 1:
+            raise ValidationError(
+                f"give one of plant.model, plant.tf and plant.ss, not {' and '.join(given)}"
+            )
+        if self.model is not None:
+            if not isinstance(self.model, str) or self.model.count(":") != 1:
+                raise ValidationError(
+                    f"plant.model={self.model!r}: give 'package.module:factory', a callable "
+                    "that returns an LTIPlant or a NonlinearPlant"
+                )
         own = "plant.tf" if self.tf is not None else "plant.ss" if self.ss is not None else None
-        if own is None:
+        if own is None and self.model is None:
             check_choice("plant.name", self.name, tuple(PLANTS))
-        elif self.u_bounds is None or self.y_bounds is None:
+        elif own is not None and (self.u_bounds is None or self.y_bounds is None):
             raise ValidationError(
                 f"a plant given by {own} needs plant.u_bounds and plant.y_bounds "
                 "(the boxes the controller and the setpoints live in)"

@@ -51,7 +51,13 @@ from torchrl_pc.atomic import atomic_write_text
 from torchrl_pc.training.checkpoint import load_checkpoint, save_checkpoint
 from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.history import History
-from torchrl_pc.run_record import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE, write_summary
+from torchrl_pc.run_record import (
+    CONTROLLER_FILE,
+    ONNX_FILE,
+    POLICY_FILE,
+    plant_record,
+    write_summary,
+)
 from torchrl_pc.training.export import export_policy
 from torchrl_pc.training.logging import finish_logger, log_figure, make_logger
 from torchrl_pc.training.resume import check_resume_dir
@@ -667,20 +673,7 @@ class TrainingRun:
                 **(s.kept or {}),
                 "metrics": policy_metrics,
             },
-            "plant": {
-                "name": self.plant.name,
-                "dt": self.plant.dt,
-                "time_unit": self.plant.time_unit,
-                "A": self.plant.A.tolist(),
-                "B": self.plant.B.tolist(),
-                "C": self.plant.C.tolist(),
-                "D": self.plant.D.tolist(),
-                "input_delay": self.plant.input_delay,
-                "u_labels": self.plant.u_labels,
-                "y_labels": self.plant.y_labels,
-                "u_bounds": [env.u_box.low.tolist(), env.u_box.high.tolist()],
-                "y_bounds": [env.y_box.low.tolist(), env.y_box.high.tolist()],
-            },
+            "plant": plant_record(self.plant, env.u_box, env.y_box),
             "observation_layout": {k: [v.start, v.stop] for k, v in env.observation_layout.items()},
             "family": None if self.family is None else self.family.describe(),
             "criterion": self.criterion.name,
