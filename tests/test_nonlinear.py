@@ -10,7 +10,7 @@ import pytest
 import scipy.integrate
 import torch
 
-from torchrl_pc.baselines import MPCController, PIController
+from torchrl_pc.baselines import PIController
 from torchrl_pc.baselines.operating_point import AtOperatingPoint, design_model, on_plant
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.evaluation.criterion import criterion_for
@@ -226,11 +226,11 @@ def test_linear_baselines_at_the_operating_point_settle_the_wide_range_steps():
     assert crit.name == "wide_range_scaled" and crit.band == pytest.approx(0.003)
     model = design_model(plant)
     assert isinstance(model, LTIPlant) and model.operating_point is not None
-    for factory in (
-        lambda m: PIController(m, tuning="simc"),
-        lambda m: MPCController(m, horizon=10),
-    ):
-        ctrl = on_plant(factory, plant)
+    from torchrl_pc.baselines.operating_point import linear_mpc
+
+    mpc = linear_mpc(plant, horizon=10)
+    assert mpc.controller.scaled  # weights relative to the boxes: K and mol/L differ by orders
+    for ctrl in (on_plant(lambda m: PIController(m, tuning="simc"), plant), mpc):
         assert isinstance(ctrl, AtOperatingPoint)
         res = crit.evaluate(ctrl, plant)
         assert res["summary"]["settled_fraction"] == 1.0, res["summary"]

@@ -15,7 +15,7 @@ from tensordict import TensorDict
 
 from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.gym_registry import GYM_IDS, register_gym_envs
-from torchrl_pc.plants.catalogue import make_plant
+from torchrl_pc.plants.registry import make_plant
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.validation import ValidationError
 

@@ -198,7 +198,9 @@ class PlantConfig:
     def __post_init__(self):
         self.tf = _subsection("plant.tf", self.tf, TransferFunctionConfig, "{num, den, dt}")
         self.ss = _subsection("plant.ss", self.ss, StateSpaceConfig, "{A, B, C, D, dt}")
-        given = [k for k in ("model", "tf", "ss") if getattr(self, k) is not None]
+        given = [f"plant.{k}" for k in ("model", "tf", "ss") if getattr(self, k) is not None]
+        if given == ["plant.tf", "plant.ss"]:
+            raise ValidationError("give plant.tf (a transfer function) or plant.ss, not both")
         if len(given) > 1:
             raise ValidationError(
                 f"give one of plant.model, plant.tf and plant.ss, not {' and '.join(given)}"
