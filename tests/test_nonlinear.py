@@ -297,8 +297,8 @@ def test_nmpc_with_the_true_model_beats_the_linearised_mpc_across_the_range():
     y0 = torch.tensor([[lo + 0.1 * (hi - lo)], [hi - 0.1 * (hi - lo)]], dtype=F64)
     y_set = y0.flip(0)
     iae = {}
-    for name, ctrl in (("nmpc", NMPCController(plant, horizon=8, max_iter=10)),
-                       ("mpc", linear_mpc(plant, horizon=8))):  # fmt: skip
+    for name, ctrl in (("nmpc", NMPCController(plant, horizon=5, max_iter=8)),
+                       ("mpc", linear_mpc(plant, horizon=5))):  # fmt: skip
         env = ProcessControlEnv(plant, batch_size=[2], settle_steps=0, max_steps=25)
         traj = run_episodes(ctrl, env, y0=y0, y_set=y_set, steps=25)
         m = trajectory_metrics(traj, env, band=0.003)
