@@ -114,12 +114,7 @@ def _reachable_outputs(plant: LTIPlant, u_bounds: Box, y_bounds: Box) -> tuple[f
         held = ~_unreachable(plant, u_bounds, ends)
         reach = [float(ends[0, 0]), float(ends[1, 0])] if held.all() else [0.0, 0.0]
     elif isinstance(plant, NonlinearPlant):  # its rest outputs over the input box
-        reach = list(plant.output_range()) if plant.n_u == 1 else [0.0, 0.0]
-        if plant.n_u > 1:
-            raise ValidationError(
-                f"plant {plant.name!r}: a one-output nonlinear plant needs one input, it has "
-                f"{plant.n_u}"
-            )
+        reach = list(plant.output_range())
     else:
         g = plant.dc_gain[0]  # each input at whichever end lowers, then raises, the output
         reach = [

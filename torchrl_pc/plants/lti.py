@@ -625,23 +625,8 @@ class LTIPlant:
         x : tensor ``[..., T, n_x]`` (state at each sample)
         y : tensor ``[..., T, n_y]``
         """
-        u = torch.as_tensor(u, dtype=self.A.dtype)
-        squeeze = u.ndim == 2
-        if squeeze:
-            u = u.unsqueeze(0)
-        n, t_len, _ = u.shape
-        x = (
-            torch.zeros(n, self.n_x, dtype=self.A.dtype)
-            if x0 is None
-            else torch.as_tensor(x0, dtype=self.A.dtype).expand(n, self.n_x).clone()
-        )
-        xs, ys = [], []
-        for t in range(t_len):
-            xs.append(x)
-            x, y = self.step(x, u[:, t])
-            ys.append(y)
-        xs, ys = torch.stack(xs, 1), torch.stack(ys, 1)
-        return (xs[0], ys[0]) if squeeze else (xs, ys)
+        start = torch.zeros(self.n_x, dtype=self.A.dtype) if x0 is None else x0
+        return rollout(self.step, u, start)
 
     def to_control(self) -> control.StateSpace:
         """The plant as a discrete python-control ``StateSpace``."""
@@ -652,6 +637,27 @@ class LTIPlant:
             f"LTIPlant({self.name!r}, n_x={self.n_x}, n_u={self.n_u}, n_y={self.n_y}, "
             f"dt={self.dt}, u_bounds={self.u_bounds}, y_bounds={self.y_bounds})"
         )
+
+
+def rollout(step, u, x0) -> tuple[torch.Tensor, torch.Tensor]:
+    """Run ``step(x, u_t) -> (x_next, y_t)`` over an input sequence ``u`` (``[T, n_u]`` or
+    ``[N, T, n_u]``) from ``x0`` (``[n_x]`` or ``[N, n_x]``); returns the states at each
+    sample (before its input) and the outputs, ``[..., T, n_x]`` and ``[..., T, n_y]``:
+    what every plant's ``simulate`` does."""
+    u = torch.as_tensor(u, dtype=torch.float64)
+    squeeze = u.ndim == 2
+    if squeeze:
+        u = u.unsqueeze(0)
+    n, t_len, _ = u.shape
+    x0 = torch.as_tensor(x0, dtype=torch.float64)
+    x = x0.expand(n, x0.shape[-1]).clone()
+    xs, ys = [], []
+    for t in range(t_len):
+        xs.append(x)
+        x, y = step(x, u[:, t])
+        ys.append(y)
+    xs, ys = torch.stack(xs, 1), torch.stack(ys, 1)
+    return (xs[0], ys[0]) if squeeze else (xs, ys)
 
 
 def _check_transfer_function(sys: control.TransferFunction) -> None:

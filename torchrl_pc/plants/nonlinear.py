@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg
 import torch
 
-from torchrl_pc.plants.lti import Box, LTIPlant, _labels
+from torchrl_pc.plants.lti import Box, LTIPlant, _labels, rollout
 from torchrl_pc.validation import ValidationError
 
 __all__ = ["NonlinearPlant", "OperatingPoint"]
@@ -52,6 +52,16 @@ def _vector(v, name: str, n: int | None = None) -> torch.Tensor:
     if not torch.isfinite(t).all():
         raise ValidationError(f"{name} has non-finite entries: {t.tolist()}")
     return t
+
+
+def _state_scale(x: torch.Tensor, given=None) -> torch.Tensor:
+    """A typical size of each state: ``given`` (checked > 0), or ``|x|`` (1 where 0)."""
+    if given is None:
+        return torch.where(x.abs() > 0, x.abs(), torch.ones_like(x))
+    scale = _vector(given, "x_scale", x.numel())
+    if not (scale > 0).all():
+        raise ValidationError(f"x_scale must be > 0, got {scale.tolist()}")
+    return scale
 
 
 class NonlinearPlant:
@@ -159,13 +169,7 @@ class NonlinearPlant:
         dx = self._call_f(x0.unsqueeze(0), u0.unsqueeze(0), "at the operating point")
         y0 = self._call_h(x0.unsqueeze(0), "at the operating point")[0]
         self.n_y = y0.numel()
-        self.x_scale = (
-            torch.where(x0.abs() > 0, x0.abs(), torch.ones_like(x0))
-            if x_scale is None
-            else _vector(x_scale, "x_scale", self.n_x)
-        )
-        if not (self.x_scale > 0).all():
-            raise ValidationError(f"x_scale must be > 0, got {self.x_scale.tolist()}")
+        self.x_scale = _state_scale(x0, x_scale)
         residual = (dx[0] * dt / self.x_scale).abs()
         if float(residual.max()) > 1e-6:
             raise ValidationError(
@@ -201,12 +205,7 @@ class NonlinearPlant:
         """
         guess = _vector(x_guess, "x_guess")
         u = _vector(u_op, "u_op")
-        scale = kwargs.get("x_scale")
-        scale = (
-            torch.where(guess.abs() > 0, guess.abs(), torch.ones_like(guess))
-            if scale is None
-            else _vector(scale, "x_scale", guess.numel())
-        )
+        scale = _state_scale(guess, kwargs.get("x_scale"))
         dt = float(kwargs.get("dt", 1.0))
         x, miss = _newton(
             lambda z: f(z, u.unsqueeze(0)),
@@ -312,20 +311,7 @@ class NonlinearPlant:
         x : tensor ``[..., T, n_x]`` (the state at each sample, before its input)
         y : tensor ``[..., T, n_y]``
         """
-        u = torch.as_tensor(u, dtype=_F64)
-        squeeze = u.ndim == 2
-        if squeeze:
-            u = u.unsqueeze(0)
-        n, t_len, _ = u.shape
-        start = self.operating_point.x if x0 is None else torch.as_tensor(x0, dtype=_F64)
-        x = start.expand(n, self.n_x).clone()
-        xs, ys = [], []
-        for t in range(t_len):
-            xs.append(x)
-            x, y = self.step(x, u[:, t])
-            ys.append(y)
-        xs, ys = torch.stack(xs, 1), torch.stack(ys, 1)
-        return (xs[0], ys[0]) if squeeze else (xs, ys)
+        return rollout(self.step, u, self.operating_point.x if x0 is None else x0)
 
     def check_substeps(self, *, samples: int = 20, tol: float = 1e-6) -> float:
         """Step halving: simulate ``samples`` samples from the operating point under each
@@ -390,9 +376,12 @@ class NonlinearPlant:
             else torch.as_tensor(x_guess, dtype=_F64).reshape(-1, self.n_x).clone()
         )
         scale = self.x_scale / self.dt
-        u_from = self.operating_point.u.expand_as(u2) if x_guess is None else u2
-        for k in range(1, _CONTINUATION + 1 if x_guess is None else 2):  # from the point out
-            u_k = u2 if x_guess is not None else u_from + (k / _CONTINUATION) * (u2 - u_from)
+        if x_guess is None:  # from the operating point out, by continuation
+            u_op = self.operating_point.u
+            steps = [u_op + (k / _CONTINUATION) * (u2 - u_op) for k in range(1, _CONTINUATION + 1)]
+        else:
+            steps = [u2]
+        for u_k in steps:
             x, miss = _newton(
                 lambda z, v=u_k: self.f(z, v), lambda z, v=u_k: self._jacobians(z, v)[0], x, scale
             )
@@ -469,7 +458,10 @@ class NonlinearPlant:
         """A one-output plant's rest outputs over its input box: ``(lowest, highest)``,
         following the rest points by continuation from the operating input to each end."""
         if self.n_u != 1 or self.n_y != 1:
-            raise ValidationError("output_range is for a one-input, one-output plant")
+            raise ValidationError(
+                f"plant {self.name!r}: output_range is for a one-input, one-output plant, it "
+                f"has n_u={self.n_u}, n_y={self.n_y}"
+            )
         if points in self._ranges:
             return self._ranges[points]
         lo, hi = float(self.u_bounds.low[0]), float(self.u_bounds.high[0])

@@ -67,7 +67,7 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
         cfg = make_config({"plant": dict(cfg)}).plant
     plant = _plant_from_config(cfg)
     if isinstance(plant, NonlinearPlant):
-        return _nonlinear_from_config(plant, cfg)
+        _refuse_lti_edits(plant, cfg)
     labels = {k: getattr(cfg, k) for k in ("u_labels", "y_labels") if getattr(cfg, k)}
     if labels:
         try:
@@ -77,16 +77,16 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     if cfg.gain_scale != 1.0:
         s = cfg.gain_scale
         plant = plant.replace(B=plant.B * s, D=plant.D * s, name=f"{plant.name} (gain x{s:g})")
-    _check_gain(plant, "plant.tf" if cfg.tf else "plant.ss" if cfg.ss else "plant.name")
+    source = next(f"plant.{k}" for k in ("tf", "ss", "model", "name") if getattr(cfg, k))
+    _check_gain(plant, source)
     delay = _delay_samples(cfg, plant)
     if any(delay):
         plant = plant.with_input_delay(delay)
     return plant
 
 
-def _nonlinear_from_config(plant: NonlinearPlant, cfg: PlantConfig) -> NonlinearPlant:
-    """A nonlinear plant's overrides: labels (bounds are applied with the plant); the keys
-    that edit an LTI model refused, naming each."""
+def _refuse_lti_edits(plant: NonlinearPlant, cfg: PlantConfig) -> None:
+    """The keys that edit an LTI model, refused on a nonlinear plant, naming each."""
     unsupported = {
         "plant.gain_scale": cfg.gain_scale != 1.0,
         "plant.delay": any(cfg.delay) if isinstance(cfg.delay, (list, tuple)) else cfg.delay,
@@ -100,14 +100,6 @@ def _nonlinear_from_config(plant: NonlinearPlant, cfg: PlantConfig) -> Nonlinear
             "(they edit an LTI model: scale its gain, add dead time, draw a family); write "
             "them into the model's balances (plant.model, plant.kwargs) instead"
         )
-    labels = {k: getattr(cfg, k) for k in ("u_labels", "y_labels") if getattr(cfg, k)}
-    if labels:
-        try:
-            plant = plant.replace(**labels)
-        except ValueError as err:
-            raise ValidationError(f"plant.{err}") from None
-    _check_gain(plant, "plant.model" if cfg.model else "plant.name")
-    return plant
 
 
 def _check_gain(plant: LTIPlant, key: str) -> None:
