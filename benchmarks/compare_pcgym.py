@@ -13,11 +13,15 @@ In one process, with random actions and episode resets included everywhere:
   zero-order-hold discretisation): the gymnasium adapter (one plant, numpy in and out)
   and the batched `ProcessControlEnv` through `step_and_maybe_reset` at every batch
   size, which is how TorchRL's collectors step it;
+- this project's nonlinear `cstr` (the same balances, parameters and sample time as
+  pc-gym's `cstr`; fixed-step RK4, 10 substeps a sample) through `step_and_maybe_reset`
+  at every batch size, against pc-gym's `cstr` (CasADi);
 - a bare torch loop doing the same arithmetic with resets (the paper machine, as
   `benchmarks/env_throughput.py`), beside `step_and_maybe_reset` on the paper machine.
 
 Prints plant-steps/s and the ratios. Targets: batched env >= 10,000x pc-gym's single-env
-steps/s; `step_and_maybe_reset` <= 1.5x the bare loop with resets at 4,096 plants.
+steps/s; the nonlinear cstr at 4,096 plants >= 1,000x pc-gym's `cstr` per plant-step;
+`step_and_maybe_reset` <= 1.5x the bare loop with resets at 4,096 plants.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ import numpy as np
 import torch
 
 from torchrl_pc.envs import ProcessControlEnv, ProcessControlGymEnv
-from torchrl_pc.plants import LTIPlant, paper_machine
+from torchrl_pc.plants import LTIPlant, cstr, paper_machine
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from env_throughput import bare_loop  # noqa: E402  (the bare loop, one definition)
@@ -117,6 +121,15 @@ def batched_time(plant: LTIPlant, n: int, steps: int, u: torch.Tensor, max_steps
     return step_and_reset_time(env, u, steps)
 
 
+def _table(title: str, rates: dict[str, float], ref_key: str) -> None:
+    """Print ``rates`` as a markdown table, each against ``ref_key``'s rate where measured."""
+    ref = rates.get(ref_key)
+    print(f"\n| {title} | steps/s | x {ref_key if ref else '-'} |")
+    print("|---|---|---|")
+    for name, r in rates.items():
+        print(f"| {name} | {r:.3g} | {r / ref:.3g} |" if ref else f"| {name} | {r:.3g} | - |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 4096, 65536])
@@ -149,11 +162,16 @@ def main() -> None:
         t = min(batched_time(plant, n, steps, u, EPISODE) for _ in range(args.repeats))
         rates[f"torchrl-pc step_and_maybe_reset, {n} plants"] = n * steps / t
     ref_key = "pc-gym first_order_system (casadi)"
-    ref = rates.get(ref_key)
-    print(f"\n| env (first-order plant unless named) | steps/s | x {ref_key if ref else '-'} |")
-    print("|---|---|---|")
-    for name, r in rates.items():
-        print(f"| {name} | {r:.3g} | {r / ref:.3g} |" if ref else f"| {name} | {r:.3g} | - |")
+    _table("env (first-order plant unless named)", rates, ref_key)
+
+    nonlinear = {k: v for k, v in rates.items() if k.startswith("pc-gym cstr")}
+    reactor = cstr()
+    for n in args.batches:
+        steps = max(args.steps // 4, 5) if n >= 4096 else args.steps
+        u = reactor.u_bounds.low + torch.rand(n, 1) * reactor.u_bounds.range
+        t = min(batched_time(reactor, n, steps, u.float(), EPISODE) for _ in range(args.repeats))
+        nonlinear[f"torchrl-pc cstr (RK4) step_and_maybe_reset, {n} plants"] = n * steps / t
+    _table("nonlinear cstr env", nonlinear, "pc-gym cstr (casadi)")
 
     print(
         "\n| paper machine, N plants | bare loop + resets steps/s | step_and_maybe_reset steps/s "

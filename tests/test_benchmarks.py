@@ -1,8 +1,10 @@
 """Smoke runs of the benchmark scripts on tiny budgets: each runs and prints its table."""
 
+import importlib.util
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import ROOT
@@ -141,3 +143,36 @@ def test_model_error_benchmark_runs(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| delay +2 | " in out.stdout and "family-trained: worst IAE" in out.stdout
     assert (tmp_path / "paper_machine_robust_s0" / "controller.onnx").is_file()
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("pcgym") is None,
+    reason="pc-gym is not installed (pip install -e '.[pcgym]'): the task's cost is not checked",
+)
+def test_the_pcgym_task_cost_is_pcgym_s_reward_and_both_envs_give_it():
+    """``benchmarks/compare_pcgym_task.py`` scores every controller by one cost: pc-gym's
+    rewards summed over its own env's episode are minus that cost of the episode's states
+    and inputs, and this project's env replaying the same inputs from the task's state
+    gives the same cost (the plants agree to 1e-4)."""
+    import torch
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import compare_pcgym_task as task
+    from pcgym import make_env
+
+    from torchrl_pc.plants import cstr
+
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=task.STEPS)
+    env = make_env(task.pcgym_params(noise=False))
+    env.reset()
+    rewards, ca = [], []
+    for a in actions:
+        _, r, _, _, _ = env.step(np.array([a]))
+        rewards.append(r), ca.append(float(env.state[0]))
+    lo, hi = task.TC_BOX
+    tc = lo + (actions + 1) * (hi - lo) / 2
+    assert abs(-sum(rewards) - task.task_cost(ca, tc)) < 1e-9 * task.task_cost(ca, tc)
+    replay = iter(torch.tensor(tc).reshape(-1, 1, 1).float())
+    ours, _ = task.run_task(lambda obs: next(replay), task.task_env(cstr()))
+    assert abs(ours / task.task_cost(ca, tc) - 1) < 1e-3

@@ -23,6 +23,7 @@ from torchrl_pc.plants import (
     fopdt,
     four_tank,
     four_tank_nmp,
+    van_de_vusse,
 )
 from torchrl_pc.validation import ValidationError
 
@@ -131,6 +132,68 @@ def test_rest_points_and_steady_states_agree():
     assert 0.83 < lo < 0.84 and 0.92 < hi < 0.93  # Tc 302 K and 295 K on the low branch
 
 
+def test_rest_from_the_table_is_the_rest_by_continuation_on_the_operating_branch():
+    """The env's resets start Newton from a table of rest points over the output box: the
+    rest points it finds are those that continuation from the operating point finds (the
+    cstr's low-conversion branch, also beside the fold at the hot end) and the four-tank's
+    over its 2-D box."""
+    levels = torch.linspace(4.0, 8.0, 3, dtype=F64)
+    for plant, y in (
+        (cstr(), torch.linspace(0.832, 0.929, 23, dtype=F64).unsqueeze(-1)),
+        (four_tank(), torch.cartesian_prod(levels, levels)),
+        (van_de_vusse(), torch.linspace(0.44, 1.25, 12, dtype=F64).unsqueeze(-1)),
+    ):
+        x, u = plant.rest(y)
+        assert float(plant.rest_miss(x, u, y).max()) < 1e-10
+        z = plant._rest_by_continuation(y)  # the reference: no table
+        torch.testing.assert_close(x, z[:, : plant.n_x], rtol=1e-8, atol=1e-8)
+        torch.testing.assert_close(u, z[:, plant.n_x :], rtol=1e-8, atol=1e-8)
+
+
+def test_the_env_starts_a_nonlinear_plant_off_rest_at_a_given_state():
+    """``reset_to(x0=...)``: pc-gym's CSTR task starts at [Ca, T] = [0.8, 330], not a rest
+    point; the env's outputs then follow the plant's own simulation from that state, the
+    input history holds ``u0``; an LTI plant and a wrong shape are refused by name."""
+    plant = cstr()
+    env = ProcessControlEnv(plant, batch_size=[1], settle_steps=0, max_steps=10, history_u=2)
+    td = env.reset_to(x0=list(PCGYM_CSTR_TASK["x0"]), y_set=[0.85], u0=[300.0])
+    assert float(td["y"][0, 0]) == 0.8
+    assert td["observation"][0, -2:].tolist() == [300.0, 300.0]
+    tc = torch.tensor([[296.0], [301.0], [299.0]], dtype=F64)
+    ys = []
+    for u in tc:
+        td = env.step(td.empty().set("action", u.float().unsqueeze(0)))["next"]
+        ys.append(float(td["y"][0, 0]))
+    _, y = plant.simulate(torch.cat([tc, tc[-1:]]), torch.tensor(PCGYM_CSTR_TASK["x0"]))
+    np.testing.assert_allclose(ys, y[1:, 0].numpy(), rtol=1e-6)
+    with pytest.raises(ValidationError, match="x0 must end in 2 entries"):
+        env.reset_to(x0=[0.8])
+    with pytest.raises(ValidationError, match="for a NonlinearPlant"):
+        ProcessControlEnv(fopdt(), batch_size=[1]).reset_to(x0=[1.0])
+
+
+def test_the_nmpc_told_the_start_state_tracks_a_start_off_rest_better():
+    """Started off rest, the oracle told the state (``reset(x0=...)``) predicts the plant
+    exactly and tracks with a lower squared error than one that assumes rest at the first
+    measurement (and corrects by an output offset)."""
+    from torchrl_pc.baselines.nmpc import NMPCController
+
+    plant = cstr()
+    x0 = torch.tensor([PCGYM_CSTR_TASK["x0"]], dtype=F64)
+    cost = {}
+    for told in (True, False):
+        nmpc = NMPCController(plant, horizon=4, max_iter=6)
+        env = ProcessControlEnv(plant, batch_size=[1], settle_steps=0, max_steps=8)
+        td = env.reset_to(x0=x0, y_set=[0.85])
+        nmpc.reset(1, x0=x0 if told else None)
+        err = 0.0
+        for _ in range(8):
+            td = env.step(td.empty().set("action", nmpc(td["observation"]).float()))["next"]
+            err += float((td["y"] - 0.85).square().sum())
+        cost[told] = err
+    assert cost[True] < cost[False]
+
+
 def test_the_cstr_local_gain_changes_severalfold_over_the_input_box():
     """What makes it a wide-range problem: the local gain at the hot end of the box is
     several times the cold end's."""
@@ -141,6 +204,33 @@ def test_the_cstr_local_gain_changes_severalfold_over_the_input_box():
         lin = plant.linearize(x, [tc])
         gains.append(abs(float(lin.dc_gain[0, 0])))
     assert gains[1] > 3 * gains[0]
+
+
+def test_the_van_de_vusse_reactor_has_its_textbook_point_gain_range_and_zero():
+    """Bequette's numbers: at D = 4/7 1/min, Ca = 3 and Cb = 1.117 mol/L; the rest Cb
+    peaks at 1.266 mol/L at D = 1.29 (two dilution rates for each Cb just below it: input
+    multiplicity), the box's local gain falls from above 2 to about 0.12, and the
+    linearisation has a right-half-plane zero near +2.8 1/min (inverse response)."""
+    plant = van_de_vusse()
+    torch.testing.assert_close(
+        plant.operating_point.x, torch.tensor([3.0, 1.117], dtype=F64), rtol=0, atol=5e-4
+    )
+    d = torch.tensor([[1.0], [1.2923], [1.6]], dtype=F64)
+    cb = plant.steady_state(d, x_guess=torch.tensor([[4.0, 1.25]] * 3, dtype=F64))[1][:, 0]
+    assert abs(float(cb[1]) - 1.266) < 1e-3 and cb[0] < cb[1] and cb[2] < cb[1]
+    assert abs(float(cb[0]) - float(cb[2])) < 0.03  # about the same Cb on both sides
+    lo, hi = plant.u_bounds.low, plant.u_bounds.high
+    h = 1e-5
+    gains = [
+        float((plant.steady_output(u + h) - plant.steady_output(u - h)) / (2 * h))
+        for u in (lo + h, torch.tensor([4.0 / 7.0], dtype=F64), hi - h)
+    ]
+    assert gains[0] > 2.0 and 0.55 < gains[1] < 0.62 and 0.1 < gains[2] < 0.15
+    lin = plant.linearize()
+    mats = (m.numpy() for m in (lin.A, lin.B, lin.C, lin.D))
+    (zero,) = control.zeros(control.ss(*mats, plant.dt))
+    assert abs(zero) > 1  # outside the unit circle: the sampled zero of the RHP one
+    assert abs(np.log(complex(zero)).real / plant.dt - 2.82) < 0.15
 
 
 def test_bad_models_are_refused_with_the_reason():

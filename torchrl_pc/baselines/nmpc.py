@@ -76,8 +76,20 @@ class NMPCController:
         self.r = move_penalty / plant.u_bounds.range**2  # [n_u]
         self.reset()
 
-    def reset(self, n_envs: int | None = None) -> None:
+    def reset(self, n_envs: int | None = None, *, x0=None, u0=None) -> None:
+        """A new episode: by default at rest at the first measured output; ``x0`` ``[n_x]``
+        or ``[N, n_x]`` starts the prediction at a given state instead (a task off rest),
+        ``u0`` the input held before it (default the operating point's)."""
         self._x = self._u_prev = self._plan = None
+        if x0 is not None:
+            p = self.plant
+            x0 = torch.as_tensor(x0, dtype=torch.float64).reshape(-1, p.n_x)
+            u0 = p.operating_point.u if u0 is None else u0
+            u0 = torch.as_tensor(u0, dtype=torch.float64).reshape(-1, p.n_u)
+            self._x = x0.clone()
+            self._u_prev = torch.minimum(torch.maximum(u0, p.u_bounds.low), p.u_bounds.high)
+            self._u_prev = self._u_prev.expand(x0.shape[0], p.n_u).clone()
+        self._predict = False  # the first call uses the start as it is
 
     def _cost(self, u_flat: torch.Tensor, x0, d, y_set, u_prev) -> torch.Tensor:
         n, p = x0.shape[0], self.plant
@@ -98,9 +110,13 @@ class NMPCController:
         if self._x is None:  # the episode starts at rest at the measured output
             self._x, u_rest = p.rest(y)
             self._u_prev = torch.minimum(torch.maximum(u_rest, p.u_bounds.low), p.u_bounds.high)
-            self._plan = self._u_prev.unsqueeze(1).expand(n, self.N, n_u).reshape(-1).clone()
-        else:  # predict with the applied input
+        elif self._predict:  # predict with the applied input
             self._x = p.step(self._x, self._u_prev)[0]
+        if self._plan is None:
+            self._x = self._x.expand(n, p.n_x).clone()
+            self._u_prev = self._u_prev.expand(n, n_u).clone()
+            self._plan = self._u_prev.unsqueeze(1).expand(n, self.N, n_u).reshape(-1).clone()
+        self._predict = True
         d = y - p.h(self._x)
         x0, u_prev = self._x.detach(), self._u_prev
 

@@ -616,7 +616,7 @@ class ProcessControlEnv(EnvBase):
         return v
 
     # ------------------------------------------------------------------ reset / step
-    def reset_to(self, y0=None, y_set=None) -> TensorDictBase:
+    def reset_to(self, y0=None, y_set=None, *, x0=None, u0=None) -> TensorDictBase:
         """Reset every plant copy to given initial outputs and/or setpoints.
 
         Parameters
@@ -624,13 +624,37 @@ class ProcessControlEnv(EnvBase):
         y0, y_set : tensor ``[N, n_y]`` (or broadcastable), optional
             Initial outputs (the plant starts at rest there) and setpoints;
             whichever is omitted is drawn from the env's samplers.
+        x0 : tensor ``[N, n_x]`` (or broadcastable), optional
+            A nonlinear plant's initial state, at rest or not (instead of ``y0``): a
+            task that starts off its rest points, as pc-gym's CSTR task does.
+        u0 : tensor ``[N, n_u]`` (or broadcastable), optional
+            With ``x0``: the input held before ``t = 0`` (what the input history holds);
+            default the operating point's input.
         """
+        if x0 is not None and not self._nonlinear:
+            raise ValidationError(
+                "reset_to(x0=...): a start off rest is for a NonlinearPlant; an LTI plant "
+                "starts at rest at y0"
+            )
+        if x0 is not None and y0 is not None:
+            raise ValidationError("reset_to: give y0 (a rest point) or x0 (a state), not both")
+        if u0 is not None and x0 is None:
+            raise ValidationError("reset_to(u0=...) goes with x0 (at rest u0 follows from y0)")
         src = {}
-        for key, v in (("y0", y0), ("y_set0", y_set)):
+        sizes = {"y0": self.plant.n_y, "y_set0": self.plant.n_y}
+        if x0 is not None:
+            sizes.update(x0=self.plant.n_x, u0=self.plant.n_u)
+            u0 = self.plant.operating_point.u if u0 is None else u0
+        for key, v in (("y0", y0), ("y_set0", y_set), ("x0", x0), ("u0", u0)):
             if v is not None:
                 v = torch.as_tensor(v, dtype=_F64, device=self.device)
+                if v.shape[-1] != sizes[key]:
+                    raise ValidationError(
+                        f"reset_to: {key.removesuffix('0') if key == 'y_set0' else key} must "
+                        f"end in {sizes[key]} entries, got shape {tuple(v.shape)}"
+                    )
                 src[key] = (
-                    v.expand(self.n_envs, self.plant.n_y).clone()
+                    v.expand(self.n_envs, sizes[key]).clone()
                     if v.ndim < 2 or v.shape[0] == 1
                     else v
                 )
@@ -640,15 +664,17 @@ class ProcessControlEnv(EnvBase):
         """Reset the copies flagged by ``"_reset"`` (all when absent).
 
         Explicit initial outputs and setpoints may be passed as ``"y0"`` and
-        ``"y_set0"`` entries ``[N, n_y]`` of the reset tensordict (see
-        :meth:`reset_to`); rows not being reset are ignored.
+        ``"y_set0"`` entries ``[N, n_y]`` of the reset tensordict, a nonlinear plant's
+        state off rest as ``"x0"`` with its held input ``"u0"`` (see :meth:`reset_to`);
+        rows not being reset are ignored.
         """
         n = self.n_envs
-        mask = y0 = y_set = None
+        mask = y0 = y_set = x_start = None
         if tensordict is not None:
             mask = tensordict.get("_reset", None)
             y0 = tensordict.get("y0", None)
             y_set = tensordict.get("y_set0", None)
+            x_start = tensordict.get("x0", None)
         idx = (
             torch.arange(n, device=self.device)
             if mask is None
@@ -668,7 +694,10 @@ class ProcessControlEnv(EnvBase):
                 if y_set is None
                 else self._check_targets(y_set, "y_set0", check_box=True)[idx]
             )
-            if self._nonlinear:
+            if self._nonlinear and x_start is not None:  # a given state, off rest
+                x0, u_rest = x_start[idx], tensordict.get("u0")[idx]
+                y_true = self.plant.output(x0)
+            elif self._nonlinear:
                 x0, u_rest = self.plant.rest(new_y0)
                 y_true = self.plant.output(x0)
             elif self._m is None:

@@ -24,9 +24,11 @@ from torchrl_pc.plants.nonlinear import NonlinearPlant, OperatingPoint
 from torchrl_pc.plants.nonlinear_catalogue import (
     NONLINEAR_PLANTS,
     PCGYM_CSTR_TASK,
+    VAN_DE_VUSSE,
     cstr,
     four_tank,
     four_tank_nmp,
+    van_de_vusse,
 )
 from torchrl_pc.plants.registry import PLANTS, build_plant, make_plant
 
@@ -38,6 +40,7 @@ __all__ = [
     "cstr",
     "four_tank",
     "four_tank_nmp",
+    "van_de_vusse",
     "NONLINEAR_PLANTS",
     "PCGYM_CSTR_TASK",
     "paper_machine",
@@ -59,4 +62,5 @@ __all__ = [
     "DISTILLATION_GAINS",
     "WOOD_BERRY",
     "EXOTHERMIC_CSTR",
+    "VAN_DE_VUSSE",
 ]

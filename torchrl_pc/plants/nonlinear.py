@@ -33,6 +33,13 @@ _F64 = torch.float64
 #: Rest points far from the operating point are found by continuation: Newton solves at
 #: this many evenly spaced inputs (or outputs) on the way out, each from the last.
 _CONTINUATION = 4
+#: The continuation's intermediate solves stop at this squared scaled residual (only the
+#: last needs full precision: each is the next one's starting guess).
+_ON_THE_WAY = 1e-10
+#: Rest points tabulated over the output box, the starting guesses of :meth:`NonlinearPlant.rest`.
+_TABLE_POINTS = 64
+#: Newton's finite-difference step, relative to the state and input scales.
+_FD_STEP = 1e-6
 
 
 @dataclass(frozen=True)
@@ -142,6 +149,7 @@ class NonlinearPlant:
         #: Where the plant came from, for a run directory to rebuild it (``{"factory",
         #: "kwargs"}``, set by :func:`~torchrl_pc.plants.registry.build_plant`), or None.
         self.source = None
+        self._table = None  # rest points over the output box, built at the first rest()
         if not callable(f):
             raise TypeError(f"f must be callable (x, u) -> dx/dt, got {type(f).__name__}")
         if not callable(h):
@@ -346,7 +354,9 @@ class NonlinearPlant:
 
     # ------------------------------------------------------------------ rest points
     def _jacobians(self, x: torch.Tensor, u: torch.Tensor):
-        return _jacobians(self.f, self.h, x, u)
+        """Newton's Jacobians: central differences, steps 1e-6 of the state and input scales."""
+        steps = (_FD_STEP * self.x_scale, _FD_STEP * self.u_bounds.range)
+        return _jacobians(self.f, self.h, x, u, steps)
 
     def steady_state(self, u, x_guess=None) -> tuple[torch.Tensor, torch.Tensor]:
         """The rest state under a constant input: ``f(x, u) = 0``, solved by Newton from
@@ -381,9 +391,13 @@ class NonlinearPlant:
             steps = [u_op + (k / _CONTINUATION) * (u2 - u_op) for k in range(1, _CONTINUATION + 1)]
         else:
             steps = [u2]
-        for u_k in steps:
+        for i, u_k in enumerate(steps, 1):
             x, miss = _newton(
-                lambda z, v=u_k: self.f(z, v), lambda z, v=u_k: self._jacobians(z, v)[0], x, scale
+                lambda z, v=u_k: self.f(z, v),
+                lambda z, v=u_k: self._jacobians(z, v)[0],
+                x,
+                scale,
+                tol=1e-24 if i == len(steps) else _ON_THE_WAY,
             )
         bad = miss > 1e-8
         if bad.any():
@@ -399,9 +413,14 @@ class NonlinearPlant:
 
     def rest(self, y) -> tuple[torch.Tensor, torch.Tensor]:
         """The rest point whose output is ``y``: state ``x`` and constant input ``u`` with
-        ``f(x, u) = 0`` and ``h(x) = y``, by damped Newton from the operating point (least
-        squares where ``n_u != n_y``). Where no rest point has output ``y`` the result is the
-        nearest found; check it with :meth:`rest_miss`.
+        ``f(x, u) = 0`` and ``h(x) = y``, by damped Newton (least squares where
+        ``n_u != n_y``) on the branch of the operating point. Where no rest point has output
+        ``y`` the result is the nearest found; check it with :meth:`rest_miss`.
+
+        Each row starts from the nearest point of a table of rest points over the output
+        box (built at the first call, each point by continuation from the operating
+        point), so that one Newton solve of a few iterations suffices: an env resetting a
+        few of its copies every step calls this each step.
 
         Parameters
         ----------
@@ -419,25 +438,61 @@ class NonlinearPlant:
             )
         shape = y.shape[:-1]
         y2 = y.reshape(-1, self.n_y)
-        m, n_x = y2.shape[0], self.n_x
-        op = self.operating_point
-        z = torch.cat([op.x, op.u]).expand(m, n_x + self.n_u).clone()
+        table = self._rest_table()
+        if table is None:
+            z = self._rest_by_continuation(y2)
+        else:
+            y_grid, z_grid = table
+            span = self.y_bounds.range
+            nearest = torch.cdist(y2 / span, y_grid / span).argmin(-1)
+            z = self._rest_newton(y2, z_grid[nearest].clone())
+        n_x = self.n_x
+        return z[:, :n_x].reshape(*shape, n_x), z[:, n_x:].reshape(*shape, self.n_u)
+
+    def _rest_newton(self, y: torch.Tensor, z: torch.Tensor, tol: float = 1e-24) -> torch.Tensor:
+        """Newton on ``[f(x, u), h(x) - y] = 0`` from ``z = [x, u]`` ``[m, n_x + n_u]``."""
+        m, n_x = y.shape[0], self.n_x
         scale = torch.cat([self.x_scale / self.dt, self.y_bounds.range])
+
+        def residual(z):
+            x, u = z[:, :n_x], z[:, n_x:]
+            return torch.cat([self.f(x, u), self.h(x) - y], -1)
 
         def jacobian(z):
             fx, fu, hx = self._jacobians(z[:, :n_x], z[:, n_x:])
             zeros = torch.zeros(m, self.n_y, self.n_u, dtype=_F64)
             return torch.cat([torch.cat([fx, fu], -1), torch.cat([hx, zeros], -1)], -2)
 
-        for k in range(1, _CONTINUATION + 1):  # the wanted outputs approached from the point
-            y_k = op.y + (k / _CONTINUATION) * (y2 - op.y)
+        return _newton(residual, jacobian, z, scale, tol=tol)[0]
 
-            def residual(z, y_k=y_k):
-                x, u = z[:, :n_x], z[:, n_x:]
-                return torch.cat([self.f(x, u), self.h(x) - y_k], -1)
+    def _rest_by_continuation(self, y: torch.Tensor) -> torch.Tensor:
+        """``[x, u]`` at rest at ``y [m, n_y]``, the outputs approached from the operating
+        point in :data:`_CONTINUATION` steps, each solve starting from the last."""
+        op = self.operating_point
+        z = torch.cat([op.x, op.u]).expand(y.shape[0], self.n_x + self.n_u).clone()
+        for k in range(1, _CONTINUATION + 1):
+            y_k = op.y + (k / _CONTINUATION) * (y - op.y)
+            z = self._rest_newton(y_k, z, tol=1e-24 if k == _CONTINUATION else _ON_THE_WAY)
+        return z
 
-            z, _ = _newton(residual, jacobian, z, scale)
-        return z[:, :n_x].reshape(*shape, n_x), z[:, n_x:].reshape(*shape, self.n_u)
+    def _rest_table(self):
+        """``(y [G, n_y], [x, u] [G, n_x + n_u])``: rest points on a grid over the output
+        box (:data:`_TABLE_POINTS` in all), those with no rest point left out; ``None``
+        for more than three outputs or where no grid point has one. Built once."""
+        if self.n_y > 3:
+            return None
+        if self._table is None:
+            per_axis = round(_TABLE_POINTS ** (1.0 / self.n_y))
+            axes = [
+                torch.linspace(float(lo), float(hi), per_axis, dtype=_F64)
+                for lo, hi in zip(self.y_bounds.low, self.y_bounds.high, strict=True)
+            ]
+            y = torch.cartesian_prod(*axes).reshape(-1, self.n_y)
+            z = self._rest_by_continuation(y)
+            ok = self.rest_miss(z[:, : self.n_x], z[:, self.n_x :], y) < 1e-8
+            ok &= torch.isfinite(z).all(-1)
+            self._table = (y[ok], z[ok]) if bool(ok.any()) else ()
+        return self._table or None
 
     def rest_miss(self, x: torch.Tensor, u: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         """``[K]``: how far ``(x, u)`` is from a rest point of output ``y`` (the largest of
@@ -508,7 +563,8 @@ class NonlinearPlant:
                 f"u_op={u0.tolist()}: it is not a rest point (f = {dx.tolist()}, relative "
                 f"change per sample {residual.max():.3g} > 1e-6)"
             )
-        fx, fu, hx = (j[0].numpy() for j in self._jacobians(x0.unsqueeze(0), u0.unsqueeze(0)))
+        exact = _jacobians(self.f, self.h, x0.unsqueeze(0), u0.unsqueeze(0))
+        fx, fu, hx = (j[0].numpy() for j in exact)
         n_x, n_u = self.n_x, self.n_u
         block = np.zeros((n_x + n_u, n_x + n_u))
         block[:n_x, :n_x], block[:n_x, n_x:] = fx, fu
@@ -576,25 +632,46 @@ class NonlinearPlant:
         )
 
 
-def _jacobians(f, h, x: torch.Tensor, u: torch.Tensor):
+def _jacobians(f, h, x: torch.Tensor, u: torch.Tensor, steps=None):
     """Per row: ``df/dx [N, n_x, n_x]``, ``df/du [N, n_x, n_u]`` and (``h`` given)
-    ``dh/dx [N, n_y, n_x]``, by ``torch.func.jacfwd`` under ``vmap``."""
-    fx = lambda xi, ui: f(xi.unsqueeze(0), ui.unsqueeze(0))[0]  # noqa: E731
-    jf = torch.func.vmap(torch.func.jacfwd(fx, argnums=(0, 1)))(x, u.expand(x.shape[0], -1))
+    ``dh/dx [N, n_y, n_x]``: exact by ``torch.func.jacfwd`` under ``vmap`` (the
+    linearisation), or, with ``steps = (x_step [n_x], u_step [n_u])``, by central
+    differences in one batched call of ``f`` (and of ``h``) on ``2 (n_x + n_u) N`` rows.
+    Newton's rest points take the differences: the exact Jacobian costs about 3 ms a call
+    whatever the batch (functorch's per-operation overhead), the differences about 0.1 ms,
+    and Newton's fixed point does not depend on the Jacobian it steps with."""
+    if steps is None:
+        fx = lambda xi, ui: f(xi.unsqueeze(0), ui.unsqueeze(0))[0]  # noqa: E731
+        jf = torch.func.vmap(torch.func.jacfwd(fx, argnums=(0, 1)))(x, u.expand(x.shape[0], -1))
+        if h is None:
+            return jf[0], jf[1], None
+        hx = lambda xi: h(xi.unsqueeze(0))[0]  # noqa: E731
+        return jf[0], jf[1], torch.func.vmap(torch.func.jacfwd(hx))(x)
+    n, n_x = x.shape
+    u = u.expand(n, -1)
+    step = torch.cat(steps)  # [k]
+    k = step.numel()
+    delta = torch.diag(step).repeat_interleave(n, 0)  # [k n, k]: row block j moves entry j
+    z = torch.cat([x, u], -1).repeat(k, 1)
+    zz = torch.cat([z + delta, z - delta])  # [2 k n, k]
+    df = f(zz[:, :n_x], zz[:, n_x:]).reshape(2, k, n, n_x)
+    jac = ((df[0] - df[1]) / (2 * step[:, None, None])).permute(1, 2, 0)  # [n, n_x, k]
     if h is None:
-        return jf[0], jf[1], None
-    hx = lambda xi: h(xi.unsqueeze(0))[0]  # noqa: E731
-    return jf[0], jf[1], torch.func.vmap(torch.func.jacfwd(hx))(x)
+        return jac[..., :n_x], jac[..., n_x:], None
+    dh = h(zz[:, :n_x]).reshape(2, k, n, -1)[:, :n_x]
+    hx = ((dh[0] - dh[1]) / (2 * step[:n_x, None, None])).permute(1, 2, 0)
+    return jac[..., :n_x], jac[..., n_x:], hx
 
 
-def _newton(residual, jacobian, z, scale, iters: int = 60):
+def _newton(residual, jacobian, z, scale, iters: int = 60, tol: float = 1e-24):
     """Damped Newton (least squares where not square) on ``residual(z) = 0`` per row,
     ``scale`` dividing the residual's entries; each row's step is halved until it lowers
-    that row's residual. Returns ``z`` and each row's largest scaled residual."""
+    that row's residual; done when every row's squared scaled residual is below ``tol``.
+    Returns ``z`` and each row's largest scaled residual."""
     r = residual(z) / scale
     norm = r.square().sum(-1)
     for _ in range(iters):
-        if float(norm.max()) < 1e-26:
+        if float(norm.max()) < tol:
             break
         jac = jacobian(z) / scale.unsqueeze(-1)
         ok = torch.isfinite(jac).flatten(1).all(-1)  # a row with an infinite slope stays put

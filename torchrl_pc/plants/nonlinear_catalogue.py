@@ -16,7 +16,15 @@ import torch
 from torchrl_pc.plants.catalogue import EXOTHERMIC_CSTR, QUADRUPLE_TANK
 from torchrl_pc.plants.nonlinear import NonlinearPlant
 
-__all__ = ["cstr", "four_tank", "four_tank_nmp", "NONLINEAR_PLANTS", "PCGYM_CSTR_TASK"]
+__all__ = [
+    "cstr",
+    "four_tank",
+    "four_tank_nmp",
+    "van_de_vusse",
+    "VAN_DE_VUSSE",
+    "NONLINEAR_PLANTS",
+    "PCGYM_CSTR_TASK",
+]
 
 #: pc-gym's CSTR case study (its paper's ``cstr_train.py``): 60 samples over 26 minutes,
 #: coolant temperature in [295, 302] K, a concentration setpoint of 0.85, 0.9, then 0.87
@@ -145,5 +153,66 @@ def four_tank_nmp(dt: float = 10.0, substeps: int = 10) -> NonlinearPlant:
     return _four_tank("non_minimum_phase", "four_tank_nmp", dt, substeps)
 
 
+#: The isothermal van de Vusse reactor (A -> B -> C, 2 A -> D; van de Vusse 1964) with the
+#: rate constants of Kantor (1989) and Sistu & Bequette (1995), as in Bequette, *Process
+#: Control: Modeling, Design and Simulation* (2003): ``k1`` and ``k2`` [1/min], ``k3``
+#: [L/(mol min)], feed concentration ``Caf`` [mol/L], operating dilution rate ``D_op``
+#: (F/V) [1/min], where Ca = 3 and Cb = 1.117 mol/L.
+VAN_DE_VUSSE = {"k1": 5.0 / 6.0, "k2": 5.0 / 3.0, "k3": 1.0 / 6.0, "Caf": 10.0, "D_op": 4.0 / 7.0}
+
+
+def _van_de_vusse_rhs(p: dict):
+    k1, k2, k3, caf = p["k1"], p["k2"], p["k3"], p["Caf"]
+
+    def f(x, u):
+        ca, cb, dil = x[:, 0:1], x[:, 1:2], u[:, 0:1]
+        return torch.cat(
+            [dil * (caf - ca) - k1 * ca - k3 * ca * ca, -dil * cb + k1 * ca - k2 * cb], -1
+        )
+
+    return f
+
+
+def van_de_vusse(dt: float = 0.1, substeps: int = 5) -> NonlinearPlant:
+    """The isothermal van de Vusse reactor (parameters :data:`VAN_DE_VUSSE`): the product
+    concentration Cb controlled by the dilution rate, a plant with input multiplicity.
+
+    States ``[Ca, Cb]`` (mol/L), input the dilution rate ``D = F/V`` in [0.1, 1.0] 1/min,
+    output ``Cb`` in [0.3, 1.3] mol/L, sample time 0.1 min; operating point ``D = 4/7``
+    (Cb = 1.117). The rest concentration ``Cb`` rises with ``D`` to a peak of 1.266 mol/L
+    at ``D = 1.29`` and falls beyond it (two dilution rates give each Cb between 1.10 and
+    1.266: input multiplicity); the box keeps to the rising side, where the local gain
+    still falls twentyfold, from 2.6 at its bottom to 0.12 at its top (0.58 at the
+    operating point), and the linearisation has a right-half-plane zero (at +2.8 1/min at
+    the operating point): inverse response.
+
+    Examples
+    --------
+    >>> p = van_de_vusse()
+    >>> [round(v, 3) for v in p.operating_point.x.tolist()]
+    [3.0, 1.117]
+    """
+    vdv = VAN_DE_VUSSE
+    return NonlinearPlant.at_rest(
+        _van_de_vusse_rhs(vdv),
+        [1],
+        u_op=[vdv["D_op"]],
+        x_guess=[3.0, 1.1],
+        dt=dt,
+        substeps=substeps,
+        u_bounds=(0.1, 1.0),
+        y_bounds=(0.3, 1.3),
+        name="van_de_vusse",
+        time_unit="min",
+        u_labels=["dilution rate F/V [1/min]"],
+        y_labels=["concentration Cb [mol/L]"],
+    )
+
+
 #: Nonlinear catalogue: name -> factory.
-NONLINEAR_PLANTS = {"cstr": cstr, "four_tank": four_tank, "four_tank_nmp": four_tank_nmp}
+NONLINEAR_PLANTS = {
+    "cstr": cstr,
+    "four_tank": four_tank,
+    "four_tank_nmp": four_tank_nmp,
+    "van_de_vusse": van_de_vusse,
+}

@@ -1,0 +1,395 @@
+"""pc-gym's CSTR task: this project's pipeline against SB3 SAC and DDPG on pc-gym's own env,
+each scored against an NMPC oracle on the same task.
+
+Run:  python benchmarks/compare_pcgym_task.py [--seeds 0] [--sb3-seeds 1] [--budget 300]
+      [--sb3-steps 50000] [--algos SAC DDPG] [--eval-every 2000] [--jobs 2]
+      [--nmpc-iter 10] [--overrides KEY=VALUE ...] [--out results.json]
+
+The task is the CSTR case study of pc-gym's paper (``PCGYM_CSTR_TASK``, its
+``cstr_train.py``): from ``x0 = [Ca, T] = [0.8, 330]`` (not a rest point), 59 actions of
+26/60 min (pc-gym's episode of ``N = 60``), a concentration setpoint of 0.85, 0.9, then
+0.87 mol/L for 20 samples each, the coolant temperature in [295, 302] K. Its cost is
+pc-gym's setpoint-tracking reward negated and summed over the episode::
+
+    J = sum_k 1e3 ((Ca[k] - sp[k]) / 0.3)^2 + 0.1 ((Tc[k] - Tc[k-1]) / 7)^2
+
+(errors relative to pc-gym's observation box of Ca, moves to its action box; the first
+move is free). Every controller is scored by the same function on the same episode, with
+no measurement noise.
+
+- Oracle: :class:`~torchrl_pc.baselines.nmpc.NMPCController` on the true model, horizon
+  17 (pc-gym's oracle horizon), its stage cost the task's own (output weight 1 on the
+  box, move weight 1e-4 of it, as ``J``), started from the task's state. pc-gym's own
+  oracle (do-mpc with IPOPT, ``N = 17``, ``R = 1e-8``, which minimises its own
+  quadratic, not ``J``) is scored beside it where pc-gym is installed.
+- torchrl-pc: ``torchrl-pc train plant=cstr`` with every recipe default (it trains on its
+  wide-range criterion from rest starts, not on this task, and observes the concentration
+  only), or with ``--overrides``; at each of its evaluations the deployed controller
+  (actor inside its trim) is scored on the task.
+- SB3 SAC and DDPG (the ``sb3`` extra) on pc-gym's own ``cstr`` env with its paper's
+  settings: normalised actions and observations ``[Ca, T, setpoint]``, 0.1 %
+  measurement noise, its reward above, learning rates 0.01 (SAC) and 0.001 (DDPG),
+  ``--sb3-steps`` steps (the paper: 50,000); scored every ``--eval-every`` steps on
+  pc-gym's env without noise.
+
+Each run has one CPU thread and ``--budget`` seconds; the scoring's own time is left out
+of every wall time. Prints per run the wall time and plant steps until the task cost
+first comes within 10 % of the oracle's (and within 30 %), and the final gap
+``J / J_oracle - 1`` (for this project's runs the controller the run deploys, for SB3's
+the last policy).
+Targets: torchrl-pc >= 50x less wall time to that threshold than the faster SB3
+algorithm, and a smaller final gap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import multiprocessing as mp
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from torchrl_pc.plants import PCGYM_CSTR_TASK as TASK  # noqa: E402
+
+#: pc-gym's episode: ``N`` samples, ``N - 1`` actions.
+STEPS = TASK["N"] - 1
+#: The setpoint at each sample, 0 .. N - 1.
+SETPOINTS = np.repeat(TASK["setpoints"], TASK["N"] // len(TASK["setpoints"]))
+#: pc-gym's observation box of Ca and action box of Tc (the task's normalisation).
+CA_BOX, TC_BOX = (0.7, 1.0), TASK["u_bounds"]
+OUTPUT_WEIGHT, MOVE_WEIGHT = 1e3, 0.1
+#: Within this factor of the oracle's cost counts as reached (the issue's 10 %), and a
+#: looser level, within 30 %, for when none reaches that.
+THRESHOLD, LOOSE = 1.1, 1.3
+
+
+def task_cost(ca: np.ndarray, tc: np.ndarray) -> float:
+    """``J`` of one episode: ``ca [STEPS]`` the concentration after each action (samples
+    1 .. STEPS), ``tc [STEPS]`` the actions applied (samples 0 .. STEPS - 1)."""
+    ca, tc = np.asarray(ca, dtype=float).reshape(-1), np.asarray(tc, dtype=float).reshape(-1)
+    if ca.shape != (STEPS,) or tc.shape != (STEPS,):
+        raise ValueError(f"need {STEPS} samples of Ca and Tc, got {ca.shape} and {tc.shape}")
+    e = (ca - SETPOINTS[1 : STEPS + 1]) / (CA_BOX[1] - CA_BOX[0])
+    du = np.diff(tc) / (TC_BOX[1] - TC_BOX[0])
+    return float(OUTPUT_WEIGHT * np.sum(e**2) + MOVE_WEIGHT * np.sum(du**2))
+
+
+# ---------------------------------------------------------------- this project's side
+def task_env(plant, **observation):
+    """One copy of the plant on the task: the setpoint schedule, ``STEPS`` actions."""
+    from torchrl_pc.envs import ProcessControlEnv, SetpointSchedule
+
+    n = TASK["N"] // len(TASK["setpoints"])
+    schedule = SetpointSchedule([n, 2 * n], list(TASK["setpoints"][1:]))
+    return ProcessControlEnv(
+        plant, batch_size=[1], settle_steps=0, max_steps=STEPS, schedule=schedule, **observation
+    )
+
+
+def run_task(policy, env) -> tuple[float, dict]:
+    """``policy`` (``obs [1, obs_dim] -> u [1, n_u]``, ``reset`` called first if it has
+    one) on the task from its state; returns ``J`` and the trajectory."""
+    import torch
+
+    if hasattr(policy, "reset"):
+        policy.reset(1)
+    td = env.reset_to(x0=list(TASK["x0"]), y_set=[TASK["setpoints"][0]])
+    ca, tc = [], []
+    with torch.no_grad():
+        for _ in range(STEPS):
+            a = torch.as_tensor(policy(td["observation"]), dtype=torch.float32).reshape(1, -1)
+            td = env.step(td.empty().set("action", a))["next"]
+            ca.append(float(td["y"][0, 0])), tc.append(float(td["u"][0, 0]))
+    return task_cost(ca, tc), {"Ca": ca, "Tc": tc}
+
+
+class _StartAt:
+    """The NMPC oracle told the task's initial state (it otherwise assumes a rest start)."""
+
+    def __init__(self, nmpc, x0):
+        self.nmpc, self.x0 = nmpc, x0
+
+    def reset(self, n_envs=None):
+        self.nmpc.reset(n_envs, x0=self.x0)
+
+    def __call__(self, obs):
+        return self.nmpc(obs)
+
+
+def oracle(nmpc_iter: int) -> dict:
+    """The NMPC oracle's ``J`` on the task (and pc-gym's own oracle's, where installed)."""
+    import torch
+
+    from torchrl_pc.baselines.nmpc import NMPCController
+    from torchrl_pc.plants import cstr
+
+    torch.set_num_threads(1)
+    plant = cstr()
+    nmpc = NMPCController(plant, horizon=17, move_penalty=1e-4, max_iter=nmpc_iter)
+    start = time.perf_counter()
+    cost, _ = run_task(_StartAt(nmpc, torch.tensor([TASK["x0"]], dtype=torch.float64)),
+                       task_env(plant))  # fmt: skip
+    out = {"nmpc": {"cost": cost, "eval_s": time.perf_counter() - start}}
+    if importlib.util.find_spec("pcgym") is not None:
+        from pcgym import make_env
+        from pcgym.oracle import oracle as pcgym_oracle
+
+        start = time.perf_counter()
+        params = pcgym_params(noise=False)
+        try:
+            mpc = pcgym_oracle(make_env(params), params, {"N": 17, "R": np.array([[1e-8]])})
+            x, u = mpc.mpc()
+        except Exception as err:  # its oracle against the installed do-mpc: say so, go on
+            print(f"pc-gym's oracle failed: {type(err).__name__}: {err}")
+        else:
+            out["pcgym"] = {
+                "cost": task_cost(x[0, :STEPS], u[0, :STEPS]),
+                "eval_s": time.perf_counter() - start,
+            }
+    return out
+
+
+def run_ours(seed: int, budget: float, overrides: tuple[str, ...] = ()) -> dict:
+    import torch
+
+    from torchrl_pc.training import compose_recipe, train
+
+    torch.set_num_threads(1)
+    cfg = compose_recipe("ddpg_siso", [
+        "plant=cstr", f"seed={seed}", "logger.backend=none", f"eval.max_wall_time_s={budget}",
+        *overrides,
+    ])  # fmt: skip
+    curve, scoring = [], [0.0]
+    envs = {}
+
+    def score(result, run):
+        start = time.perf_counter()
+        env = envs.get("task") or envs.setdefault(
+            "task", task_env(run.plant, **run.eval_env.observation_options)
+        )
+        cost, _ = run_task(run.deployed(run.agent.actor_net.action), env)
+        curve.append((run.frames, run.wall_s - scoring[0], cost))
+        scoring[0] += time.perf_counter() - start
+
+    with tempfile.TemporaryDirectory() as d:
+        summary = train(cfg, Path(d) / "run", progress=False, on_eval=score)
+        from torchrl_pc.evaluation.report import deployed_controller
+        from torchrl_pc.plants import cstr
+
+        deployed, _ = run_task(
+            deployed_controller(Path(d) / "run"), task_env(cstr(), **summary["eval_env"])
+        )
+    return {
+        "curve": curve,
+        "deployed_cost": deployed,
+        "solved": summary["solved"],
+        "frames": summary["frames"],
+    }
+
+
+# ---------------------------------------------------------------- pc-gym + SB3's side
+def pcgym_reward(env, x, u, con) -> float:
+    """pc-gym's paper reward for its CSTR task: minus the task's stage cost, the error at
+    the sample reached (``env.t`` has moved on), the move from the last action."""
+    i = env.model.info()["states"].index("Ca")
+    lo, hi = env.env_params["o_space"]["low"][i], env.env_params["o_space"]["high"][i]
+    e = (x[i] - env.SP["Ca"][env.t]) / (hi - lo)
+    a_lo, a_hi = env.env_params["a_space"]["low"], env.env_params["a_space"]["high"]
+    last = getattr(env, "u_prev", u)
+    env.u_prev = u
+    du = (np.asarray(u) - np.asarray(last)) / (a_hi - a_lo)
+    return -float(OUTPUT_WEIGHT * e**2 + MOVE_WEIGHT * np.sum(du**2))
+
+
+def pcgym_params(*, noise: bool) -> dict:
+    """pc-gym's ``cstr`` env with its paper's settings for the task."""
+    return {
+        "N": TASK["N"],
+        "tsim": TASK["tsim"],
+        "SP": {"Ca": [float(s) for s in SETPOINTS]},
+        "o_space": {
+            "low": np.array([CA_BOX[0], 300, 0.8]),
+            "high": np.array([CA_BOX[1], 350, 0.9]),
+        },
+        "a_space": {"low": np.array([TC_BOX[0]]), "high": np.array([TC_BOX[1]])},
+        "x0": np.array([*TASK["x0"], TASK["setpoints"][0]]),
+        "model": "cstr",
+        "normalise_a": True,
+        "normalise_o": True,
+        "noise": noise,
+        "noise_percentage": 0.001,
+        "integration_method": "casadi",
+        "custom_reward": pcgym_reward,
+    }
+
+
+def pcgym_episode(model) -> float:
+    """``J`` of an SB3 policy on pc-gym's env (no noise), deterministic."""
+    from pcgym import make_env
+
+    env = make_env(pcgym_params(noise=False))
+    obs, _ = env.reset()
+    ca, tc = [], []
+    for _ in range(STEPS):
+        action, _ = model.predict(obs, deterministic=True)
+        obs, _, _, _, _ = env.step(action)
+        ca.append(float(env.state[0]))
+        tc.append(TC_BOX[0] + (float(np.ravel(action)[0]) + 1) * (TC_BOX[1] - TC_BOX[0]) / 2)
+    return task_cost(ca, np.clip(tc, *TC_BOX))
+
+
+def run_sb3(algo: str, seed: int, budget: float, steps: int, every: int) -> dict:
+    import stable_baselines3 as sb3
+    import torch
+    from pcgym import make_env
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
+
+    torch.set_num_threads(1)
+    lr = {"SAC": 0.01, "DDPG": 0.001}.get(algo, 3e-4)
+    model = getattr(sb3, algo)(
+        "MlpPolicy", make_env(pcgym_params(noise=True)), learning_rate=lr, seed=seed,
+        verbose=0, device="cpu",
+    )  # fmt: skip
+    model.set_logger(Logger(folder=None, output_formats=[]))
+
+    class Score(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.t0, self.scoring, self.curve = time.perf_counter(), 0.0, []
+
+        def _on_step(self) -> bool:
+            wall = time.perf_counter() - self.t0 - self.scoring
+            if self.num_timesteps % every == 0:
+                start = time.perf_counter()
+                self.curve.append((self.num_timesteps, wall, pcgym_episode(self.model)))
+                self.scoring += time.perf_counter() - start
+            return wall < budget
+
+    score = Score()
+    model.learn(total_timesteps=steps, callback=score)
+    return {"curve": score.curve}
+
+
+def _job(job):
+    name, fn, args = job
+    return name, args, {"ours": run_ours, "sb3": run_sb3}[fn](*args)
+
+
+def reached(curve, target: float):
+    """``(wall s, steps)`` of the first point of ``curve`` at or below ``target``, or None."""
+    return next(((w, s) for s, w, c in curve if c <= target), None)
+
+
+def _commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        )
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--budget", type=float, default=300.0, help="wall seconds per run")
+    parser.add_argument(
+        "--sb3-seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        help="SB3's seeds (default --seeds; pc-gym's paper trains seed 1)",
+    )
+    parser.add_argument("--sb3-steps", type=int, default=50_000)
+    parser.add_argument("--algos", nargs="*", default=["SAC", "DDPG"], help="none: no SB3 runs")
+    parser.add_argument(
+        "--overrides", nargs="*", default=[], help="more recipe overrides for this project's runs"
+    )
+    parser.add_argument("--eval-every", type=int, default=2000, help="SB3 steps per scoring")
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--nmpc-iter", type=int, default=10, help="L-BFGS-B iterations a step")
+    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON")
+    args = parser.parse_args()
+    ref = oracle(args.nmpc_iter)
+    j_star = ref["nmpc"]["cost"]
+    for name, r in ref.items():
+        print(f"oracle {name}: J = {r['cost']:.4g} ({r['eval_s']:.0f} s)", flush=True)
+    ours = f"torchrl-pc ({' '.join(args.overrides) or 'recipe defaults'})"
+    jobs = [(ours, "ours", (s, args.budget, tuple(args.overrides))) for s in args.seeds]
+    have_sb3 = importlib.util.find_spec("stable_baselines3") and importlib.util.find_spec("pcgym")
+    if args.algos and have_sb3:
+        jobs += [(f"SB3 {a} on pc-gym", "sb3", (a, s, args.budget, args.sb3_steps,
+                                                args.eval_every))
+                 for a in args.algos for s in (args.sb3_seeds or args.seeds)]  # fmt: skip
+    elif args.algos:
+        print("Stable-Baselines3 or pc-gym is not installed: their rows are left out")
+    runs: dict[str, list[dict]] = {}
+    with mp.get_context("spawn").Pool(args.jobs) as pool:
+        for name, a, r in pool.imap(_job, jobs):
+            hit = reached(r["curve"], THRESHOLD * j_star)
+            loose = reached(r["curve"], LOOSE * j_star)
+            r.update(
+                reached_loose=loose,
+                seed=a[1] if name.startswith("SB3") else a[0],
+                reached=hit,
+                final_cost=r.get("deployed_cost", r["curve"][-1][2] if r["curve"] else np.nan),
+                best_cost=min((c for _, _, c in r["curve"]), default=float("nan")),
+                total_steps=r["curve"][-1][0] if r["curve"] else 0,
+                total_wall_s=r["curve"][-1][1] if r["curve"] else 0.0,
+            )
+            runs.setdefault(name, []).append(r)
+            where = f"{hit[0]:.1f} s, {hit[1]} steps" if hit else "not reached"
+            where30 = f"{loose[0]:.1f} s, {loose[1]} steps" if loose else "not reached"
+            print(f"{name} seed {r['seed']}: within 10 % of the oracle: {where}; within 30 %: "
+                  f"{where30}; final J "
+                  f"{r['final_cost']:.4g} (gap {r['final_cost'] / j_star - 1:+.1%}), best "
+                  f"{r['best_cost']:.4g}", flush=True)  # fmt: skip
+
+    def med(xs):
+        return statistics.median(xs) if xs else float("nan")
+
+    print(f"\noracle J = {j_star:.4g} (NMPC, true model, N=17); one thread per run, "
+          f"{args.budget:.0f} s budget, seeds {args.seeds} (SB3: "
+          f"{args.sb3_seeds or args.seeds})\n")  # fmt: skip
+    print("| run | reached J <= 1.1 J* | wall s, plant steps to it (median) | reached J <= 1.3 "
+          "J* | wall s, plant steps to it (median) | final J (median) | final gap | best J | "
+          "plant steps, wall s in all |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, rs in runs.items():
+        ok = [r["reached"] for r in rs if r["reached"]]
+        ok30 = [r["reached_loose"] for r in rs if r["reached_loose"]]
+        fin = med([r["final_cost"] for r in rs])
+        print(f"| {name} | {len(ok)}/{len(rs)} | {med([w for w, _ in ok]):.1f}, "
+              f"{med([s for _, s in ok]):.0f} | {len(ok30)}/{len(rs)} | "
+              f"{med([w for w, _ in ok30]):.1f}, {med([s for _, s in ok30]):.0f} | "
+              f"{fin:.4g} | {fin / j_star - 1:+.1%} | "
+              f"{med([r['best_cost'] for r in rs]):.4g} | "
+              f"{med([r['total_steps'] for r in rs]):.0f}, "
+              f"{med([r['total_wall_s'] for r in rs]):.0f} |")  # fmt: skip
+    for name, r in ref.items():
+        print(f"| oracle: {name} | - | - | - | - | {r['cost']:.4g} | "
+              f"{r['cost'] / j_star - 1:+.1%} | - | - |")  # fmt: skip
+    if args.out:
+        args.out.write_text(json.dumps({
+            "command": " ".join(["python", "benchmarks/compare_pcgym_task.py", *sys.argv[1:]]),
+            "commit": _commit(), "date": date.today().isoformat(), "cores": os.cpu_count(),
+            "machine": platform.machine(), "oracle": ref, "runs": runs,
+        }, indent=2))  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
