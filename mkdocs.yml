@@ -73,6 +73,7 @@ nav:
   - Benchmarks:
       - Environment throughput: benchmarks/env_throughput.md
       - Against pc-gym: benchmarks/compare_pcgym.md
+      - "pc-gym's CSTR task": benchmarks/compare_pcgym_task.md
       - Scaling: benchmarks/scaling.md
       - Time to solve: benchmarks/time_to_solve.md
       - Against Stable-Baselines3: benchmarks/compare_sb3.md
