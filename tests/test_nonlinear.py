@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 import torch
+from tensordict import TensorDict
 
 from torchrl_pc.baselines import PIController
 from torchrl_pc.baselines.operating_point import AtOperatingPoint, design_model, on_plant
@@ -166,6 +167,8 @@ def test_the_env_starts_a_nonlinear_plant_off_rest_at_a_given_state():
         ys.append(float(td["y"][0, 0]))
     _, y = plant.simulate(torch.cat([tc, tc[-1:]]), torch.tensor(PCGYM_CSTR_TASK["x0"]))
     np.testing.assert_allclose(ys, y[1:, 0].numpy(), rtol=1e-6)
+    td = env.reset(TensorDict({"x0": torch.tensor([[0.8, 330.0]], dtype=F64)}, batch_size=[1]))
+    assert td["observation"][0, -2:].tolist() == [298.5, 298.5]  # no u0: the point's input
     with pytest.raises(ValidationError, match="x0 must end in 2 entries"):
         env.reset_to(x0=[0.8])
     with pytest.raises(ValidationError, match="for a NonlinearPlant"):

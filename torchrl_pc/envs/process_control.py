@@ -695,7 +695,13 @@ class ProcessControlEnv(EnvBase):
                 else self._check_targets(y_set, "y_set0", check_box=True)[idx]
             )
             if self._nonlinear and x_start is not None:  # a given state, off rest
-                x0, u_rest = x_start[idx], tensordict.get("u0")[idx]
+                held = tensordict.get("u0", None)
+                u_rest = (
+                    self.plant.operating_point.u.expand(m, self.plant.n_u)
+                    if held is None
+                    else held[idx]
+                )
+                x0 = x_start[idx]
                 y_true = self.plant.output(x0)
             elif self._nonlinear:
                 x0, u_rest = self.plant.rest(new_y0)
