@@ -47,20 +47,17 @@ import argparse
 import importlib.util
 import json
 import multiprocessing as mp
-import os
-import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
-from datetime import date
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from provenance import stamp  # noqa: E402  (benchmarks/provenance.py)
 from torchrl_pc.plants import PCGYM_CSTR_TASK as TASK  # noqa: E402
 
 #: pc-gym's episode: ``N`` samples, ``N - 1`` actions.
@@ -176,10 +173,9 @@ def run_ours(seed: int, budget: float, overrides: tuple[str, ...] = ()) -> dict:
 
     def score(result, run):
         start = time.perf_counter()
-        env = envs.get("task") or envs.setdefault(
-            "task", task_env(run.plant, **run.eval_env.observation_options)
-        )
-        cost, _ = run_task(run.deployed(run.agent.actor_net.action), env)
+        if "task" not in envs:  # built once, with the run's observation
+            envs["task"] = task_env(run.plant, **run.eval_env.observation_options)
+        cost, _ = run_task(run.deployed(run.agent.actor_net.action), envs["task"])
         curve.append((run.frames, run.wall_s - scoring[0], cost))
         scoring[0] += time.perf_counter() - start
 
@@ -293,16 +289,6 @@ def reached(curve, target: float):
     return next(((w, s) for s, w, c in curve if c <= target), None)
 
 
-def _commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        )
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -384,11 +370,9 @@ def main() -> None:
         print(f"| oracle: {name} | - | - | - | - | {r['cost']:.4g} | "
               f"{r['cost'] / j_star - 1:+.1%} | - | - |")  # fmt: skip
     if args.out:
-        args.out.write_text(json.dumps({
-            "command": " ".join(["python", "benchmarks/compare_pcgym_task.py", *sys.argv[1:]]),
-            "commit": _commit(), "date": date.today().isoformat(), "cores": os.cpu_count(),
-            "machine": platform.machine(), "oracle": ref, "runs": runs,
-        }, indent=2))  # fmt: skip
+        args.out.write_text(json.dumps(
+            {**stamp("compare_pcgym_task.py"), "oracle": ref, "runs": runs}, indent=2
+        ))  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -16,19 +16,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
-from datetime import date
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from provenance import stamp  # noqa: E402  (benchmarks/provenance.py)
 
 from torchrl_pc.baselines import PIController  # noqa: E402
 from torchrl_pc.baselines.nmpc import NMPCController  # noqa: E402
@@ -38,16 +36,6 @@ from torchrl_pc.evaluation.report import deployed_controller  # noqa: E402
 from torchrl_pc.plants import make_plant  # noqa: E402
 from torchrl_pc.training import train  # noqa: E402
 from torchrl_pc.training.recipe import compose_recipe  # noqa: E402
-
-
-def _commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        )
-        return out.stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def main() -> None:
@@ -124,12 +112,7 @@ def main() -> None:
         args.out.write_text(
             json.dumps(
                 {
-                    "command": " ".join(["python", "benchmarks/nonlinear.py", *sys.argv[1:]]),
-                    "commit": _commit(),
-                    "date": date.today().isoformat(),
-                    "cores": os.cpu_count(),
-                    "machine": platform.machine(),
-                    "torch": torch.__version__,
+                    **stamp("nonlinear.py"),
                     "plant": args.plant,
                     "criterion": crit.name,
                     "baselines": rows,

@@ -81,15 +81,15 @@ class NMPCController:
         or ``[N, n_x]`` starts the prediction at a given state instead (a task off rest),
         ``u0`` the input held before it (default the operating point's)."""
         self._x = self._u_prev = self._plan = None
-        if x0 is not None:
+        if x0 is not None:  # the first call expands both to its batch
             p = self.plant
-            x0 = torch.as_tensor(x0, dtype=torch.float64).reshape(-1, p.n_x)
+            self._x = torch.as_tensor(x0, dtype=torch.float64).reshape(-1, p.n_x).clone()
             u0 = p.operating_point.u if u0 is None else u0
-            u0 = torch.as_tensor(u0, dtype=torch.float64).reshape(-1, p.n_u)
-            self._x = x0.clone()
-            self._u_prev = torch.minimum(torch.maximum(u0, p.u_bounds.low), p.u_bounds.high)
-            self._u_prev = self._u_prev.expand(x0.shape[0], p.n_u).clone()
+            self._u_prev = self._in_box(torch.as_tensor(u0, dtype=torch.float64).reshape(-1, p.n_u))
         self._predict = False  # the first call uses the start as it is
+
+    def _in_box(self, u: torch.Tensor) -> torch.Tensor:
+        return torch.minimum(torch.maximum(u, self.plant.u_bounds.low), self.plant.u_bounds.high)
 
     def _cost(self, u_flat: torch.Tensor, x0, d, y_set, u_prev) -> torch.Tensor:
         n, p = x0.shape[0], self.plant
@@ -109,7 +109,7 @@ class NMPCController:
         n = y.shape[0]
         if self._x is None:  # the episode starts at rest at the measured output
             self._x, u_rest = p.rest(y)
-            self._u_prev = torch.minimum(torch.maximum(u_rest, p.u_bounds.low), p.u_bounds.high)
+            self._u_prev = self._in_box(u_rest)
         elif self._predict:  # predict with the applied input
             self._x = p.step(self._x, self._u_prev)[0]
         if self._plan is None:

@@ -642,9 +642,8 @@ class ProcessControlEnv(EnvBase):
             raise ValidationError("reset_to(u0=...) goes with x0 (at rest u0 follows from y0)")
         src = {}
         sizes = {"y0": self.plant.n_y, "y_set0": self.plant.n_y}
-        if x0 is not None:
+        if x0 is not None:  # u0's default, the operating point's input, is _reset's
             sizes.update(x0=self.plant.n_x, u0=self.plant.n_u)
-            u0 = self.plant.operating_point.u if u0 is None else u0
         for key, v in (("y0", y0), ("y_set0", y_set), ("x0", x0), ("u0", u0)):
             if v is not None:
                 v = torch.as_tensor(v, dtype=_F64, device=self.device)
