@@ -44,13 +44,14 @@ def drive(cfg, run_dir: Path) -> dict[str, float]:
     t0 = time.perf_counter()
     run = TrainingRun(cfg, run_dir)
     spent["build (incl. random prefill)"] += time.perf_counter() - t0
+    checkpointer = run.hooks.by_name["checkpointer"]
     try:
         while run.frames < cfg.collector.total_frames:
             timed("collect", run.collect)
             timed("update", run.update, cfg.collector.updates_per_batch)
             if run.eval_due:
                 timed("evaluate", run.evaluate)
-            if run.checkpoint_due:
+            if checkpointer.due(run):
                 timed("checkpoint", run.checkpoint)
         timed("checkpoint", run.checkpoint)
     finally:

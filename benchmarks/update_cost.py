@@ -41,7 +41,7 @@ from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import paper_machine
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
 from torchrl_pc.training.config import ReplayConfig
-from torchrl_pc.training.run import REPLAY_KEYS
+from torchrl_pc.training.learner import REPLAY_KEYS
 
 NETS = {
     "fast 64-64": AgentConfig(),

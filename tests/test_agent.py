@@ -16,7 +16,7 @@ from torchrl_pc.plants import distillation_column, paper_machine
 from torchrl_pc.training import export_policy, load_policy
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
 from torchrl_pc.training.config import ReplayConfig
-from torchrl_pc.training.run import REPLAY_KEYS
+from torchrl_pc.training.learner import REPLAY_KEYS
 
 
 def _setup(kind="soft", tau=0.1, hard_every=3, prioritized=True, plant=None, **agent_kw):

@@ -146,7 +146,7 @@ def test_rest_from_the_table_is_the_rest_by_continuation_on_the_operating_branch
     ):
         x, u = plant.rest(y)
         assert float(plant.rest_miss(x, u, y).max()) < 1e-10
-        z = plant._rest_by_continuation(y)  # the reference: no table
+        z = plant.rest_points.by_continuation(y)  # the reference: no table
         torch.testing.assert_close(x, z[:, : plant.n_x], rtol=1e-8, atol=1e-8)
         torch.testing.assert_close(u, z[:, plant.n_x :], rtol=1e-8, atol=1e-8)
 

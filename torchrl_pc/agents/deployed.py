@@ -22,6 +22,7 @@ import torch
 from torch import nn
 
 from torchrl_pc.agents.integral_trim import IntegralTrim
+from torchrl_pc.envs.observation import observation_vector
 
 __all__ = ["DeployedController", "state_names"]
 
@@ -63,16 +64,7 @@ class DeployedController(nn.Module):
 
     def forward(self, y: torch.Tensor, y_set: torch.Tensor, *state: torch.Tensor):
         s = dict(zip(self.names, state, strict=True))
-        parts = [y]
-        if "y_set" in self.layout:
-            parts.append(y_set)
-        if "error" in self.layout:
-            parts.append(y - y_set)
-        if self.d_y:
-            parts.append(s["y_hist"].flatten(1))
-        if self.d_u:
-            parts.append(s["u_hist"].flatten(1))
-        obs = torch.cat(parts, -1)
+        obs = observation_vector(self.layout, y, y_set, s.get("y_hist"), s.get("u_hist"))
         out = []
         if self.trim is None:
             action = self.policy(obs)

@@ -34,14 +34,16 @@ class EnvConfig:
     reward_on: str = "measured"
     """Reward on the ``measured`` output or the ``noise_free`` one."""
     move_penalty: float = 0.0
-    """Move suppression: minus this x the input's move per step, in fractions of its range
-    (an MPC's input-rate weight; 0: the reward alone)."""
+    """Move suppression, an MPC's input-rate weight in reward form: minus this x
+    ``sum_j |u_j[t] - u_j[t-1]| / (u_high_j - u_low_j)``, ``u`` the input the plant
+    receives (at a reset, the rest input); 0: the reward alone."""
     max_steps: int = 200
     """Episode truncation (paper)."""
     settle_steps: int = 5
     """Terminate after this many consecutive in-band steps (paper; 0: never)."""
     setpoints: Any = None
-    """Setpoint sampler spec (default: integers in the y box; MIMO: reachable pairs)."""
+    """Setpoint sampler spec (``torchrl_pc.envs.setpoints.make_sampler``; default: the
+    integers in the y box a bounded input holds; MIMO: reachable targets)."""
     include_setpoint: bool = True
     """Observe ``y_set`` (paper: ``<y, y_set>``)."""
     include_error: bool = False
@@ -59,9 +61,10 @@ class EnvConfig:
     input_noise_var: float = 0.0
     """Variance of the process noise added to the applied input."""
     trip: Any = "auto"
-    """Interlock: an output this many output ranges outside its box ends the episode with
-    the reward of staying there to its end (``auto``: 1.0 on an open-loop unstable plant
-    and on a nonlinear one, off on any other; null: off)."""
+    """Interlock (``torchrl_pc.envs.interlock``): an output this many output ranges outside
+    its box ends the episode with the reward of staying there to its end (``auto``: 1.0 on
+    an open-loop unstable plant and on a nonlinear one, which can ignite away from its
+    operating point; off on any other; null: off)."""
 
     def __post_init__(self):
         check_int("env.num_envs", self.num_envs, low=1)

@@ -23,7 +23,29 @@ from __future__ import annotations
 import torch
 from torchrl_pc.validation import ValidationError
 
-__all__ = ["LoadDisturbance", "RandomWalkLoad"]
+__all__ = ["LoadDisturbance", "RandomWalkLoad", "split_loads"]
+
+
+def split_loads(disturbance, *, n_u: int, n_y: int, n: int) -> tuple[list, list]:
+    """``(input loads, output loads)`` of an env's ``disturbance`` (None, one load or a
+    sequence), each checked to fit ``n_u`` inputs or ``n_y`` outputs and ``n`` copies."""
+    if disturbance is None:
+        disturbance = ()
+    elif isinstance(disturbance, LoadDisturbance):
+        disturbance = (disturbance,)
+    for d in disturbance:
+        if not isinstance(d, LoadDisturbance):
+            raise TypeError(f"disturbance must be LoadDisturbance, got {type(d).__name__}")
+        want = n_u if d.where == "input" else n_y
+        rows = d.size.shape[0] if d.size.ndim == 2 else n
+        if d.width != want or rows != n:
+            raise ValidationError(
+                f"an {d.where} disturbance needs size [{want}] or [{n}, {want}], "
+                f"got {list(d.size.shape)}"
+            )
+    return [d for d in disturbance if d.where == "input"], [
+        d for d in disturbance if d.where == "output"
+    ]
 
 
 class LoadDisturbance:

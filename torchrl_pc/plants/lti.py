@@ -19,9 +19,21 @@ import math
 import control
 import numpy as np
 import torch
+from torchrl_pc.plants.realization import (
+    delay_register,
+    discrete_realization,
+    integrating_slope,
+    observability_index,
+    target_rest,
+)
 from torchrl_pc.validation import ValidationError
 
 __all__ = ["LTIPlant", "Box"]
+
+#: The constructor's arguments (what :meth:`LTIPlant.replace` may change).
+_ARGUMENTS = (
+    "A", "B", "C", "D", "dt", "u_bounds", "y_bounds", "name", "time_unit", "u_labels", "y_labels"
+)  # fmt: skip
 
 
 class Box:
@@ -173,20 +185,8 @@ class LTIPlant:
         u_labels=None,
         y_labels=None,
     ):
-        A = _as_matrix(A, "A")
-        B = _as_matrix(B, "B")
-        C = _as_matrix(C, "C")
-        n_x = A.shape[0]
-        if A.shape != (n_x, n_x):
-            raise ValidationError(f"A must be square, got shape {A.shape}")
-        if B.shape[0] != n_x:
-            raise ValidationError(f"B must have {n_x} rows (n_x, from A), got shape {B.shape}")
-        if C.shape[1] != n_x:
-            raise ValidationError(f"C must have {n_x} columns (n_x, from A), got shape {C.shape}")
-        n_u, n_y = B.shape[1], C.shape[0]
-        D = np.zeros((n_y, n_u)) if D is None else _as_matrix(D, "D")
-        if D.shape != (n_y, n_u):
-            raise ValidationError(f"D must have shape (n_y, n_u) = {(n_y, n_u)}, got {D.shape}")
+        A, B, C, D = _matrices(A, B, C, D)
+        n_x, n_u, n_y = A.shape[0], B.shape[1], C.shape[0]
         dt = float(dt)
         if not math.isfinite(dt) or dt <= 0:
             raise ValidationError(f"dt must be a finite positive sample time, got {dt}")
@@ -231,20 +231,9 @@ class LTIPlant:
         >>> float(q.dc_gain[0, 0]), q.u_bounds.high.tolist()
         (0.25, [100.0])
         """
-        box = lambda b: None if b is None else (b.low.tolist(), b.high.tolist())  # noqa: E731
-        args = {
-            "A": self.A,
-            "B": self.B,
-            "C": self.C,
-            "D": self.D,
-            "dt": self.dt,
-            "u_bounds": box(self.u_bounds),
-            "y_bounds": box(self.y_bounds),
-            "name": self.name,
-            "time_unit": self.time_unit,
-            "u_labels": self.u_labels,
-            "y_labels": self.y_labels,
-        }
+        args = {k: getattr(self, k) for k in _ARGUMENTS}
+        for k in ("u_bounds", "y_bounds"):
+            args[k] = None if args[k] is None else (args[k].low.tolist(), args[k].high.tolist())
         unknown = set(changes) - set(args)
         if unknown:
             raise ValidationError(
@@ -289,28 +278,9 @@ class LTIPlant:
             raise ValidationError(
                 f"delay={delay!r}: give one integer >= 0 (samples) or one per input ({self.n_u})"
             )
-        n_x, n_u, n_r = self.n_x, self.n_u, sum(d)
-        A = np.zeros((n_x + n_r, n_x + n_r))
-        B = np.zeros((n_x + n_r, n_u))
-        A[:n_x, :n_x] = self.A.numpy()
-        C = np.zeros((self.n_y, n_x + n_r))
-        C[:, :n_x] = self.C.numpy()
-        D = np.zeros((self.n_y, n_u))
-        Bp, Dp = self.B.numpy(), self.D.numpy()
-        i = n_x
-        for j, dj in enumerate(d):
-            if dj == 0:
-                B[:n_x, j] = Bp[:, j]
-                D[:, j] = Dp[:, j]
-                continue
-            # register i .. i+dj-1 holds u_j(t-1) .. u_j(t-dj)
-            B[i, j] = 1.0
-            for k in range(1, dj):
-                A[i + k, i + k - 1] = 1.0
-            last = i + dj - 1
-            A[:n_x, last] = Bp[:, j]
-            C[:, last] = Dp[:, j]
-            i += dj
+        A, B, C, D = delay_register(
+            self.A.numpy(), self.B.numpy(), self.C.numpy(), self.D.numpy(), d
+        )
         out = self.replace(A=A, B=B, C=C, D=D)
         out.input_delay = [a + b for a, b in zip(self.input_delay, d, strict=True)]
         return out
@@ -321,16 +291,7 @@ class LTIPlant:
         dynamics (the delay register of :meth:`with_input_delay` excluded): ``k`` outputs
         and ``k - 1`` inputs (plus the dead time's) determine its state."""
         nb = self.n_x - sum(self.input_delay)
-        if nb == 0:
-            return 1
-        A, C = self.A[:nb, :nb], self.C[:, :nb]
-        rows, block = [], C
-        for k in range(1, nb + 1):
-            rows.append(block)
-            if torch.linalg.matrix_rank(torch.cat(rows)) == nb:
-                return k
-            block = block @ A
-        return nb  # not observable: the index of its observable part is at most n_x
+        return observability_index(self.A[:nb, :nb], self.C[:, :nb])
 
     @classmethod
     def from_control(
@@ -372,50 +333,12 @@ class LTIPlant:
         >>> round(float(p.dc_gain[0, 0]), 6)
         1.0
         """
-        if not isinstance(sys, (control.TransferFunction, control.StateSpace)):
-            raise TypeError(
-                "expected a control.TransferFunction or control.StateSpace, got "
-                f"{type(sys).__name__}"
-            )
-        if dt is not None:
-            dt = float(dt)
-            if not math.isfinite(dt) or dt <= 0:
-                raise ValidationError(f"dt must be a finite positive sample time, got {dt}")
-        if isinstance(sys, control.TransferFunction):
-            _check_transfer_function(sys)
-        else:
-            for nm in "ABCD":
-                m = np.asarray(getattr(sys, nm), dtype=np.float64)
-                if not np.isfinite(m).all():
-                    raise ValidationError(f"state-space matrix {nm} has non-finite entries")
-        sys_dt = sys.dt
-        if sys_dt is None or sys_dt == 0:  # continuous
-            if dt is None:
-                raise ValidationError(
-                    "a continuous-time system needs a sample time: pass dt > 0 to discretise it "
-                    "by zero-order hold"
-                )
-            ss = control.ss(sys) if isinstance(sys, control.TransferFunction) else sys
-            sysd = control.c2d(ss, dt, method="zoh")
-        else:  # discrete
-            if sys_dt is True:  # discrete with unspecified sample time
-                if dt is None:
-                    raise ValidationError(
-                        "the discrete system has an unspecified sample time (dt=True): pass dt"
-                    )
-            elif dt is not None and not math.isclose(dt, float(sys_dt), rel_tol=1e-12):
-                raise ValidationError(
-                    f"dt={dt} contradicts the discrete system's own sample time {sys_dt}; "
-                    "omit dt for a discrete system or pass the same value"
-                )
-            else:
-                dt = float(sys_dt)
-            sysd = control.ss(sys) if isinstance(sys, control.TransferFunction) else sys
+        A, B, C, D, dt = discrete_realization(sys, dt)
         return cls(
-            sysd.A,
-            sysd.B,
-            sysd.C,
-            sysd.D,
+            A,
+            B,
+            C,
+            D,
             dt=dt,
             u_bounds=u_bounds,
             y_bounds=y_bounds,
@@ -495,19 +418,7 @@ class LTIPlant:
             raise ValidationError(
                 f"plant {self.name!r} has no pole at z = 1: its gain is dc_gain, a steady state"
             )
-        eye = torch.eye(self.n_x, dtype=self.A.dtype)
-        rank = int(torch.linalg.matrix_rank(eye - self.A, atol=1e-9))
-        if rank != self.n_x - self.n_integrators:
-            raise ValidationError(
-                f"plant {self.name!r} integrates twice (a pole at z = 1 of multiplicity "
-                f"{self.n_integrators} with one eigenvector): a constant input holds no rest "
-                "point and a ramp no slope; only single integrators are supported"
-            )
-        k = self.n_integrators  # right and left null vectors of I - A span the poles at 1
-        right = torch.linalg.svd(eye - self.A).Vh[-k:].T  # [n_x, k]
-        left = torch.linalg.svd((eye - self.A).T).Vh[-k:].T
-        proj = right @ torch.linalg.solve(left.T @ right, left.T)
-        return self.C @ proj @ self.B / self.dt
+        return integrating_slope(self) / self.dt
 
     @property
     def loop_gain(self) -> torch.Tensor:
@@ -528,11 +439,7 @@ class LTIPlant:
         x_ss : tensor ``[..., n_x]``
         y_ss : tensor ``[..., n_y]``
         """
-        u = torch.as_tensor(u, dtype=self.A.dtype)
-        if u.shape[-1] != self.n_u:
-            raise ValidationError(
-                f"u must end in n_u = {self.n_u} entries, got shape {tuple(u.shape)}"
-            )
+        u = _ends_in(u, self.n_u, "u", self.A.dtype)
         m = self._rest_solve()
         x = torch.linalg.solve(m, self.B @ u.unsqueeze(-1)).squeeze(-1)
         y = x @ self.C.T + u @ self.D.T
@@ -565,22 +472,11 @@ class LTIPlant:
         >>> x.tolist(), u.tolist()  # the level at 4, no flow in the dead-time register
         ([4.0, 0.0, 0.0], [0.0])
         """
-        y = torch.as_tensor(y, dtype=self.A.dtype)
-        if y.shape[-1] != self.n_y:
-            raise ValidationError(
-                f"y must end in n_y = {self.n_y} entries, got shape {tuple(y.shape)}"
-            )
+        y = _ends_in(y, self.n_y, "y", self.A.dtype)
         if not self.integrating:
             u = (torch.linalg.pinv(self.dc_gain) @ y.unsqueeze(-1)).squeeze(-1)
             return self.steady_state(u)[0], u
-        n_x = self.n_x
-        eye = torch.eye(n_x, dtype=self.A.dtype)
-        target = torch.cat(
-            [torch.cat([eye - self.A, -self.B], 1), torch.cat([self.C, self.D], 1)], 0
-        )
-        rhs = torch.cat([torch.zeros(*y.shape[:-1], n_x, dtype=y.dtype), y], -1)
-        xu = (torch.linalg.pinv(target) @ rhs.unsqueeze(-1)).squeeze(-1)
-        return xu[..., :n_x], xu[..., n_x:]
+        return target_rest(self.A, self.B, self.C, self.D, y)
 
     def input_for_output(self, y) -> torch.Tensor:
         """Constant input whose rest output is ``y`` (least squares if not square; the
@@ -639,6 +535,34 @@ class LTIPlant:
         )
 
 
+def _matrices(A, B, C, D):
+    """``A, B, C, D`` as finite float64 numpy matrices of matching shapes (``D`` zero if
+    None), else a ``ValueError`` naming the matrix."""
+    A, B, C = _as_matrix(A, "A"), _as_matrix(B, "B"), _as_matrix(C, "C")
+    n_x = A.shape[0]
+    if A.shape != (n_x, n_x):
+        raise ValidationError(f"A must be square, got shape {A.shape}")
+    if B.shape[0] != n_x:
+        raise ValidationError(f"B must have {n_x} rows (n_x, from A), got shape {B.shape}")
+    if C.shape[1] != n_x:
+        raise ValidationError(f"C must have {n_x} columns (n_x, from A), got shape {C.shape}")
+    n_u, n_y = B.shape[1], C.shape[0]
+    D = np.zeros((n_y, n_u)) if D is None else _as_matrix(D, "D")
+    if D.shape != (n_y, n_u):
+        raise ValidationError(f"D must have shape (n_y, n_u) = {(n_y, n_u)}, got {D.shape}")
+    return A, B, C, D
+
+
+def _ends_in(value, n: int, name: str, dtype) -> torch.Tensor:
+    """``value`` as a tensor whose last dimension is ``n``, else a ``ValueError``."""
+    v = torch.as_tensor(value, dtype=dtype)
+    if v.shape[-1] != n:
+        raise ValidationError(
+            f"{name} must end in n_{name} = {n} entries, got shape {tuple(v.shape)}"
+        )
+    return v
+
+
 def rollout(step, u, x0) -> tuple[torch.Tensor, torch.Tensor]:
     """Run ``step(x, u_t) -> (x_next, y_t)`` over an input sequence ``u`` (``[T, n_u]`` or
     ``[N, T, n_u]``) from ``x0`` (``[n_x]`` or ``[N, n_x]``); returns the states at each
@@ -658,26 +582,3 @@ def rollout(step, u, x0) -> tuple[torch.Tensor, torch.Tensor]:
         ys.append(y)
     xs, ys = torch.stack(xs, 1), torch.stack(ys, 1)
     return (xs[0], ys[0]) if squeeze else (xs, ys)
-
-
-def _check_transfer_function(sys: control.TransferFunction) -> None:
-    """Reject improper or non-finite transfer functions, element by element."""
-    for i in range(sys.noutputs):
-        for j in range(sys.ninputs):
-            num = np.trim_zeros(np.atleast_1d(np.asarray(sys.num[i][j], dtype=np.float64)), "f")
-            den = np.trim_zeros(np.atleast_1d(np.asarray(sys.den[i][j], dtype=np.float64)), "f")
-            if not (np.isfinite(num).all() and np.isfinite(den).all()):
-                raise ValidationError(
-                    f"transfer function element ({i}, {j}) has non-finite coefficients: "
-                    f"num={num.tolist()} den={den.tolist()}"
-                )
-            if den.size == 0:
-                raise ValidationError(
-                    f"transfer function element ({i}, {j}) has a zero denominator"
-                )
-            if num.size > den.size:
-                raise ValidationError(
-                    f"transfer function element ({i}, {j}) is improper (numerator degree "
-                    f"{num.size - 1} > denominator degree {den.size - 1}): it cannot be realised "
-                    "in state space; only proper transfer functions are allowed"
-                )

@@ -15,7 +15,7 @@ import torch
 from torchrl_pc.atomic import atomic_save
 from torchrl_pc.validation import ValidationError
 
-__all__ = ["save_checkpoint", "load_checkpoint"]
+__all__ = ["save_checkpoint", "load_checkpoint", "upgrade_checkpoint"]
 
 
 def save_checkpoint(path: str | Path, payload: dict) -> None:
@@ -48,4 +48,29 @@ def load_checkpoint(path: str | Path, *, key: str = "checkpoint", mmap: bool = F
         ) from err
     if not isinstance(state, dict) or "actor" not in state:
         raise ValidationError(f"{key}={given}: {path.name} cannot be read as a training checkpoint")
+    return state
+
+
+def upgrade_checkpoint(state: dict) -> dict:
+    """A checkpoint of an earlier layout in this release's (every layout change in one place;
+    a checkpoint too old to upgrade raises ``KeyError`` naming what it lacks).
+
+    - Before the run was made of parts with hooks (0.1.0 and earlier), the solve history,
+      the kept actor and the history's row count were top-level entries (``solve``,
+      ``best_actor``, ``history_rows``) and the exploration cap a counter (``sigma_cap``);
+      they are now the hooks' (``hooks["solve"]``, ``hooks["metrics"]``) and the
+      collection's (``exploration``).
+    """
+    if "hooks" in state:
+        return state
+    if "history_rows" not in state:
+        raise KeyError("history_rows (an older layout)")
+    state = dict(state)
+    state["hooks"] = {
+        "solve": {"tracker": state.pop("solve"), "kept_actor": state.pop("best_actor")},
+        "metrics": {"history_rows": state.pop("history_rows")},
+    }
+    counters = dict(state["counters"])
+    state["exploration"] = {"sigma_cap": counters.pop("sigma_cap")}
+    state["counters"] = counters
     return state

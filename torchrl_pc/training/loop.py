@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
@@ -27,6 +27,7 @@ from torchrl.checkpoint import StopOnSignal
 from tqdm.auto import tqdm
 
 from torchrl_pc.training.config import TrainConfig, make_config
+from torchrl_pc.training.hooks import EvalCallback, Hook
 from torchrl_pc.training.resume import frames_done, resume_dir, resumed_config
 from torchrl_pc.training.run import TrainingDiverged, TrainingRun
 
@@ -39,6 +40,7 @@ def train(
     *,
     progress: bool = True,
     on_eval: Callable[[dict, TrainingRun], None] | None = None,
+    hooks: Sequence[Hook] = (),
 ) -> dict:
     """Train DDPG as configured; returns the summary also written to ``summary.json``.
 
@@ -56,12 +58,17 @@ def train(
         criterion's verdict, ``result["summary"]`` its metrics; ``run.frames``,
         ``run.wall_s``, ``run.solve`` say where the run is). A sweep reports to Ray Tune
         here; an exception raised in it stops the run like any other error.
+    hooks : sequence of Hook
+        More parts of the run, called after its own at every stage
+        (:mod:`torchrl_pc.training.hooks`: e.g. a custom early stop); each hook's state is
+        in the checkpoint under its name.
 
     Returns
     -------
     dict
         The summary; ``stop_reason`` is ``solved``, ``total_frames``,
-        ``max_wall_time_s`` or ``interrupted`` (then ``signal`` names the signal).
+        ``max_wall_time_s``, ``interrupted`` (then ``signal`` names the signal) or the
+        reason a hook's ``should_stop`` gave.
 
     Raises
     ------
@@ -76,14 +83,15 @@ def train(
     _say_total(cfg, start)
     if start >= cfg.collector.total_frames and (summary := _summary_at(cfg, start)) is not None:
         return summary  # a resume with nothing left to train
-    run = TrainingRun(cfg, run_dir)
+    hooks = [*hooks, *([] if on_eval is None else [EvalCallback(on_eval)])]
+    run = TrainingRun(cfg, run_dir, hooks=hooks)
     try:
-        return _loop(run, progress=progress, on_eval=on_eval)
+        return _loop(run, progress=progress)
     finally:
         run.close()
 
 
-def _loop(run: TrainingRun, *, progress: bool, on_eval) -> dict:
+def _loop(run: TrainingRun, *, progress: bool) -> dict:
     """Algorithm 1 on a built run, until a stop; then its summary (or the error raised)."""
     cfg = run.cfg
     total = cfg.collector.total_frames
@@ -99,18 +107,11 @@ def _loop(run: TrainingRun, *, progress: bool, on_eval) -> dict:
                 run.update(cfg.collector.updates_per_batch)  # critic, actor, priorities, targets
                 bar.update(batch.numel())
                 if run.eval_due:
-                    result = run.evaluate()  # the solved criterion; keeps the policy
-                    _show(bar, result, run)
-                    if on_eval is not None:
-                        on_eval(result, run)
-                    if run.done_solving:
-                        stop_reason = "solved"
-                        break
-                if run.out_of_time:
-                    stop_reason = "max_wall_time_s"
+                    _show(bar, run.evaluate(), run)  # the solved criterion; may keep the policy
+                if (reason := run.stop_reason()) is not None:  # solved, out of time, a hook's
+                    stop_reason = reason
                     break
-                if run.checkpoint_due:
-                    run.checkpoint()
+                run.end_batch()  # a periodic checkpoint
             run.checkpoint()
         except TrainingDiverged as err:
             run.write_failure("diverged", err)

@@ -1,56 +1,33 @@
-"""A training run as phases: :class:`TrainingRun` builds the blocks once, then
-``collect``, ``update(n)``, ``evaluate``, ``checkpoint`` and ``finish`` are the
-steps :func:`torchrl_pc.training.loop.train` calls in the order of Algorithm 1.
+r"""A training run made of parts that own their state: :class:`TrainingRun` builds them once,
+then ``collect``, ``update(n)``, ``evaluate``, ``checkpoint`` and ``finish`` are the steps
+:func:`torchrl_pc.training.loop.train` calls in the order of Algorithm 1, and the run's
+hooks (:mod:`torchrl_pc.training.hooks`) are called at each step's stage.
 
-Everything a run owns is in :meth:`TrainingRun.state_dict` (networks, targets,
-optimisers, replay and priorities, env, collector, RNGs, counters, solve
-history), so a checkpoint taken between two batches resumes bit-exactly.
-
-Divergence is caught where it starts: every update's losses and Q-values, and the
-networks after every batch, must be finite, else :class:`TrainingDiverged` names the
-update and the last good checkpoint; a non-finite network is never checkpointed,
-exported or put on a plant.
+The parts: the :class:`~torchrl_pc.training.learner.Learner` (loss, optimisers, target
+networks, replay), the :class:`~torchrl_pc.training.collection.Collection` (env, behaviour
+policy, exploration, collector), the :class:`~torchrl_pc.training.judge.Judge` (criterion,
+evaluation env, deployed controller) and the hooks (solve monitor, wall clock, metrics,
+checkpointer, and any the caller adds). The run's checkpoint is the union of their
+``state_dict``\ s (each part's :attr:`STATE_KEYS`, the hooks' under ``hooks``) and its own
+counters and RNG, so a checkpoint taken between two batches resumes bit-exactly.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
-import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictSequential
-from torchrl.envs.utils import ExplorationType, set_exploration_type
-from torchrl.modules import RandomPolicy
 
-from torchrl_pc.agents.ddpg import (
-    NoiseSchedule,
-    ddpg_update,
-    make_agent,
-    make_loss,
-    make_target_updater,
-)
+from torchrl_pc.agents.ddpg import make_agent
 from torchrl_pc.agents.networks import ActorNet
-from torchrl_pc.agents.integral_trim import IntegralTrim, TrimmedActor, trim_settings
-from torchrl_pc.evaluation.criterion import criterion_for
-from torchrl_pc.evaluation.family_criterion import FamilyCriterion
-from torchrl_pc.evaluation.plots import plot_responses
-from torchrl_pc.training.builders import (
-    make_collector,
-    make_environment,
-    make_family_from_config,
-    make_optimizers,
-    make_plant_from_config,
-    make_replay_buffer,
-)
 from torchrl_pc.atomic import atomic_write_text
-from torchrl_pc.training.checkpoint import load_checkpoint, save_checkpoint
-from torchrl_pc.training.config import TrainConfig
-from torchrl_pc.training.history import History
+from torchrl_pc.evaluation.plots import plot_responses
 from torchrl_pc.run_record import (
     CONTROLLER_FILE,
     ONNX_FILE,
@@ -58,33 +35,33 @@ from torchrl_pc.run_record import (
     plant_record,
     write_summary,
 )
+from torchrl_pc.training.builders import (
+    make_environment,
+    make_family_from_config,
+    make_plant_from_config,
+)
+from torchrl_pc.training.checkpoint import load_checkpoint, save_checkpoint, upgrade_checkpoint
+from torchrl_pc.training.collection import Collection
+from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.export import export_policy
-from torchrl_pc.training.logging import finish_logger, log_figure, make_logger
+from torchrl_pc.training.hooks import (
+    Checkpointer,
+    Hook,
+    Hooks,
+    MetricsLogger,
+    SolveMonitor,
+    WallClockLimit,
+)
+from torchrl_pc.training.judge import Judge
+from torchrl_pc.training.learner import REPLAY_KEYS, Learner, NonFinite
 from torchrl_pc.training.resume import check_resume_dir
 from torchrl_pc.training.run_dir import RunDirectory
-from torchrl_pc.training.solve import SolveTracker
-from torchrl_pc.training.torchrl_state import (
-    collector_carrier,
-    load_replay_state_dict,
-    replay_state_dict,
-    set_collector_carrier,
-)
 from torchrl_pc.validation import ValidationError
 
 __all__ = ["TrainingRun", "TrainingDiverged", "REPLAY_KEYS", "CONFIG_FILE"]
 
 #: The run's config as built (YAML), written beside its checkpoint.
 CONFIG_FILE = "config.yaml"
-
-#: What a transition keeps in the replay memory.
-REPLAY_KEYS = (
-    "observation",
-    "action",
-    ("next", "observation"),
-    ("next", "reward"),
-    ("next", "done"),
-    ("next", "terminated"),
-)
 
 
 class TrainingDiverged(RuntimeError):
@@ -106,6 +83,8 @@ class TrainingRun:
         go. Claimed (:class:`~torchrl_pc.training.run_dir.RunDirectory`) from before the
         first write to :meth:`close`: a directory another run holds, or (a new run) one that
         holds a run already, is refused; with ``resume`` it must be the resumed run's.
+    hooks : sequence of Hook
+        Called after the run's own at every stage (:mod:`torchrl_pc.training.hooks`).
 
     Examples
     --------
@@ -119,7 +98,7 @@ class TrainingRun:
     >>> run.close()
     """
 
-    def __init__(self, cfg: TrainConfig, run_dir: str | Path):
+    def __init__(self, cfg: TrainConfig, run_dir: str | Path, *, hooks: Sequence[Hook] = ()):
         self.cfg = cfg
         self.run_dir = Path(run_dir)
         if cfg.resume:
@@ -127,117 +106,63 @@ class TrainingRun:
         # The directory is this run's from the first write to close(); a failed start
         # leaves nothing (the plant, env and agent are built before it is claimed).
         self._claim = RunDirectory(self.run_dir, key="resume" if cfg.resume else "run_dir")
-        self.collector = None
+        self.collection = None
         try:
-            self._build(cfg)
+            self._build(cfg, hooks)
         except BaseException:
-            if self.collector is not None:
-                self.collector.shutdown()
+            if self.collection is not None:
+                self.collection.close()
             self._claim.release(failed_start=True)
             raise
 
-    def _build(self, cfg: TrainConfig) -> None:
+    def _build(self, cfg: TrainConfig, hooks: Sequence[Hook]) -> None:
         torch.manual_seed(cfg.seed)
         self.plant = make_plant_from_config(cfg.plant)
         self.family = make_family_from_config(self.plant, cfg.plant)
-        self.env = make_environment(
+        env = make_environment(
             self.plant, cfg.env, seed=cfg.seed, family=self.family, discount=cfg.loss.gamma
         )
-        self.agent = make_agent(self.env, cfg.agent)
-        self.loss = make_loss(
-            self.agent,
-            gamma=cfg.loss.gamma,
-            loss_function=cfg.loss.loss_function,
-            implementation=cfg.loss.implementation,
+        self.agent = make_agent(env, cfg.agent)
+        self.learner = Learner(self.agent, cfg)
+        self.judge = Judge(
+            self.plant, self.family, cfg, observation_options=env.observation_options
         )
-        self.target_updater = make_target_updater(
-            self.loss,
-            kind=cfg.loss.target_update,
-            tau=cfg.loss.tau,
-            hard_every=cfg.loss.hard_every,
-            implementation=cfg.loss.implementation,
-        )
-        self.opt_actor, self.opt_critic = make_optimizers(
-            self.loss,
-            actor_lr=cfg.optim.actor_lr,
-            critic_lr=cfg.optim.critic_lr,
-            critic_weight_decay=cfg.optim.critic_weight_decay,
-        )
-        self.replay = make_replay_buffer(cfg.replay, seed=cfg.seed)
-        self.noise_schedule = NoiseSchedule(self.agent.noise, cfg.agent)
-        self.criterion = (
-            criterion_for(self.plant) if self.family is None else FamilyCriterion(self.family)
-        )
-        self.eval_env = self.criterion.make_env(self.plant, **self.env.observation_options)
-        self.trim = cfg.eval.trim_for(
-            self.plant, band_from=self.criterion.band_from, family=self.family
-        )
-        if cfg.collector.trim and self.trim is None:
-            raise ValidationError(
-                "collector.trim needs eval.trim_gain (the trim to collect with), and "
-                f"eval.trim_gain={cfg.eval.trim_gain} gives none on plant {self.plant.name!r}: "
-                "set it to a number"
-            )
-        # The trim's keyword arguments, once (the eval and the training env share the boxes).
-        self.trim_kwargs = (
-            None
-            if self.trim is None
-            else trim_settings(self.trim, self.eval_env.y_box, plant=self.plant)
-        )
-        self.deployed(self.agent.actor_net.action)  # a bad trim fails here, not at an evaluation
-        self.trimmed_actor, collect_policy = self._collection_policy()
-        self.solve = SolveTracker(keep=cfg.eval.keep)
+        self.judge.deployed(self.agent.actor_net.action)  # a bad trim fails here, not later
+        self.collection = Collection(env, self.agent, cfg, trim_kwargs=self.judge.trim_kwargs)
+        self.solve = SolveMonitor(cfg)
+        self.hooks = Hooks(
+            [self.solve, WallClockLimit(cfg.eval.max_wall_time_s), MetricsLogger(cfg),
+             Checkpointer(cfg), *hooks]
+        )  # fmt: skip
         self.frames = self.updates = self.evals = 0
         self.next_eval = cfg.eval.every_frames
-        self._claim.claim(new_run=not cfg.resume)  # nothing is written before this
-        state = load_checkpoint(cfg.resume, key="resume") if cfg.resume else None
-        if state is not None and "history_rows" not in state:
-            raise _misfit("resume", cfg.resume, KeyError("history_rows (an older layout)"))
-        self.history = History(
-            self.run_dir / "history.csv",
-            resume_rows=None if state is None else int(state["history_rows"]),
-        )
-        self.kept_actor: dict | None = None  # the weights finish() exports as policy.pt2
         self.last_metrics: dict | None = None
-        self._elapsed = 0.0
         self.last_checkpoint: dict | None = None  # {"path", "frames", "updates"} once written
-
+        self._elapsed = 0.0
+        self._claim.claim(new_run=not cfg.resume)  # nothing is written before this
+        state = None
+        if cfg.resume:
+            try:
+                state = upgrade_checkpoint(load_checkpoint(cfg.resume, key="resume"))
+            except KeyError as err:
+                raise _misfit("resume", cfg.resume, err) from err
         self._t0 = time.perf_counter()  # wall time counts the prefill on (not the building)
         if state is None:
             if cfg.init_from:  # online re-learning: a trained run's networks and targets
                 self._init_networks(cfg.init_from)
             self.prefill()
-        self.agent.actor_net.eval()
-        self.collector = make_collector(
-            self.env, collect_policy, frames_per_batch=cfg.collector.frames_per_batch
-        )
+        self.collection.start()
         if state is not None:  # after the collector: it resets the env and draws on creation
             self._load_resumed(state, cfg.resume)
-        self._checkpointed_at = (self.evals, time.perf_counter())
-        self._batches = None
-        self.logger = make_logger(cfg.logger, self.run_dir, cfg.to_dict())
+        self.hooks.call("on_start", self)
         atomic_write_text(self.run_dir / CONFIG_FILE, OmegaConf.to_yaml(self._config_as_built()))
 
     # ------------------------------------------------------------------ building
-    def _collection_policy(self):
-        """The behaviour policy: the actor with exploration, inside the trim if asked."""
-        if not self.cfg.collector.trim:
-            return None, self.agent.policy
-        trimmed = TrimmedActor(
-            self.agent.actor_net,
-            self.env.observation_layout,
-            **self.trim_kwargs,
-        )
-        module = TensorDictModule(trimmed, in_keys=["observation", "is_init"], out_keys=["action"])
-        return trimmed, TensorDictSequential(module, self.agent.noise)
-
     def _init_networks(self, source) -> None:
         """Load actor, critic and their targets from the checkpoint of a trained run."""
         ck = load_checkpoint(source, key="init_from")
         try:
-            self.agent.actor_net.load_state_dict(ck["actor"])
-            self.agent.critic_net.load_state_dict(ck["critic"])
-            self.loss.load_state_dict(ck["loss"])
+            self.learner.load_networks(ck)
         except RuntimeError as err:
             raise _misfit("init_from", source, err, self._history_hint(ck)) from err
 
@@ -252,26 +177,31 @@ class TrainingRun:
             "updates": self.updates,
         }
 
-    def _controller_spec(self) -> dict:
-        """What ``controller.onnx`` holds besides the actor: the observation layout, the
-        input bounds and the trim (:func:`~torchrl_pc.training.export.export_controller`)."""
-        env = self.eval_env
-        return {
-            "layout": env.observation_layout,
-            "u_low": env.u_box.low,
-            "u_high": env.u_box.high,
-            "trim_kwargs": self.trim_kwargs,
-        }
+    # ------------------------------------------------------------------ parts
+    @property
+    def env(self):
+        """The training env of N plants (the collection's)."""
+        return self.collection.env
+
+    @property
+    def replay(self):
+        return self.learner.replay
+
+    @property
+    def loss(self):
+        return self.learner.loss
+
+    @property
+    def criterion(self):
+        return self.judge.criterion
+
+    @property
+    def eval_env(self):
+        return self.judge.eval_env
 
     def deployed(self, action_fn):
         """The controller the criterion judges: the actor, inside the trim when configured."""
-        if self.trim is None:
-            return action_fn
-        return IntegralTrim(
-            action_fn,
-            self.eval_env.observation_layout,
-            **self.trim_kwargs,
-        )
+        return self.judge.deployed(action_fn)
 
     # ------------------------------------------------------------------ phases
     @property
@@ -279,24 +209,10 @@ class TrainingRun:
         return time.perf_counter() - self._t0
 
     def prefill(self) -> None:
-        """Algorithm 1, line 2: fill the replay memory with a random policy."""
-        n = self.cfg.collector.init_random_frames
-        if n <= 0:
-            return
-        env = make_environment(
-            self.plant,
-            self.cfg.env,
-            seed=self.cfg.seed + 10_000,
-            family=self.family,
-            discount=self.cfg.loss.gamma,
-        )
-        with torch.no_grad():
-            data = env.rollout(
-                math.ceil(n / env.n_envs),
-                RandomPolicy(env.action_spec),
-                break_when_any_done=False,
-            )
-        self.replay.extend(data.reshape(-1).select(*REPLAY_KEYS))
+        """Algorithm 1, line 2: fill the replay memory with a random policy (a new run's
+        build does it)."""
+        if (data := self.collection.prefill(self.plant, self.family)) is not None:
+            self.learner.extend(data)
 
     def collect(self) -> TensorDictBase:
         """One batch from the plants into the replay memory.
@@ -304,57 +220,22 @@ class TrainingRun:
         Exploration and the PER exponent follow the frames collected before the batch:
         the batch is collected, and the updates after it sample, at their annealed values.
         """
-        sigma = self.noise_schedule.update(self.frames)
-        r = self.cfg.replay
-        if r.prioritized:
-            frac = min(self.frames / r.beta_anneal_frames, 1.0)
-            self.replay.sampler.beta = r.beta + frac * (r.beta_end - r.beta)
-        with set_exploration_type(ExplorationType.RANDOM):
-            if self._batches is None:
-                self._batches = iter(self.collector)
-            data = next(self._batches)
+        self.learner.anneal(self.frames)
+        data = self.collection.collect(self.frames)
         self.frames += data.numel()
-        self.replay.extend(data.reshape(-1).select(*REPLAY_KEYS))
-        self.history.open_row(
-            frames=self.frames,
-            updates=self.updates,
-            wall_s=round(self.wall_s, 4),
-            train_reward=float(data["next", "reward"].mean()),
-            sigma=sigma,
-        )
+        self.learner.extend(data)
+        self.hooks.call("on_collect", self, data)
         return data
 
     def update(self, n: int) -> TensorDictBase | None:
-        """``n`` DDPG updates: sample, :func:`ddpg_update`, priorities, target networks.
-
-        Returns the last update's losses (None when ``n`` is 0).
-        """
-        actor, critic = self.agent.actor_net, self.agent.critic_net
-        actor.train(), critic.train()
-        out = None
-        for _ in range(n):
-            batch = self.replay.sample()
-            out = ddpg_update(
-                self.loss,
-                batch,
-                opt_actor=self.opt_actor,
-                opt_critic=self.opt_critic,
-                grad_clip=self.cfg.optim.grad_clip,
-            )
-            self._check_losses(out)  # before a non-finite priority or target spreads it
-            if self.cfg.replay.prioritized:
-                self.replay.update_tensordict_priority(batch)
-            self.target_updater.step()
-            self.updates += 1
-        actor.eval(), critic.eval()
-        self._check_networks()  # before the actor acts on a plant again
-        if out is not None:
-            self.history.update(
-                updates=self.updates,
-                loss_value=out["loss_value"].item(),
-                loss_actor=out["loss_actor"].item(),
-            )
-        self._log_batch()
+        """``n`` DDPG updates (:meth:`Learner.update`); returns the last one's losses (None
+        when ``n`` is 0). Raises :class:`TrainingDiverged` at a non-finite loss or network."""
+        try:
+            out = self.learner.update(n)
+        except NonFinite as err:
+            raise self._diverged(err.what, update=self.updates + err.index) from None
+        self.updates += n
+        self.hooks.call("on_update", self, out)
         return out
 
     @property
@@ -362,79 +243,40 @@ class TrainingRun:
         return self.frames >= self.next_eval
 
     def evaluate(self) -> dict:
-        """The solved criterion on the deployed actor; may keep it as the exported policy.
-
-        At the first solve both learning rates are scaled by ``optim.lr_after_solve``
-        and exploration is capped at ``eval.sigma_after_solve`` (if set).
-        """
+        """The solved criterion on the deployed actor; the hooks see the verdict with the
+        evaluated weights in the actor (the solve monitor may keep them)."""
         self.next_eval += self.cfg.eval.every_frames
         self.evals += 1
         with self._eval_weights():  # the live actor, or the target actor's weights in it
-            result = self.criterion.evaluate(
-                self.deployed(self.agent.actor_net.action), self.plant, env=self.eval_env
-            )
-            m = self.last_metrics = dict(result["summary"])
-            verdict = self.solve.observe(
-                solved=result["solved"],
-                settled_fraction=m["settled_fraction"],
-                iae=m["mean_iae"],
-                frames=self.frames,
-                updates=self.updates,
-                wall_s=self.wall_s,
-            )
-            if verdict.keep:
-                self._keep_policy()
-        if verdict.first_solve:
-            for opt in (self.opt_actor, self.opt_critic):  # protect what meets the spec
-                for group in opt.param_groups:
-                    group["lr"] *= self.cfg.optim.lr_after_solve
-            self.noise_schedule.limit(self.cfg.eval.sigma_after_solve)
-        self.history.update(**{f"eval_{k}": float(v) for k, v in m.items()})
-        self._log_evaluation(result)
+            result = self.judge.evaluate(self.agent.actor_net.action)
+            self.last_metrics = dict(result["summary"])
+            self.hooks.call("on_evaluate", self, result)
         return result
 
-    @property
-    def done_solving(self) -> bool:
-        """Solved, and the evaluations asked for after the first solve are done."""
-        e = self.cfg.eval
-        return (
-            e.stop_when_solved
-            and self.solve.solved
-            and self.solve.evals_after_solve >= e.evals_after_solve
-        )
+    def stop_reason(self) -> str | None:
+        """Why the run should stop now (the first hook's reason), or None."""
+        return self.hooks.stop_reason(self)
 
-    @property
-    def out_of_time(self) -> bool:
-        limit = self.cfg.eval.max_wall_time_s
-        return limit is not None and self.wall_s > limit
-
-    @property
-    def checkpoint_due(self) -> bool:
-        """``checkpoint.every_evals`` evaluations or ``checkpoint.every_s`` seconds since the
-        last checkpoint."""
-        c = self.cfg.checkpoint
-        evals, t = self._checkpointed_at
-        return (c.every_evals > 0 and self.evals - evals >= c.every_evals) or (
-            c.every_s > 0 and time.perf_counter() - t >= c.every_s
-        )
+    def end_batch(self) -> None:
+        """The batch is done and the run goes on (the checkpointer may checkpoint)."""
+        self.hooks.call("on_batch_end", self)
 
     def checkpoint(self) -> Path:
         """Write ``checkpoint.pt`` atomically (``history.csv`` up to date); returns its path.
 
         Raises :class:`TrainingDiverged` instead of saving a non-finite network.
         """
-        self._check_networks()
+        self.check_networks()
         path = self.run_dir / "checkpoint.pt"
         save_checkpoint(path, self.state_dict())
-        self.history.flush()
         self.last_checkpoint = {"path": str(path), "frames": self.frames, "updates": self.updates}
-        self._checkpointed_at = (self.evals, time.perf_counter())
+        self.hooks.call("on_checkpoint", self, path)
         return path
 
     def write_failure(self, stop_reason: str, err: BaseException) -> dict:
         """``summary.json`` for a run that stopped on an error: what, where, what is left."""
         summary = {
-            "solved": self.solve.solved,
+            "solved": self.solve.tracker.solved,
             "stop_reason": stop_reason,
             "error": f"{type(err).__name__}: {err}",
             "total_frames": self.frames,
@@ -445,13 +287,13 @@ class TrainingRun:
             "last_checkpoint": self.last_checkpoint,
             "policy": None,
         }
-        if self.kept_actor is not None:  # finite: checked when kept
-            export_policy(self._kept_actor(), self.run_dir, controller=self._controller_spec())
+        if self.solve.kept_actor is not None:  # finite: checked when kept
+            export_policy(self._kept_actor(), self.run_dir, controller=self.judge.controller_spec())
             summary["policy"] = {
                 "path": POLICY_FILE,
                 "onnx": ONNX_FILE,
                 "controller": CONTROLLER_FILE,
-                **self.solve.kept,
+                **self.solve.tracker.kept,
             }
         write_summary(self.run_dir, summary)
         return summary
@@ -461,62 +303,49 @@ class TrainingRun:
 
         ``signal`` names the signal that interrupted the run (``stop_reason="interrupted"``).
         """
-        if self.kept_actor is None:  # never evaluated: evaluate and export the final policy
-            final = self.criterion.evaluate(
-                self.deployed(self.agent.actor_net.action), self.plant, env=self.eval_env
-            )
+        if self.solve.kept_actor is None:  # never evaluated: evaluate and export the final policy
+            final = self.judge.evaluate(self.agent.actor_net.action)
             self.last_metrics = dict(final["summary"])
-            self.solve.kept = {
+            self.solve.tracker.kept = {
                 "frames": self.frames,
                 "solved": final["solved"],
                 "iae": self.last_metrics["mean_iae"],
             }
-            self._keep_policy()
+            self.solve.keep(self)
         actor = self._kept_actor()
         # policy.pt2, policy.onnx and controller.onnx (the deployed controller)
-        export_policy(actor, self.run_dir, controller=self._controller_spec())
-        policy_eval = self.criterion.evaluate(
-            self.deployed(actor.action), self.plant, env=self.eval_env
-        )
+        export_policy(actor, self.run_dir, controller=self.judge.controller_spec())
+        policy_eval = self.judge.evaluate(actor.action)
         fig = plot_responses(
             {"ddpg": policy_eval["traj"]},
             plant=self.plant,
-            title=f"{POLICY_FILE} on the {self.criterion.name} criterion",
+            title=f"{POLICY_FILE} on the {self.judge.name} criterion",
         )
         fig.savefig(self.run_dir / "response.png", dpi=110)
         summary = self._summary(stop_reason, policy_eval["summary"])
         if signal is not None:
             summary["signal"] = signal
         write_summary(self.run_dir, summary)
-        if self.logger is not None:
-            for k in ("solved", "wall_time_s", "frames", "updates"):
-                self.logger.log_scalar(f"summary/{k}", float(summary[k]), self.frames)
-            finish_logger(self.logger)
+        self.hooks.call("on_finish", self, summary)
         return summary
 
     def close(self) -> None:
         """Stop the collector and release the run directory."""
         try:
-            self.collector.shutdown()
+            self.collection.close()
         finally:
             self._claim.release()
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict:
-        """Everything the run owns, as tensors and plain containers (``weights_only``)."""
+        """Everything the run owns, as tensors and plain containers (``weights_only``): its
+        parts' entries, the hooks' under ``hooks``, its counters, RNG and config."""
         self._elapsed = self.wall_s
-        return {
-            "actor": self.agent.actor_net.state_dict(),
-            "critic": self.agent.critic_net.state_dict(),
-            "loss": self.loss.state_dict(),
-            "opt_actor": self.opt_actor.state_dict(),
-            "opt_critic": self.opt_critic.state_dict(),
-            "updater_counter": int(getattr(self.target_updater, "counter", 0)),
-            "replay": replay_state_dict(self.replay),
-            "env": self.env.state_tensors(),
-            "eval_env_rng": self.eval_env.get_rng_state(),
-            "carrier": collector_carrier(self.collector).to_dict(),
-            "trim_state": None if self.trimmed_actor is None else self.trimmed_actor.state,
+        state = {}
+        for part in (self.learner, self.collection, self.judge):
+            state.update(part.state_dict())
+        return state | {
+            "hooks": self.hooks.state_dict(),
             "rng": torch.get_rng_state(),
             "counters": {
                 "frames": self.frames,
@@ -525,13 +354,21 @@ class TrainingRun:
                 "next_eval": self.next_eval,
                 "elapsed_s": self._elapsed,
                 "last_metrics": self.last_metrics,
-                "sigma_cap": self.noise_schedule.cap,
             },
-            "solve": self.solve.state_dict(),
-            "best_actor": self.kept_actor,
             "config": self._config_as_built(),
-            "history_rows": self.history.rows_written,
         }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` into a run built with the same config."""
+        for part in (self.learner, self.collection, self.judge):
+            part.load_state_dict(state)
+        self.hooks.load_state_dict(state["hooks"])
+        torch.set_rng_state(state["rng"])
+        c = state["counters"]
+        self.frames, self.updates, self.evals = c["frames"], c["updates"], c["evals"]
+        self.next_eval, self._elapsed = c["next_eval"], c["elapsed_s"]
+        self.last_metrics = c["last_metrics"]
+        self._t0 = time.perf_counter() - self._elapsed
 
     def _history_hint(self, state: dict) -> str:
         """How to rebuild a checkpoint's observation when its histories differ from this run's
@@ -559,49 +396,19 @@ class TrainingRun:
         )
         return cfg
 
-    def load_state_dict(self, state: dict) -> None:
-        """Restore :meth:`state_dict` into a run built with the same config."""
-        self.agent.actor_net.load_state_dict(state["actor"])
-        self.agent.critic_net.load_state_dict(state["critic"])
-        self.loss.load_state_dict(state["loss"])
-        self.opt_actor.load_state_dict(state["opt_actor"])
-        self.opt_critic.load_state_dict(state["opt_critic"])
-        if hasattr(self.target_updater, "counter"):
-            self.target_updater.counter = int(state["updater_counter"])
-        load_replay_state_dict(self.replay, state["replay"])
-        self.env.load_state_tensors(state["env"])
-        self.eval_env.set_rng_state(state["eval_env_rng"])
-        set_collector_carrier(self.collector, state["carrier"])
-        if self.trimmed_actor is not None:
-            self.trimmed_actor.state = state["trim_state"]
-        torch.set_rng_state(state["rng"])
-        c = state["counters"]
-        self.frames, self.updates, self.evals = c["frames"], c["updates"], c["evals"]
-        self.next_eval, self._elapsed = c["next_eval"], c["elapsed_s"]
-        self.last_metrics = c["last_metrics"]
-        self.solve.load_state_dict(state["solve"])
-        self.noise_schedule.limit(c["sigma_cap"])
-        self.kept_actor = state["best_actor"]
-        self._t0 = time.perf_counter() - self._elapsed
-
     # ------------------------------------------------------------------ helpers
+    def check_networks(self) -> None:
+        """Raise :class:`TrainingDiverged` if a network holds a non-finite entry."""
+        try:
+            self.learner.check_networks()
+        except NonFinite as err:
+            raise self._diverged(err.what, update=self.updates) from None
+
     def _eval_weights(self):
         """Evaluate (and export) the live actor, or the slowly moving target actor."""
         if self.cfg.eval.policy == "target":
-            return self.loss.target_actor_network_params.to_module(self.agent.actor)
+            return self.learner.loss.target_actor_network_params.to_module(self.agent.actor)
         return contextlib.nullcontext()
-
-    def _check_losses(self, out: TensorDictBase) -> None:
-        keys = [k for k in _WATCHED if k in out.keys()]
-        values = torch.stack([out[k].detach().float().reshape(()) for k in keys])
-        if not torch.isfinite(values).all():
-            bad = [k for k, v in zip(keys, values.tolist(), strict=True) if not math.isfinite(v)]
-            raise self._diverged(f"non-finite {', '.join(bad)}", update=self.updates + 1)
-
-    def _check_networks(self) -> None:
-        for name, t in self.loss.state_dict().items():  # actor, critic and both targets
-            if t.is_floating_point() and not torch.isfinite(t).all():
-                raise self._diverged(f"non-finite network entry {name}", update=self.updates)
 
     def _diverged(self, what: str, *, update: int) -> TrainingDiverged:
         last = self.last_checkpoint
@@ -618,41 +425,14 @@ class TrainingRun:
             "that checkpoint or start again."
         )
 
-    def _keep_policy(self) -> None:
-        """Remember the current actor's weights as the policy to export at the end."""
-        self._check_networks()
-        self.kept_actor = copy.deepcopy(self.agent.actor_net.state_dict())
-
     def _kept_actor(self) -> ActorNet:
         """The kept weights in a copy of the actor (eval mode)."""
         actor = copy.deepcopy(self.agent.actor_net)
-        actor.load_state_dict(self.kept_actor)
+        actor.load_state_dict(self.solve.kept_actor)
         return actor.eval()
 
-    def _log_batch(self) -> None:
-        if self.logger is None or self.history.last is None:
-            return
-        row = self.history.last
-        for k in ("train_reward", "loss_value", "loss_actor", "sigma", "updates"):
-            if k in row:
-                self.logger.log_scalar(f"train/{k}", row[k], self.frames)
-
-    def _log_evaluation(self, result: dict) -> None:
-        if self.logger is None:
-            return
-        for k, v in result["summary"].items():
-            self.logger.log_scalar(f"eval/{k}", float(v), self.frames)
-        every = self.cfg.eval.figure_every
-        if result["solved"] or self.evals % every == 1 or every == 1:
-            fig = plot_responses(
-                {"ddpg": result["traj"]},
-                plant=self.plant,
-                title=f"frames {self.frames}",
-            )
-            log_figure(self.logger, "eval/response", fig, self.frames, self.run_dir)
-
     def _summary(self, stop_reason: str, policy_metrics: dict) -> dict:
-        s, env = self.solve, self.env
+        s, env = self.solve.tracker, self.env
         return {
             "solved": s.solved,
             "wall_time_s": s.first_wall_s if s.solved else self._elapsed,
@@ -676,14 +456,10 @@ class TrainingRun:
             "plant": plant_record(self.plant, env.u_box, env.y_box),
             "observation_layout": {k: [v.start, v.stop] for k, v in env.observation_layout.items()},
             "family": None if self.family is None else self.family.describe(),
-            "criterion": self.criterion.name,
+            "criterion": self.judge.name,
             "eval_env": env.observation_options,
-            "trim": self.trim,
+            "trim": self.judge.trim,
         }
-
-
-#: Loss entries that must stay finite (TorchRL's DDPGLoss outputs).
-_WATCHED = ("loss_value", "loss_actor", "pred_value_max", "target_value_max")
 
 
 def _misfit(key: str, source, err: Exception, hint: str = "") -> ValidationError:

@@ -1,0 +1,240 @@
+"""The plant as the env steps it: N copies in one tensor operation.
+
+:func:`make_dynamics` picks one of three, each with the same two steps the env needs:
+``at_rest(y0, idx, generator) -> (x0, u0, y)`` (the state and input holding rows ``idx``
+at rest at the outputs ``y0``, and the output there) and ``step(x, u, tripped) -> (x, y,
+diverged)`` (``y[t+1] = C x[t+1] + D u[t]`` under the input ``u`` each copy receives):
+
+- :class:`LinearDynamics`: one LTI plant, every copy the same (``x A^T + u B^T``);
+- :class:`FamilyDynamics`: each copy its own member of a :class:`PlantFamily`;
+- :class:`NonlinearDynamics`: a :class:`NonlinearPlant`, integrated at the sample time,
+  rest points by Newton at each reset.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from torchrl_pc.plants.family import PlantFamily
+from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
+from torchrl_pc.validation import ValidationError
+
+__all__ = ["LinearDynamics", "FamilyDynamics", "NonlinearDynamics", "make_dynamics"]
+
+_F64 = torch.float64
+
+
+def make_dynamics(plant, *, n: int, device, family: PlantFamily | None = None, members=None):
+    """The dynamics of ``n`` copies of ``plant`` (or of members of ``family``: drawn, or the
+    ``members`` given) on ``device``."""
+    if isinstance(plant, NonlinearPlant):
+        return NonlinearDynamics(plant, device)
+    if family is not None:
+        return FamilyDynamics(family, n, device, fixed=members)
+    return LinearDynamics(plant, device)
+
+
+class LinearDynamics:
+    """Every copy the same LTI plant; the rest point of ``y = e_i`` precomputed (row ``i``
+    of ``y_to_x`` / ``y_to_u``), so a reset is two matrix products."""
+
+    def __init__(self, plant: LTIPlant, device="cpu"):
+        self.n_x = plant.n_x
+        self.A_T = plant.A.T.contiguous().to(device)
+        self.B_T = plant.B.T.contiguous().to(device)
+        self.C_T = plant.C.T.contiguous().to(device)
+        self.D_T = plant.D.T.contiguous().to(device)
+        self.has_d = bool((plant.D != 0).any())
+        y_to_x, y_to_u = plant.rest(torch.eye(plant.n_y, dtype=_F64))  # LTIPlant.rest: linear
+        self.y_to_x, self.y_to_u = y_to_x.to(device), y_to_u.to(device)
+
+    def at_rest(self, y0: torch.Tensor, idx: torch.Tensor, generator: torch.Generator):
+        u0, x0 = y0 @ self.y_to_u, y0 @ self.y_to_x
+        return x0, u0, x0 @ self.C_T + u0 @ self.D_T
+
+    def step(self, x: torch.Tensor, u: torch.Tensor, tripped=None):
+        x = torch.addmm(u @ self.B_T, x, self.A_T)
+        y = x @ self.C_T
+        if self.has_d:
+            y = y + u @ self.D_T
+        return x, y, None
+
+    def params(self) -> dict:
+        """Entries the env reports beside the state (none: the nominal plant)."""
+        return {}
+
+    def state_tensors(self) -> dict:
+        return {}
+
+    def load_state_tensors(self, state: dict) -> None: ...
+
+
+class NonlinearDynamics:
+    """A :class:`NonlinearPlant`'s copies: ``plant.step`` (fixed-step integration) and
+    ``plant.rest`` (Newton). A copy whose integration turns non-finite (a runaway faster
+    than the fixed step follows) is held at its last state and reported ``diverged``;
+    with ``tripped`` None (no interlock) that is an error naming the plant."""
+
+    def __init__(self, plant: NonlinearPlant, device="cpu"):
+        if str(device) != "cpu":
+            raise ValidationError(
+                f"device={device}: a nonlinear plant's env runs on the CPU (its model and "
+                "rest-point solver are plain torch functions on CPU tensors)"
+            )
+        self.plant, self.n_x = plant, plant.n_x
+
+    def at_rest(self, y0: torch.Tensor, idx: torch.Tensor, generator: torch.Generator):
+        x0, u0 = self.plant.rest(y0)
+        return x0, u0, self.plant.output(x0)
+
+    def off_rest(self, x0: torch.Tensor, u0: torch.Tensor | None):
+        """A start off rest in the state ``x0`` with the input ``u0`` held before it (default
+        the operating point's): ``(x0, u0, y)``."""
+        if u0 is None:
+            u0 = self.plant.operating_point.u.expand(x0.shape[0], self.plant.n_u)
+        return x0, u0, self.plant.output(x0)
+
+    def step(self, x: torch.Tensor, u: torch.Tensor, tripped=None):
+        x_new = self.plant.step(x, u)[0]
+        diverged = None
+        if not bool(torch.isfinite(x_new).all()):
+            bad = ~torch.isfinite(x_new).all(-1, keepdim=True)
+            if tripped is None:
+                rows = bad.squeeze(-1)
+                raise ValidationError(
+                    f"plant {self.plant.name!r}: the integrator diverged (non-finite states) "
+                    f"from {x[rows][:2].tolist()} under the inputs {u[rows][:2].tolist()}: the "
+                    f"plant ran away faster than plant.substeps={self.plant.substeps} can "
+                    "follow; keep env.trip on (the interlock stops such a copy) or raise "
+                    "plant.substeps"
+                )
+            diverged = bad & ~tripped
+            x_new = torch.where(diverged | tripped, x, x_new)
+        return x_new, self.plant.output(x_new), diverged
+
+    def params(self) -> dict:
+        return {}
+
+    def state_tensors(self) -> dict:
+        return {}
+
+    def load_state_tensors(self, state: dict) -> None: ...
+
+
+def _rowmul(v: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
+    """Row ``i`` of ``v [N, a]`` times its own matrix ``m[i] [a, b]``: ``[N, b]``."""
+    return torch.bmm(v.unsqueeze(1), m).squeeze(1)
+
+
+class FamilyDynamics:
+    """The N copies' own plants of a family env, one row each (``PlantFamily`` members,
+    drawn again at each reset of a row).
+
+    The state is the family's padded one: the plant's own states, then per input a
+    dead-time register as long as the family's largest delay. A step moves the
+    registers and reads each copy's input where its own delay ends (a gather), and
+    only the plant's own dynamics are per-copy matrices: ``Ac_T [N, c, c]``, ``Bc_T
+    [N, n_u, c]``, ``Cc_T [N, c, n_y]``, ``Dc_T [N, n_u, n_y]`` (transposed). The same
+    step as :meth:`~torchrl_pc.plants.family.PlantFamily.matrices` gives, in far fewer
+    operations. ``y_to_u [N, n_y, n_u]`` / ``y_to_x [N, n_y, n_x]`` are the rest maps
+    (row ``i``: the input and state holding the copy at ``y = e_i``).
+    """
+
+    #: The tensors a checkpoint keeps (:meth:`state_tensors`).
+    KEYS = ("gain", "time", "delay", "Ac_T", "Bc_T", "Cc_T", "Dc_T", "y_to_u", "y_to_x")
+    #: The ones the env's outputs alias (replaced, never written in place).
+    PARAMS = ("gain", "time", "delay")
+
+    def __init__(self, family: PlantFamily, n: int, device="cpu", fixed=None):
+        self.family, self.device, self.fixed = family, device, fixed
+        for k, v in self._build(family.nominal_params(n) if fixed is None else fixed).items():
+            setattr(self, k, v.contiguous())
+        self.has_d = family.has_feedthrough
+        self.c, self.n_x = family.n_core, family.n_x
+        self.blocks, base = [], self.c
+        for dmax in family.max_delay:
+            self.blocks.append((base, dmax))
+            base += dmax
+
+    def _build(self, params) -> dict[str, torch.Tensor]:
+        fam, dev = self.family, self.device
+        Ac, Bc, Cc, Dc = (t.to(dev) for t in fam.core_matrices(params["gain"], params["time"]))
+        eye = torch.eye(Ac.shape[-1], dtype=_F64, device=dev)
+        if fam.nominal.integrating:  # each member's target equations (LTIPlant.rest)
+            c = Ac.shape[-1]
+            target = torch.cat([torch.cat([eye - Ac, -Bc], 2), torch.cat([Cc, Dc], 2)], 1)
+            xu = torch.linalg.pinv(target)[:, :, c:]  # [m, c + n_u, n_y]: rest per unit y
+            xc_per_y, u_per_y = xu[:, :c], xu[:, c:]
+        else:
+            xc_per_u = torch.linalg.solve(eye - Ac, Bc)  # [m, c, n_u]
+            u_per_y = torch.linalg.pinv(Cc @ xc_per_u + Dc)  # [m, n_u, n_y]: each G(1)^+
+            xc_per_y = xc_per_u @ u_per_y
+        # At rest every dead-time register holds the rest input.
+        regs = [u_per_y[:, j : j + 1].expand(-1, dmax, -1) for j, dmax in enumerate(fam.max_delay)]
+        x_per_y = torch.cat([xc_per_y, *regs], 1)  # [m, n_x, n_y]
+        return {
+            "gain": params["gain"].to(dev),
+            "time": params["time"].to(dev),
+            "delay": params["delay"].to(dev),
+            "Ac_T": Ac.transpose(1, 2),
+            "Bc_T": Bc.transpose(1, 2),
+            "Cc_T": Cc.transpose(1, 2),
+            "Dc_T": Dc.transpose(1, 2),
+            "y_to_u": u_per_y.transpose(1, 2),
+            "y_to_x": x_per_y.transpose(1, 2),
+        }
+
+    def at_rest(self, y0: torch.Tensor, idx: torch.Tensor, generator: torch.Generator):
+        """New members for rows ``idx``, each at rest at its own ``y0``."""
+        self.redraw(idx, generator)
+        u0 = _rowmul(y0, self.y_to_u[idx])
+        x0 = _rowmul(y0, self.y_to_x[idx])
+        y = _rowmul(x0[:, : self.c], self.Cc_T[idx])
+        if self.has_d:  # at rest every register holds u0
+            y = y + _rowmul(u0, self.Dc_T[idx])
+        return x0, u0, y
+
+    def params(self) -> dict:
+        """The drawn parameters, entries of the env's tensordict (never observed)."""
+        return {"plant_gain": self.gain, "plant_time": self.time, "plant_delay": self.delay}
+
+    def state_tensors(self) -> dict:
+        return {f"member_{k}": getattr(self, k).clone() for k in self.KEYS}
+
+    def load_state_tensors(self, state: dict) -> None:
+        for k in self.KEYS:
+            setattr(self, k, state[f"member_{k}"].clone().to(self.device))
+
+    def redraw(self, idx: torch.Tensor, generator: torch.Generator) -> None:
+        """New members for rows ``idx`` (the parameters replaced, the matrices written)."""
+        if self.fixed is not None:
+            params = {k: v[idx.cpu()] for k, v in self.fixed.items()}
+        else:
+            params = self.family.sample(idx.numel(), generator)
+        new = self._build(params)
+        for k in self.KEYS:
+            t = getattr(self, k)
+            if k in self.PARAMS:
+                t = t.clone()
+                setattr(self, k, t)
+            t[idx] = new[k]
+
+    def step(self, x: torch.Tensor, u: torch.Tensor, tripped=None):
+        """``(x[t+1], y[t+1], None)`` of every copy under the input ``u [N, n_u]`` it
+        receives."""
+        c, d = self.c, self.delay
+        xc, regs, now, nxt = x[:, :c], [], [], []
+        for j, (base, dmax) in enumerate(self.blocks):
+            full = torch.cat([u[:, j : j + 1], x[:, base : base + dmax]], 1)  # u(t), u(t-1)..
+            now.append(full.gather(1, d[:, j : j + 1]))  # u_j(t - d_j): enters the dynamics
+            regs.append(full[:, :dmax])
+        u_in = torch.cat(now, 1)
+        xc = _rowmul(xc, self.Ac_T) + _rowmul(u_in, self.Bc_T)
+        y = _rowmul(xc, self.Cc_T)
+        if self.has_d:  # the output's own feedthrough of u_j(t + 1 - d_j)
+            for j in range(len(self.blocks)):
+                full = torch.cat([u[:, j : j + 1], regs[j]], 1)
+                nxt.append(full.gather(1, d[:, j : j + 1]))
+            y = y + _rowmul(torch.cat(nxt, 1), self.Dc_T)
+        return torch.cat([xc, *regs], 1), y, None
