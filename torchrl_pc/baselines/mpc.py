@@ -40,6 +40,93 @@ from torchrl_pc.validation import ValidationError
 __all__ = ["MPCController"]
 
 
+def _check_options(
+    plant, horizon, output_weight, move_penalty, scaled, disturbance_model, meas_noise_var,
+    disturbance_var, state_noise_var, input_noise_var,
+) -> str:  # fmt: skip
+    """The MPC's options checked, each refusal naming its value; returns the disturbance
+    model (default: ``input`` on an integrating plant, ``output`` on any other)."""
+    if horizon < 1:
+        raise ValidationError(f"horizon must be >= 1, got {horizon}")
+    if move_penalty < 0 or output_weight <= 0:
+        raise ValidationError("need output_weight > 0 and move_penalty >= 0")
+    if plant.u_bounds is None:
+        raise ValidationError("MPC needs the plant's input bounds")
+    if disturbance_model is None:
+        disturbance_model = "input" if plant.integrating else "output"
+    if disturbance_model not in ("output", "input"):
+        raise ValidationError(
+            f"disturbance_model={disturbance_model!r}: choose 'output' or 'input'"
+        )
+    if disturbance_model == "output" and plant.integrating:
+        raise ValidationError(
+            f"disturbance_model='output' on plant {plant.name!r}, which integrates: an "
+            "output disturbance and the integrator are one mode to the filter (not "
+            "detectable); use disturbance_model='input' (the default there)"
+        )
+    if disturbance_model == "input" and plant.n_u != plant.n_y:
+        raise ValidationError(
+            f"an input disturbance model needs n_u == n_y to stay detectable, got "
+            f"n_u={plant.n_u}, n_y={plant.n_y}: use disturbance_model='output'"
+        )
+    for key, val in (
+        ("meas_noise_var", meas_noise_var),
+        ("disturbance_var", disturbance_var),
+    ):
+        if not val > 0:
+            raise ValidationError(f"{key}={val!r}: must be > 0 (a variance the filter divides by)")
+    for key, val in (
+        ("state_noise_var", state_noise_var),
+        ("input_noise_var", input_noise_var),
+    ):
+        if not val >= 0:
+            raise ValidationError(f"{key}={val!r}: must be >= 0")
+    if np.abs(plant.D.numpy()).sum() > 0:
+        raise ValidationError("MPC here assumes a strictly proper plant (D = 0)")
+    if scaled and plant.y_bounds is None:
+        raise ValidationError("scaled=True needs the plant's output bounds")
+    return disturbance_model
+
+
+def _augmented(A, B, C, gamma, N: int, disturbance_model: str):
+    """The filter's model of ``[x; d]`` with ``d+ = d``: ``(Aa, Ca, Gd)``, ``Gd`` the
+    disturbance's effect on the predictions ``Y``. At the output ``x+ = A x + B u,
+    y = C x + d``; at the input ``x+ = A x + B (u + d), y = C x``."""
+    n_x, n_u, n_y = A.shape[0], B.shape[1], C.shape[0]
+    if disturbance_model == "output":
+        n_d, a_xd, c_d = n_y, np.zeros((n_x, n_y)), np.eye(n_y)
+        gd = np.tile(np.eye(n_y), (N, 1))
+    else:
+        n_d, a_xd, c_d = n_u, B, np.zeros((n_y, n_u))
+        gd = gamma @ np.tile(np.eye(n_u), (N, 1))
+    Aa = np.block([[A, a_xd], [np.zeros((n_d, n_x)), np.eye(n_d)]])
+    return Aa, np.hstack([C, c_d]), gd
+
+
+def _predictions(A, B, C, N: int):
+    """The condensed predictions ``Phi [N n_y, n_x]`` and ``Gamma [N n_y, N n_u]`` of
+    ``Y = Phi x0 + Gamma U`` over ``k = 1..N``, and the moves ``Delta U = S U - E u_prev``."""
+    n_u, n_y = B.shape[1], C.shape[0]
+    phi = np.vstack([C @ np.linalg.matrix_power(A, k) for k in range(1, N + 1)])
+    gamma = np.zeros((N * n_y, N * n_u))
+    for k in range(1, N + 1):
+        for j in range(k):
+            gamma[(k - 1) * n_y : k * n_y, j * n_u : (j + 1) * n_u] = (
+                C @ np.linalg.matrix_power(A, k - 1 - j) @ B
+            )
+    S = np.eye(N * n_u) - np.eye(N * n_u, k=-n_u)
+    E = np.zeros((N * n_u, n_u))
+    E[:n_u] = np.eye(n_u)
+    return phi, gamma, S, E
+
+
+def _kalman_gain(Aa, Ca, W, V):
+    """The steady-state Kalman filter's measurement-update gain of ``(Aa, Ca)`` under
+    process noise ``W`` and measurement noise ``V``."""
+    P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, W, V)
+    return P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)
+
+
 class MPCController:
     """Constrained, offset-free linear MPC over a batch of plant copies.
 
@@ -90,69 +177,21 @@ class MPCController:
         disturbance_model: str | None = None,
         eps: float = 1e-7,
     ):
-        if horizon < 1:
-            raise ValidationError(f"horizon must be >= 1, got {horizon}")
-        if move_penalty < 0 or output_weight <= 0:
-            raise ValidationError("need output_weight > 0 and move_penalty >= 0")
-        if plant.u_bounds is None:
-            raise ValidationError("MPC needs the plant's input bounds")
-        if disturbance_model is None:
-            disturbance_model = "input" if plant.integrating else "output"
-        if disturbance_model not in ("output", "input"):
-            raise ValidationError(
-                f"disturbance_model={disturbance_model!r}: choose 'output' or 'input'"
-            )
-        if disturbance_model == "output" and plant.integrating:
-            raise ValidationError(
-                f"disturbance_model='output' on plant {plant.name!r}, which integrates: an "
-                "output disturbance and the integrator are one mode to the filter (not "
-                "detectable); use disturbance_model='input' (the default there)"
-            )
-        if disturbance_model == "input" and plant.n_u != plant.n_y:
-            raise ValidationError(
-                f"an input disturbance model needs n_u == n_y to stay detectable, got "
-                f"n_u={plant.n_u}, n_y={plant.n_y}: use disturbance_model='output'"
-            )
-        for key, val in (
-            ("meas_noise_var", meas_noise_var),
-            ("disturbance_var", disturbance_var),
-        ):
-            if not val > 0:
-                raise ValidationError(
-                    f"{key}={val!r}: must be > 0 (a variance the filter divides by)"
-                )
-        for key, val in (
-            ("state_noise_var", state_noise_var),
-            ("input_noise_var", input_noise_var),
-        ):
-            if not val >= 0:
-                raise ValidationError(f"{key}={val!r}: must be >= 0")
+        disturbance_model = _check_options(
+            plant, horizon, output_weight, move_penalty, scaled, disturbance_model,
+            meas_noise_var, disturbance_var, state_noise_var, input_noise_var,
+        )  # fmt: skip
         self.disturbance_model = disturbance_model
         self.meas_noise_var, self.disturbance_var = meas_noise_var, disturbance_var
         self.state_noise_var, self.input_noise_var = state_noise_var, input_noise_var
         self.plant = plant
         A, B, C = (plant.A.numpy(), plant.B.numpy(), plant.C.numpy())
-        D = plant.D.numpy()
-        if np.abs(D).sum() > 0:
-            raise ValidationError("MPC here assumes a strictly proper plant (D = 0)")
         n_x, n_u, n_y, N = A.shape[0], B.shape[1], C.shape[0], horizon
         self.n_x, self.n_u, self.n_y, self.N = n_x, n_u, n_y, N
         self.A, self.B, self.C = A, B, C
-        # Condensed predictions: Y = Phi x0 + Gamma U (+ d), k = 1..N.
-        phi = np.vstack([C @ np.linalg.matrix_power(A, k) for k in range(1, N + 1)])
-        gamma = np.zeros((N * n_y, N * n_u))
-        for k in range(1, N + 1):
-            for j in range(k):
-                gamma[(k - 1) * n_y : k * n_y, j * n_u : (j + 1) * n_u] = (
-                    C @ np.linalg.matrix_power(A, k - 1 - j) @ B
-                )
-        S = np.eye(N * n_u) - np.eye(N * n_u, k=-n_u)  # Delta U = S U - E u_prev
-        E = np.zeros((N * n_u, n_u))
-        E[:n_u] = np.eye(n_u)
+        phi, gamma, S, E = _predictions(A, B, C, N)
         q_w, r_w = np.ones(n_y), np.ones(n_u)
-        if scaled:
-            if plant.y_bounds is None:
-                raise ValidationError("scaled=True needs the plant's output bounds")
+        if scaled:  # checked: the plant has output bounds
             q_w = 1.0 / plant.y_bounds.range.numpy() ** 2
             r_w = 1.0 / plant.u_bounds.range.numpy() ** 2
         self.scaled = bool(scaled)
@@ -168,22 +207,12 @@ class MPCController:
             self._h_cho = scipy.linalg.cho_factor(self.H)
         except np.linalg.LinAlgError:
             self._h_cho = None
-        # Steady-state Kalman filter on [x; d], d+ = d (+ noise): at the output
-        # x+ = A x + B u, y = C x + d; at the input x+ = A x + B (u + d), y = C x.
-        n_d = n_y if disturbance_model == "output" else n_u
-        if disturbance_model == "output":
-            a_xd, c_d = np.zeros((n_x, n_d)), np.eye(n_y)
-            self.gd = np.tile(np.eye(n_y), (N, 1))  # the disturbance's effect on Y
-        else:
-            a_xd, c_d = B, np.zeros((n_y, n_d))
-            self.gd = gamma @ np.tile(np.eye(n_u), (N, 1))
-        Aa = np.block([[A, a_xd], [np.zeros((n_d, n_x)), np.eye(n_d)]])
-        Ca = np.hstack([C, c_d])
+        # Steady-state Kalman filter on [x; d], d+ = d (+ noise)
+        Aa, Ca, self.gd = _augmented(A, B, C, gamma, N, disturbance_model)
+        n_d = Aa.shape[0] - n_x
         wx = state_noise_var * np.eye(n_x) + input_noise_var * (B @ B.T)
         W = scipy.linalg.block_diag(wx, disturbance_var * np.eye(n_d))
-        V = meas_noise_var * np.eye(n_y)
-        P = scipy.linalg.solve_discrete_are(Aa.T, Ca.T, W, V)
-        self.L = P @ Ca.T @ np.linalg.inv(Ca @ P @ Ca.T + V)  # filter (measurement update) gain
+        self.L = _kalman_gain(Aa, Ca, W, meas_noise_var * np.eye(n_y))
         self.Aa, self.Ca, self.n_d = Aa, Ca, n_d
         # q of every copy at once: rows [x0, d, y_set, u_prev] times these (linear_terms)
         gq = 2 * gamma.T @ Qb

@@ -230,6 +230,7 @@ output_noise_var, input_noise_var, trip
 
     batch_locked = True
 
+    # Over 60 lines: an explicit signature of its 27 options (defaults read from EnvConfig).
     def __init__(
         self,
         plant: LTIPlant,

@@ -248,20 +248,27 @@ def run_model_error(
                 progress(f"{v.name}: {name}")
             policy = ctrl(truth) if getattr(ctrl, "on_true_plant", False) else ctrl
             res = run_scenario(sc, policy, truth, criterion_band=criterion_band, **env_kwargs)
-            traj, eps = res["traj"], res["episodes"]
-            e = tracking_error(traj["y"], traj["y_set"])  # [E, T+1, n_y]
-            iae = eps["iae"]
-            settled = rule.settled({k: traj[k][:, : rule.steps + 1] for k in ("y", "y_set")})
             out[v.name][name] = {
-                "median_iae": float(iae.median()),
-                "worst_iae": float(iae.max()),
-                "frac_settled": float(settled.double().mean()),
-                "max_offset": float(e[:, -window:].mean(1).abs().max()),
-                "limit_cycles": int(limit_cycle(e, window=window).sum()),
+                **_row(res, rule, window),
                 "n_episodes": int(sc.y0.shape[0]),
                 "n_unreachable": dropped,
             }
     return out
+
+
+def _row(res: dict, rule, window: int) -> dict:
+    """One controller's row on one variant from its scenario run ``res``, judged by the
+    variant's ``rule`` (:func:`judged_criterion`)."""
+    traj, iae = res["traj"], res["episodes"]["iae"]
+    e = tracking_error(traj["y"], traj["y_set"])  # [E, T+1, n_y]
+    settled = rule.settled({k: traj[k][:, : rule.steps + 1] for k in ("y", "y_set")})
+    return {
+        "median_iae": float(iae.median()),
+        "worst_iae": float(iae.max()),
+        "frac_settled": float(settled.double().mean()),
+        "max_offset": float(e[:, -window:].mean(1).abs().max()),
+        "limit_cycles": int(limit_cycle(e, window=window).sum()),
+    }
 
 
 def on_true_plant(factory: Callable[[LTIPlant], Callable]) -> Callable[[LTIPlant], Callable]:

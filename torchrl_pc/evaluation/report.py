@@ -319,43 +319,14 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
     >>> rows[2].split(": Kc ")[0]
     '| PI (SIMC) | SIMC (tau_c = theta)'
     """
-    from torchrl_pc.baselines.pi import loop_fits
-
-    unit = plant.time_unit
     rows = ["| controller | tuning |", "|---|---|"]
     for name, c in ctrls.items():
         linearised = c is not unwrap(c)
         c = unwrap(c)
         if isinstance(c, PIController):
-            rule = "SIMC (tau_c = theta)" if c.tuning == "simc" else f"IMC (lambda = {c.lam:g})"
-            ti = ", ".join(f"{v:.3g}" for v in c.ti.tolist())
-            if plant.n_y == 1 or not c.decoupled:  # per loop in the plant's own units
-                kc = ", ".join(f"{v:.3g}" for v in (c.kc * torch.diagonal(c.dec)).tolist())
-                text = f"{rule}: Kc {kc} (input per output unit), tau_I {ti} {unit}"
-            else:
-                kc = ", ".join(f"{v:.3g}" for v in c.kc.tolist())
-                text = f"{rule}: Kc {kc} on the decoupled unit-gain loops, tau_I {ti} {unit}"
-            if c.tuning == "simc":
-                fits = loop_fits(plant, decouple=c.decoupled and plant.n_y > 1)
-                text += "; " + ", ".join(_fit_text(m) for m in fits)
-            if c.filter_tau > 0:
-                text += f"; measurement filter T_f {c.filter_tau:g} {unit}"
-            if plant.n_y > 1:
-                text += "; static decoupler G(1)^-1" if c.decoupled else "; diagonal pairing"
+            text = _pi_tuning(c, plant)
         elif isinstance(c, MPCController):
-            weights = (
-                f"Q = {c.Qb[0, 0]:.3g}, R = {c.Rb[0, 0]:.3g} on moves (1 and 0.001 over the "
-                "squared box ranges)"
-                if c.scaled
-                else f"Q = {c.Qb[0, 0]:g} I, R = {c.Rb[0, 0]:g} I on moves"
-            )
-            text = (
-                f"N = {c.N}, {weights}, input "
-                f"bounds; the plant's model ({c.n_x} state{'s' if c.n_x > 1 else ''}, any dead "
-                f"time included); "
-                f"{c.disturbance_model} disturbance in a Kalman filter, V = "
-                f"{c.meas_noise_var:.3g}, W_d = {c.disturbance_var:.3g}"
-            )
+            text = _mpc_tuning(c)
         elif isinstance(c, IntegralTrim):
             gate = (
                 f"once the setpoint held {c.hold} samples"
@@ -375,6 +346,46 @@ def describe_controllers(ctrls: dict, plant: LTIPlant) -> list[str]:
             )
         rows.append(f"| {name} | {text} |")
     return rows
+
+
+def _pi_tuning(c: PIController, plant) -> str:
+    """A PI controller's rule, ``Kc`` and ``tau_I`` per loop, and the fit SIMC reads."""
+    from torchrl_pc.baselines.pi import loop_fits
+
+    unit = plant.time_unit
+    rule = "SIMC (tau_c = theta)" if c.tuning == "simc" else f"IMC (lambda = {c.lam:g})"
+    ti = ", ".join(f"{v:.3g}" for v in c.ti.tolist())
+    if plant.n_y == 1 or not c.decoupled:  # per loop in the plant's own units
+        kc = ", ".join(f"{v:.3g}" for v in (c.kc * torch.diagonal(c.dec)).tolist())
+        text = f"{rule}: Kc {kc} (input per output unit), tau_I {ti} {unit}"
+    else:
+        kc = ", ".join(f"{v:.3g}" for v in c.kc.tolist())
+        text = f"{rule}: Kc {kc} on the decoupled unit-gain loops, tau_I {ti} {unit}"
+    if c.tuning == "simc":
+        fits = loop_fits(plant, decouple=c.decoupled and plant.n_y > 1)
+        text += "; " + ", ".join(_fit_text(m) for m in fits)
+    if c.filter_tau > 0:
+        text += f"; measurement filter T_f {c.filter_tau:g} {unit}"
+    if plant.n_y > 1:
+        text += "; static decoupler G(1)^-1" if c.decoupled else "; diagonal pairing"
+    return text
+
+
+def _mpc_tuning(c: MPCController) -> str:
+    """An MPC's horizon, weights, model and disturbance model."""
+    weights = (
+        f"Q = {c.Qb[0, 0]:.3g}, R = {c.Rb[0, 0]:.3g} on moves (1 and 0.001 over the "
+        "squared box ranges)"
+        if c.scaled
+        else f"Q = {c.Qb[0, 0]:g} I, R = {c.Rb[0, 0]:g} I on moves"
+    )
+    return (
+        f"N = {c.N}, {weights}, input "
+        f"bounds; the plant's model ({c.n_x} state{'s' if c.n_x > 1 else ''}, any dead "
+        f"time included); "
+        f"{c.disturbance_model} disturbance in a Kalman filter, V = "
+        f"{c.meas_noise_var:.3g}, W_d = {c.disturbance_var:.3g}"
+    )
 
 
 def _vec(v: torch.Tensor) -> str:
@@ -462,66 +473,18 @@ def evaluate_run(
     ``total`` are done.
     """
     run_dir = Path(run_dir)
-    record = RunRecord.read(run_dir)
-    summary = record.summary
-    if isinstance(scenarios, str):
-        scenarios = [scenarios]
-    plant = record.plant
-    if model_error and isinstance(plant, NonlinearPlant):
-        raise ValidationError(
-            f"model_error=true: the model-error grid perturbs an LTI model's gain, time "
-            f"constants and dead time; plant {plant.name!r} is nonlinear (its linear "
-            "baselines already run off their model, on the true plant)"
-        )
-    env_kwargs = record.eval_env
-    policy = record.policy()
-    _check_policy_fits(policy, summary, plant, run_dir)
-    pol = lambda obs: policy(obs.float())  # noqa: E731
-    ctrls = controllers_for(plant, pol, mpc_horizon=mpc_horizon, trim=record.trim,
-                            layout=record.layout)  # fmt: skip
-    if env_kwargs.get("include_setpoint", True) is False:
-        raise ValidationError(
-            "the baselines read [y, y_set] from the observation: the run must include the setpoint"
-        )
-    all_sc = scenarios_for(plant)
-    names = scenarios or list(all_sc)
-    unknown = [n for n in names if n not in all_sc]
-    if unknown:
-        raise ValidationError(
-            f"scenarios={names}: {unknown} are not scenarios of this plant; choose from "
-            f"{list(all_sc)}"
-        )
+    record, ctrls, all_sc, names = _report_inputs(run_dir, scenarios, mpc_horizon, model_error)
+    plant, env_kwargs = record.plant, record.eval_env
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
     with _report_lock(out, run_dir):
-        metrics, md = (
-            {},
-            [
-                f"# Evaluation report: {run_dir.name}",
-                "",
-                f"Plant `{plant.name}` (n_u={plant.n_u}, n_y={plant.n_y}, dt={plant.dt}). "
-                f"Learned policy: `{POLICY_FILE}` (from frame {summary['policy'].get('frames')},"
-                f" solved={summary['policy'].get('solved')}). Controllers share the env, the "
-                "episodes and the metrics; noise scenarios average every episode over "
-                "several noise seeds (IAE range = min-max of the per-seed means).",
-                "",
-            ],
-        )
-        md += ["## Controllers and their tuning", "", *describe_controllers(ctrls, plant), ""]
-        if _learning_curve(run_dir, out / "learning_curve.png"):
-            md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
+        metrics, md = {}, _report_header(run_dir, record, ctrls, out)
         horizon = resolve_mpc_horizon(plant, mpc_horizon)
         if model_error:
             me_ctrls = model_error_controllers(ctrls, plant, mpc_horizon=horizon)
             variants = model_error_grid(plant)
         total = len(names) + (len(variants) * len(me_ctrls) if model_error else 0)
-        done = 0
-
-        def tick(what: str) -> None:  # a work item starts: `done` of `total` are behind it
-            nonlocal done
-            if progress is not None:
-                progress(what, done, total)
-            done += 1
+        tick = _Progress(progress, total)
 
         for name in names:
             tick(f"scenario {name}")
@@ -544,3 +507,71 @@ def evaluate_run(
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
         (out / "report.md").write_text("\n".join(md) + "\n")
         return metrics
+
+
+class _Progress:
+    """``progress(what, done, total)`` (or nothing) as each work item starts."""
+
+    def __init__(self, progress, total: int):
+        self.progress, self.total, self.done = progress, total, 0
+
+    def __call__(self, what: str) -> None:  # a work item starts: `done` of `total` are behind it
+        if self.progress is not None:
+            self.progress(what, self.done, self.total)
+        self.done += 1
+
+
+def _report_inputs(run_dir: Path, scenarios, mpc_horizon, model_error: bool):
+    """``(record, controllers, the plant's scenarios, the names asked for)`` of a report,
+    checked: a policy that fits the run, the setpoint observed, known scenario names, and no
+    model-error grid on a nonlinear plant."""
+    record = RunRecord.read(run_dir)
+    if isinstance(scenarios, str):
+        scenarios = [scenarios]
+    plant = record.plant
+    if model_error and isinstance(plant, NonlinearPlant):
+        raise ValidationError(
+            f"model_error=true: the model-error grid perturbs an LTI model's gain, time "
+            f"constants and dead time; plant {plant.name!r} is nonlinear (its linear "
+            "baselines already run off their model, on the true plant)"
+        )
+    policy = record.policy()
+    _check_policy_fits(policy, record.summary, plant, run_dir)
+    pol = lambda obs: policy(obs.float())  # noqa: E731
+    ctrls = controllers_for(plant, pol, mpc_horizon=mpc_horizon, trim=record.trim,
+                            layout=record.layout)  # fmt: skip
+    if record.eval_env.get("include_setpoint", True) is False:
+        raise ValidationError(
+            "the baselines read [y, y_set] from the observation: the run must include the setpoint"
+        )
+    all_sc = scenarios_for(plant)
+    names = scenarios or list(all_sc)
+    unknown = [n for n in names if n not in all_sc]
+    if unknown:
+        raise ValidationError(
+            f"scenarios={names}: {unknown} are not scenarios of this plant; choose from "
+            f"{list(all_sc)}"
+        )
+    return record, ctrls, all_sc, names
+
+
+def _report_header(run_dir: Path, record, ctrls: dict, out: Path) -> list[str]:
+    """The report's title, its controllers and their tuning, and the learning curve."""
+    plant, policy = record.plant, record.summary["policy"]
+    md = [
+        f"# Evaluation report: {run_dir.name}",
+        "",
+        f"Plant `{plant.name}` (n_u={plant.n_u}, n_y={plant.n_y}, dt={plant.dt}). "
+        f"Learned policy: `{POLICY_FILE}` (from frame {policy.get('frames')},"
+        f" solved={policy.get('solved')}). Controllers share the env, the "
+        "episodes and the metrics; noise scenarios average every episode over "
+        "several noise seeds (IAE range = min-max of the per-seed means).",
+        "",
+        "## Controllers and their tuning",
+        "",
+        *describe_controllers(ctrls, plant),
+        "",
+    ]
+    if _learning_curve(run_dir, out / "learning_curve.png"):
+        md += ["## Learning curve", "", "![learning curve](learning_curve.png)", ""]
+    return md

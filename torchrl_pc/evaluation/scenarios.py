@@ -159,6 +159,31 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
             description="step responses, the solved-criterion episodes",
         )
     }
+    out.update(_noise_scenarios(base, ys, us, seeds))
+    starts = torch.tensor([lo, (lo + hi) / 2, hi], dtype=torch.float64)
+    out.update(_setpoint_change_scenarios(lo, hi, starts, ys, us, seeds))
+    g = torch.Generator().manual_seed(6)
+    if isinstance(plant, NonlinearPlant):  # between the criterion's setpoints
+        levels = torch.unique(base.y_set)
+        halves, what = 0.5 * (levels[1:] + levels[:-1]), "levels half-way between"
+    else:
+        halves, what = torch.arange(lo + 0.5, hi, 1.0, dtype=torch.float64), "half-integers"
+    rand = lo + (hi - lo) * torch.rand(10, generator=g, dtype=torch.float64)
+    sets = torch.cat([halves, rand])
+    out.update(_disturbance_scenarios(plant, base))
+    out["unseen_setpoints"] = Scenario(
+        "unseen_setpoints",
+        starts.repeat_interleave(sets.numel()).unsqueeze(-1),
+        sets.repeat(starts.numel()).unsqueeze(-1),
+        description=f"setpoints never shown in training: {what} and 10 random values",
+    )
+    return out
+
+
+def _noise_scenarios(base, ys: float, us: float, seeds: list[int]) -> dict[str, Scenario]:
+    """The criterion's episodes under measurement noise (variance 0.1 and 0.3) and input
+    noise (0.1), scaled to the plant's ranges (``ys``, ``us``; see :func:`_scaled`)."""
+    out = {}
     for var in (0.1, 0.3):
         out[f"output_noise_{var}"] = Scenario(
             f"output_noise_{var}",
@@ -178,12 +203,17 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
         noise_seeds=seeds,
         description=f"input noise variance {_scaled(0.1, us)}",
     )
-    span = hi - lo
+    return out
+
+
+def _setpoint_change_scenarios(lo, hi, starts, ys, us, seeds) -> dict[str, Scenario]:
+    """Three setpoints per episode (steps 0, 67, 134) from each of ``starts``, at fractions
+    of the range ``[lo, hi]``, under output noise and under output and input noise."""
     plans = torch.tensor([[0.2, 0.8, 0.5], [0.8, 0.3, 0.6], [0.5, 0.9, 0.1]], dtype=torch.float64)
-    starts = torch.tensor([lo, (lo + hi) / 2, hi], dtype=torch.float64)
     y0 = starts.repeat_interleave(plans.shape[0]).unsqueeze(-1)
-    vals = (lo + span * plans).repeat(starts.numel(), 1)  # [E, K]
+    vals = (lo + (hi - lo) * plans).repeat(starts.numel(), 1)  # [E, K]
     sched_vals = vals.T.unsqueeze(-1).contiguous()  # [K, E, 1]
+    out = {}
     for name, ov, iv in (("setpoint_change_out", 0.1, 0.0), ("setpoint_change_inout", 0.1, 0.1)):
         ov, iv = _scaled(ov, ys), _scaled(iv, us)
         out[name] = Scenario(
@@ -198,21 +228,6 @@ def _siso(plant: LTIPlant) -> dict[str, Scenario]:
             description=f"setpoint changes at steps 67 and 134, output noise "
             f"{ov}, input noise {iv}",
         )
-    g = torch.Generator().manual_seed(6)
-    if isinstance(plant, NonlinearPlant):  # between the criterion's setpoints
-        levels = torch.unique(base.y_set)
-        halves, what = 0.5 * (levels[1:] + levels[:-1]), "levels half-way between"
-    else:
-        halves, what = torch.arange(lo + 0.5, hi, 1.0, dtype=torch.float64), "half-integers"
-    rand = lo + span * torch.rand(10, generator=g, dtype=torch.float64)
-    sets = torch.cat([halves, rand])
-    out.update(_disturbance_scenarios(plant, base))
-    out["unseen_setpoints"] = Scenario(
-        "unseen_setpoints",
-        starts.repeat_interleave(sets.numel()).unsqueeze(-1),
-        sets.repeat(starts.numel()).unsqueeze(-1),
-        description=f"setpoints never shown in training: {what} and 10 random values",
-    )
     return out
 
 

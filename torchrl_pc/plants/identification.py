@@ -69,8 +69,7 @@ def fit_arx(
     Raises
     ------
     ValueError
-        A plant with more than one output or input, or data that do not excite the
-        regressors (fewer rows than unknowns, or a rank-deficient regression).
+        More than one output or input, or data that do not excite the regressors.
     """
     obs = observation.detach().double().reshape(-1, observation.shape[-1])
     nxt = next_observation.detach().double().reshape(-1, next_observation.shape[-1])
@@ -81,14 +80,7 @@ def fit_arx(
             f"fit_arx: identifies one-output, one-input plants; the data have "
             f"{y_block.stop - y_block.start} outputs and {u.shape[1]} inputs"
         )
-    ys = [obs[:, y_block]]
-    if "y_history" in layout:
-        ys.append(obs[:, layout["y_history"]])
-    us = [u]
-    if "u_history" in layout:
-        us.append(obs[:, layout["u_history"]])
-    y_reg, u_reg = torch.cat(ys, -1), torch.cat(us, -1)
-    phi = torch.cat([y_reg, u_reg], -1).numpy()
+    phi, n_a = _regressors(obs, u, layout)
     target = nxt[:, y_block].numpy()[:, 0]
     n_par = phi.shape[1]
     if phi.shape[0] < n_par or np.linalg.matrix_rank(phi) < n_par:
@@ -97,10 +89,8 @@ def fit_arx(
             "(collect more, with exploration)"
         )
     theta, *_ = np.linalg.lstsq(phi, target, rcond=None)
-    a, b = theta[: y_reg.shape[1]], theta[y_reg.shape[1] :]
-    n = max(len(a), len(b))
-    a = np.pad(a, (0, n - len(a)))
-    b = np.pad(b, (0, n - len(b)))
+    n = max(n_a, len(theta) - n_a)  # both polynomials of the same degree
+    a, b = np.pad(theta[:n_a], (0, n - n_a)), np.pad(theta[n_a:], (0, n - len(theta) + n_a))
     residual = target - phi @ theta
     return {
         "num": [float(c) for c in b],
@@ -109,3 +99,12 @@ def fit_arx(
         "rms_residual": float(np.sqrt(np.mean(residual**2))),
         "rows": int(phi.shape[0]),
     }
+
+
+def _regressors(obs: torch.Tensor, u: torch.Tensor, layout: dict):
+    """The regression matrix ``[y[t], y[t-1].., u[t], u[t-1]..]`` (numpy; the histories
+    where the observation has them) and how many of its columns are outputs."""
+    block = lambda name: [obs[:, layout[name]]] if name in layout else []  # noqa: E731
+    y_reg = torch.cat([obs[:, layout["y"]], *block("y_history")], -1)
+    u_reg = torch.cat([u, *block("u_history")], -1)
+    return torch.cat([y_reg, u_reg], -1).numpy(), y_reg.shape[1]

@@ -114,6 +114,7 @@ class NonlinearPlant:
     4.0
     """
 
+    # Over 60 lines: it checks the user's model (f, h, rest point, step size) in turn.
     def __init__(
         self,
         f,

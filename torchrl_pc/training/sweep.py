@@ -426,52 +426,9 @@ def run_sweep(
         f"{len(cfg.seeds)} seeds) -> {out}"
     )
 
-    started = not ray.is_initialized()
-    if started:
-        os.environ.setdefault("RAY_DEDUP_LOGS", "0")
-        if cfg.address:  # an existing cluster: its own resources and settings
-            ray.init(address=cfg.address, log_to_driver=cfg.verbose > 1)
-        else:  # "local": a new instance, never one found running or named by RAY_ADDRESS
-            ray.init(
-                address="local",
-                num_cpus=os.cpu_count(),
-                include_dashboard=False,
-                log_to_driver=cfg.verbose > 1,
-                logging_level="WARNING",
-            )
+    started = _start_ray(ray, cfg)
     try:
-        scheduler = None
-        if cfg.scheduler == "asha":
-            from ray.tune.schedulers import ASHAScheduler
-
-            scheduler = ASHAScheduler(
-                time_attr="frames",
-                metric=cfg.metric,
-                mode=cfg.mode,
-                # past every budget: a trial that runs its budget ends by itself, with its summary
-                max_t=max(t["config"]["collector"]["total_frames"] for t in trials) + 1,
-                grace_period=cfg.grace_frames,
-                reduction_factor=cfg.reduction_factor,
-            )
-        trainable = tune.with_resources(
-            tune.with_parameters(_trial, trials=trials, torch_threads=cfg.torch_threads),
-            {"cpu": cfg.cpus_per_trial},
-        )
-        tuner = tune.Tuner(
-            trainable,
-            param_space={"trial": tune.grid_search([t["index"] for t in trials])},
-            tune_config=tune.TuneConfig(
-                scheduler=scheduler,
-                max_concurrent_trials=cfg.max_concurrent,
-                # Every trial asks for the same resources, so a finished trial's worker
-                # (torch and torchrl imported) runs the next one instead of a new process.
-                reuse_actors=True,
-            ),
-            run_config=tune.RunConfig(
-                name=cfg.name, storage_path=str(out / "ray"), verbose=cfg.verbose
-            ),
-        )
-        grid = tuner.fit()
+        grid = _tuner(tune, cfg, trials, out).fit()
     finally:
         if started:
             ray.shutdown()
@@ -483,6 +440,62 @@ def run_sweep(
         f.write(OmegaConf.to_yaml(OmegaConf.create(best)))
     print(f"results: {out / 'results.csv'}\nbest:    {out / 'best_config.yaml'} ({best['arm']})")
     return rows
+
+
+def _start_ray(ray, cfg: SweepConfig) -> bool:
+    """Start Ray unless it runs already (then True: the sweep shuts it down after):
+    ``sweep.address`` an existing cluster with its own resources, else a new local
+    instance on every core, never one found running or named by ``RAY_ADDRESS``."""
+    if ray.is_initialized():
+        return False
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    if cfg.address:
+        ray.init(address=cfg.address, log_to_driver=cfg.verbose > 1)
+    else:
+        ray.init(
+            address="local",
+            num_cpus=os.cpu_count(),
+            include_dashboard=False,
+            log_to_driver=cfg.verbose > 1,
+            logging_level="WARNING",
+        )
+    return True
+
+
+def _tuner(tune, cfg: SweepConfig, trials: list[dict], out: Path):
+    """Ray Tune's ``Tuner`` over the trials (a grid over their indices), with ASHA when
+    ``sweep.scheduler=asha``."""
+    scheduler = None
+    if cfg.scheduler == "asha":
+        from ray.tune.schedulers import ASHAScheduler
+
+        scheduler = ASHAScheduler(
+            time_attr="frames",
+            metric=cfg.metric,
+            mode=cfg.mode,
+            # past every budget: a trial that runs its budget ends by itself, with its summary
+            max_t=max(t["config"]["collector"]["total_frames"] for t in trials) + 1,
+            grace_period=cfg.grace_frames,
+            reduction_factor=cfg.reduction_factor,
+        )
+    trainable = tune.with_resources(
+        tune.with_parameters(_trial, trials=trials, torch_threads=cfg.torch_threads),
+        {"cpu": cfg.cpus_per_trial},
+    )
+    return tune.Tuner(
+        trainable,
+        param_space={"trial": tune.grid_search([t["index"] for t in trials])},
+        tune_config=tune.TuneConfig(
+            scheduler=scheduler,
+            max_concurrent_trials=cfg.max_concurrent,
+            # Every trial asks for the same resources, so a finished trial's worker
+            # (torch and torchrl imported) runs the next one instead of a new process.
+            reuse_actors=True,
+        ),
+        run_config=tune.RunConfig(
+            name=cfg.name, storage_path=str(out / "ray"), verbose=cfg.verbose
+        ),
+    )
 
 
 def _collect(grid, trials: list[dict], cfg: SweepConfig) -> tuple[list[dict], list[dict]]:
