@@ -362,3 +362,19 @@ def test_an_unstable_plant_trips_its_interlock_instead_of_running_away():
     assert not td["terminated"].any() and td["y"][0, 0] == 1.0
     with pytest.raises(ValueError, match=r"trip=0: must be in \(0.0, inf\]"):
         ProcessControlEnv(p, trip=0)
+
+
+def test_step_plants_is_step_without_the_bookkeeping():
+    """``step_plants`` (the evaluation's loop) gives the entries ``step`` puts under "next",
+    from the same state and generator."""
+    from torchrl_pc.plants import fopdt
+
+    a = ProcessControlEnv(fopdt(), batch_size=[5], seed=3, output_noise_var=0.1)
+    b = ProcessControlEnv(fopdt(), batch_size=[5], seed=3, output_noise_var=0.1)
+    ta, tb = a.reset(), b.reset()
+    for k in range(4):
+        u = torch.full((5, 1), 2.0 + k)
+        ta = a.step(ta.empty().set("action", u))["next"]
+        tb = b.step_plants(u)
+        for key in ("observation", "y", "y_measured", "y_set", "u", "reward", "terminated"):
+            assert torch.equal(ta[key], tb[key]), key

@@ -16,6 +16,7 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_executes(path: Path, monkeypatch, tmp_path):
     monkeypatch.setenv("ABLATION_SEEDS", "0")
+    monkeypatch.setenv("ABLATION_ARMS_PER_INGREDIENT", "1")  # every arm composed, one run each
     monkeypatch.setenv("ABLATION_FRAMES", "1024")
     monkeypatch.setenv("ABLATION_BUDGET_S", "30")
     monkeypatch.setenv("ABLATION_EVAL_EVERY", "512")
@@ -34,6 +35,7 @@ def test_notebook_executes(path: Path, monkeypatch, tmp_path):
     )
     if path.name == "ablations.ipynb":  # every arm ran through the sweep and is tabled
         assert "errors: []" in outputs
+        assert "20 trial configs of 20 arms compose; ran 9 arms" in outputs
         assert outputs.count("| journal hyperparameters (preset=paper) | ") == 1
         kinds = {k for c in nb.cells for o in c.get("outputs", []) for k in o.get("data", {})}
         assert "image/png" in kinds  # the learning curves

@@ -378,9 +378,7 @@ output_noise_var, input_noise_var, trip
 
     # ------------------------------------------------------------------ seeding
     def _set_seed(self, seed: int | None) -> None:
-        if seed is None:
-            seed = int(torch.randint(0, 2**31 - 1, (1,)).item())
-        self._gen.manual_seed(int(seed))
+        self._gen.manual_seed(int(torch.randint(0, 2**31 - 1, (1,)) if seed is None else seed))
 
     def get_rng_state(self) -> torch.Tensor:
         """State of the env's generator (for checkpoints)."""
@@ -407,11 +405,6 @@ output_noise_var, input_noise_var, trip
             return y + self.output_noise_std * self._randn(*y.shape)
         return y
 
-    def _observation(self) -> torch.Tensor:
-        st = self._s
-        obs = observation_vector(self._layout, st.y_meas, st.y_set, st.y_hist, st.u_hist)
-        return obs.to(torch.float32)
-
     def _pack(self, reward=None, terminated=None, truncated=None, clipped=None, is_init=None):
         """The step's (or, without ``reward``, the reset's) tensordict of every copy."""
         n, dev = self.n_envs, self.device
@@ -422,7 +415,9 @@ output_noise_var, input_noise_var, trip
             is_init = false()
         st = self._s
         src = {
-            "observation": self._observation(),
+            "observation": observation_vector(
+                self._layout, st.y_meas, st.y_set, st.y_hist, st.u_hist
+            ).to(torch.float32),
             "y": st.y,
             "y_measured": st.y_meas,
             "y_set": st.y_set,
@@ -510,6 +505,11 @@ output_noise_var, input_noise_var, trip
         is_init = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
         is_init[idx] = True
         return self._pack(is_init=is_init)
+
+    def step_plants(self, action: torch.Tensor) -> TensorDictBase:
+        """``step``'s ``"next"`` entries under ``action [N, n_u]``, without TorchRL's per-step
+        bookkeeping: for a loop that never resets (:func:`~torchrl_pc.evaluation.run_episodes`)."""
+        return self._step(TensorDict._new_unsafe({"action": action}, batch_size=self.batch_size))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         st, n, n_u = self._s, self.n_envs, self.plant.n_u

@@ -70,7 +70,7 @@ def run_episodes(
     for _ in range(steps):
         a = torch.as_tensor(policy(td["observation"]), dtype=torch.float32)
         a = a.reshape(env.n_envs, -1).detach()
-        td = env.step(td.empty().set("action", a))["next"]
+        td = env.step_plants(a)
         ys.append(td["y"]), yms.append(td["y_measured"]), sps.append(td["y_set"])
         us.append(td["u"]), acts.append(a), rews.append(td["reward"].squeeze(-1))
     return {
