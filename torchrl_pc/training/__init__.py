@@ -1,4 +1,4 @@
-"""Training: the typed config, builders, the run's phases, the loop, checkpoints, export.
+"""Training: the typed config, builders, the run's phases and hooks, the loop, checkpoints, export.
 
 The names below load on first use, so importing one module of this package (the config
 reference of ``torchrl-pc keys``, say) does not import the collectors and the loop.
@@ -22,6 +22,7 @@ _LAZY = {
     "train": "torchrl_pc.training.loop",
     "compose_recipe": "torchrl_pc.training.recipe",
     "TrainingRun": "torchrl_pc.training.run",
+    "Hook": "torchrl_pc.training.hooks",
 }
 
 __all__ = list(_LAZY)
