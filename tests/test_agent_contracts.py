@@ -269,10 +269,10 @@ def test_loss_and_target_updater_ranges():
     make_target_updater(loss, kind="soft", tau=1.0, hard_every=1, implementation="direct")
     make_target_updater(loss, kind="hard", tau=0.5, hard_every=1, implementation="direct")
     for kw, msg in (
-        ({"kind": "soft", "tau": 0.0}, "tau must be in"),
-        ({"kind": "soft", "tau": 1.0 + 1e-9}, "tau must be in"),
-        ({"kind": "hard", "hard_every": 0}, "hard_every must be >= 1"),
-        ({"kind": "polyak"}, "target update kind must be"),
+        ({"kind": "soft", "tau": 0.0}, r"loss\.tau=0\.0: must be in \(0\.0, 1\.0\]"),
+        ({"kind": "soft", "tau": 1.0 + 1e-9}, r"loss\.tau=1\.000000001: must be in"),
+        ({"kind": "hard", "hard_every": 0}, r"loss\.hard_every=0: must be an integer >= 1"),
+        ({"kind": "polyak"}, r"loss\.target_update='polyak': choose one of"),
     ):
         with pytest.raises(ValueError, match=msg):
             make_target_updater(

@@ -40,6 +40,8 @@ __all__ = [
     "check_bounds",
     "check_coefficients",
     "check_matrix",
+    "check_frames_per_batch",
+    "check_target_update",
 ]
 
 
@@ -182,3 +184,21 @@ def check_matrix(key: str, value) -> list[list[float]]:
     if len({len(r) for r in rows}) != 1:
         raise ValidationError(f"{key}={value!r}: its rows have {[len(r) for r in rows]} entries")
     return [list(r) for r in rows]
+
+
+def check_frames_per_batch(frames_per_batch: int, num_envs: int) -> None:
+    """A collector's batch holds the same number of steps of every plant: ``frames_per_batch``
+    is a multiple of ``num_envs``."""
+    if frames_per_batch % num_envs:
+        raise ValidationError(
+            f"collector.frames_per_batch={frames_per_batch}: must be a multiple of "
+            f"env.num_envs={num_envs} (every plant steps the same number of times)"
+        )
+
+
+def check_target_update(kind: str, tau: float, hard_every: int) -> None:
+    """The target networks' update: ``soft`` with ``tau`` in ``(0, 1]`` or ``hard`` every
+    ``hard_every >= 1`` updates (the ``loss`` section's keys)."""
+    check_choice("loss.target_update", kind, ("soft", "hard"))
+    check_range("loss.tau", tau, low=0.0, high=1.0, low_open=True)
+    check_int("loss.hard_every", hard_every, low=1)

@@ -26,7 +26,7 @@ from torchrl_pc.agents.config import LOSS_IMPLEMENTATIONS, AgentConfig
 from torchrl_pc.agents.direct_loss import DirectDDPGLoss
 from torchrl_pc.agents.networks import ActorNet, CriticNet
 from torchrl_pc.envs.process_control import ProcessControlEnv
-from torchrl_pc.validation import check_choice
+from torchrl_pc.validation import check_choice, check_target_update
 from torchrl_pc.validation import ValidationError
 
 __all__ = [
@@ -211,15 +211,10 @@ def make_target_updater(
     Call ``.step()`` after each optimisation step.
     """
     check_choice("loss.implementation", implementation, LOSS_IMPLEMENTATIONS)
+    check_target_update(kind, tau, hard_every)
     if kind == "soft":
-        if not 0.0 < tau <= 1.0:
-            raise ValidationError(f"tau must be in (0, 1], got {tau}")
         return (FlatSoftUpdate if implementation == "direct" else SoftUpdate)(loss, tau=tau)
-    if kind == "hard":
-        if hard_every < 1:
-            raise ValidationError(f"hard_every must be >= 1, got {hard_every}")
-        return HardUpdate(loss, value_network_update_interval=hard_every)
-    raise ValidationError(f"target update kind must be 'soft' or 'hard', got {kind!r}")
+    return HardUpdate(loss, value_network_update_interval=hard_every)
 
 
 def ddpg_update(

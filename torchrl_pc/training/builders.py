@@ -31,7 +31,7 @@ from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.plants.nonlinear import NonlinearPlant
 from torchrl_pc.training.config import EnvConfig, PlantConfig, ReplayConfig, make_config
-from torchrl_pc.validation import ValidationError
+from torchrl_pc.validation import ValidationError, check_frames_per_batch
 
 __all__ = [
     "make_plant_from_config",
@@ -260,11 +260,7 @@ def make_collector(env: ProcessControlEnv, policy, *, frames_per_batch: int) -> 
     ``frames_per_batch`` must be a multiple of the number of plants; the
     training loop decides when to stop.
     """
-    if frames_per_batch % env.n_envs:
-        raise ValidationError(
-            f"frames_per_batch ({frames_per_batch}) must be a multiple of the "
-            f"number of plants ({env.n_envs})"
-        )
+    check_frames_per_batch(frames_per_batch, env.n_envs)
     return Collector(
         env,
         policy,

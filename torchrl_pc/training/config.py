@@ -39,9 +39,11 @@ from torchrl_pc.validation import (
     check_bounds,
     check_choice,
     check_coefficients,
+    check_frames_per_batch,
     check_int,
     check_matrix,
     check_range,
+    check_target_update,
 )
 from torchrl_pc.validation import ValidationError
 
@@ -270,9 +272,7 @@ class LossConfig:
     def __post_init__(self):
         check_range("loss.gamma", self.gamma, low=0.0, high=1.0, high_open=True)
         check_choice("loss.loss_function", self.loss_function, ("l2", "l1", "smooth_l1"))
-        check_choice("loss.target_update", self.target_update, ("soft", "hard"))
-        check_range("loss.tau", self.tau, low=0.0, high=1.0, low_open=True)
-        check_int("loss.hard_every", self.hard_every, low=1)
+        check_target_update(self.target_update, self.tau, self.hard_every)
         check_choice("loss.implementation", self.implementation, LOSS_IMPLEMENTATIONS)
 
 
@@ -520,11 +520,7 @@ class TrainConfig:
                 "give resume (continue a run) or init_from (start from its policy), not both"
             )
         c, e = self.collector, self.env
-        if c.frames_per_batch % e.num_envs:
-            raise ValidationError(
-                f"collector.frames_per_batch={c.frames_per_batch}: must be a multiple of "
-                f"env.num_envs={e.num_envs} (every plant steps the same number of times)"
-            )
+        check_frames_per_batch(c.frames_per_batch, e.num_envs)
         if self.relearn.model_based and not self.init_from:
             raise ValidationError(
                 "relearn.model_based=true needs init_from=<run_dir>: the trained run whose "
