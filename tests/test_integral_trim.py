@@ -184,17 +184,18 @@ def test_bad_hold_is_refused(hold):
 def test_eval_trim_auto_is_off_on_the_paper_plants_and_load_rejecting_elsewhere():
     from torchrl_pc.plants import fopdt, paper_machine
     from torchrl_pc.training.config import EvalConfig
+    from torchrl_pc.training.judge import resolve_trim
 
     auto = EvalConfig()
-    assert auto.trim_for(paper_machine(), band_from=20) is None
-    assert auto.trim_for(distillation_column(), band_from=20) is None
-    assert auto.trim_for(fopdt(), band_from=60) == {"gain": 0.1, "window": 0.1, "hold": 60}
+    assert resolve_trim(auto, paper_machine(), band_from=20) is None
+    assert resolve_trim(auto, distillation_column(), band_from=20) is None
+    assert resolve_trim(auto, fopdt(), band_from=60) == {"gain": 0.1, "window": 0.1, "hold": 60}
     # a gain set by hand keeps the window rule on the paper's plants (the column recipe)
-    column = EvalConfig(trim_gain=0.2).trim_for(distillation_column(), band_from=20)
+    column = resolve_trim(EvalConfig(trim_gain=0.2), distillation_column(), band_from=20)
     assert column == {"gain": 0.2, "window": 0.1, "hold": None}
-    assert EvalConfig(trim_gain=None).trim_for(fopdt(), band_from=60) is None
-    assert EvalConfig(trim_hold=None).trim_for(fopdt(), band_from=60)["hold"] is None
-    assert EvalConfig(trim_gain=0.3, trim_hold=7).trim_for(fopdt(), band_from=60) == {
+    assert resolve_trim(EvalConfig(trim_gain=None), fopdt(), band_from=60) is None
+    assert resolve_trim(EvalConfig(trim_hold=None), fopdt(), band_from=60)["hold"] is None
+    assert resolve_trim(EvalConfig(trim_gain=0.3, trim_hold=7), fopdt(), band_from=60) == {
         "gain": 0.3,
         "window": 0.1,
         "hold": 7,

@@ -326,17 +326,18 @@ def test_a_family_run_trims_every_plant_for_its_worst_member():
     """Off its model a feedforward policy holds offsets, so a family run gets the trim
     on the paper's plants too, tuned for the family (the nominal rule leaves them bare)."""
     from torchrl_pc.training.config import EvalConfig
+    from torchrl_pc.training.judge import resolve_trim
 
     auto = EvalConfig()
-    assert auto.trim_for(paper_machine(), band_from=20) is None
+    assert resolve_trim(auto, paper_machine(), band_from=20) is None
     fam = PlantFamily(paper_machine(), gain=(0.7, 1.4), delay=(-1, 2))
-    assert auto.trim_for(paper_machine(), band_from=20, family=fam) == {
+    assert resolve_trim(auto, paper_machine(), band_from=20, family=fam) == {
         "gain": 0.1,  # dt / (2 (1 + 2) 1.4) = 0.119, capped
         "window": 0.1,
         "hold": 5,
     }
     fam = PlantFamily(fopdt(), gain=(0.7, 1.4), delay=(-1, 2))
-    assert auto.trim_for(fopdt(), band_from=60, family=fam)["hold"] == 15
+    assert resolve_trim(auto, fopdt(), band_from=60, family=fam)["hold"] == 15
 
 
 def test_evaluate_refuses_a_model_error_value_that_is_not_a_boolean(tmp_path):

@@ -43,7 +43,6 @@ from torchrl_pc.validation import (
     check_int,
     check_matrix,
     check_range,
-    check_target_update,
 )
 from torchrl_pc.validation import ValidationError
 
@@ -272,7 +271,11 @@ class LossConfig:
     def __post_init__(self):
         check_range("loss.gamma", self.gamma, low=0.0, high=1.0, high_open=True)
         check_choice("loss.loss_function", self.loss_function, ("l2", "l1", "smooth_l1"))
-        check_target_update(self.target_update, self.tau, self.hard_every)
+        # the rule is validation.check_target_update's (the builder's), written out here
+        # because the config reference reads each key's allowed values from these calls
+        check_choice("loss.target_update", self.target_update, ("soft", "hard"))
+        check_range("loss.tau", self.tau, low=0.0, high=1.0, low_open=True)
+        check_int("loss.hard_every", self.hard_every, low=1)
         check_choice("loss.implementation", self.implementation, LOSS_IMPLEMENTATIONS)
 
 
@@ -410,27 +413,6 @@ class EvalConfig:
                     f"eval.trim_hold={self.trim_hold!r}: must be null, auto or an integer >= 0"
                 )
             check_int("eval.trim_hold", self.trim_hold)
-
-    def trim_for(self, plant, *, band_from: int, family=None) -> dict | None:
-        """``{"gain", "window", "hold"}`` on ``plant`` as ``summary.json`` records it, or None
-        without a trim; ``auto`` resolved (:func:`~torchrl_pc.agents.auto_trim`, for the
-        ``family`` a run trains on if any), with ``band_from`` the plant's criterion band
-        start."""
-        from torchrl_pc.agents.integral_trim import auto_trim
-        from torchrl_pc.evaluation.criterion import PAPER_PLANTS
-
-        auto = {"gain": None, "hold": None}  # off on the paper's plants ...
-        if plant.name not in PAPER_PLANTS or family is not None:  # ... unless off the model
-            auto = auto_trim(plant, band_from=band_from, family=family)
-        gain = auto["gain"] if self.trim_gain == "auto" else self.trim_gain
-        if gain is None:
-            return None
-        hold = auto["hold"] if self.trim_hold == "auto" else self.trim_hold
-        return {
-            "gain": float(gain),
-            "window": float(self.trim_window),
-            "hold": None if hold is None else int(hold),
-        }
 
 
 @dataclass

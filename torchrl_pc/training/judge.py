@@ -4,13 +4,33 @@ family's), its evaluation env and the trim the deployed controller runs inside.
 
 from __future__ import annotations
 
-from torchrl_pc.agents.integral_trim import IntegralTrim, trim_settings
-from torchrl_pc.evaluation.criterion import criterion_for
+from torchrl_pc.agents.integral_trim import IntegralTrim, auto_trim, trim_settings
+from torchrl_pc.evaluation.criterion import PAPER_PLANTS, criterion_for
 from torchrl_pc.evaluation.family_criterion import FamilyCriterion
 from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.validation import ValidationError
 
-__all__ = ["Judge"]
+__all__ = ["Judge", "resolve_trim"]
+
+
+def resolve_trim(cfg, plant, *, band_from: int, family=None) -> dict | None:
+    """The run's trim from the ``eval`` section ``cfg``: ``{"gain", "window", "hold"}`` on
+    ``plant`` as ``summary.json`` records it, or None without a trim; ``auto`` resolved
+    (:func:`~torchrl_pc.agents.auto_trim`, for the ``family`` a run trains on if any; off on
+    the paper's two plants, whose figures are the paper's), with ``band_from`` the plant's
+    criterion band start."""
+    auto = {"gain": None, "hold": None}  # off on the paper's plants ...
+    if plant.name not in PAPER_PLANTS or family is not None:  # ... unless off the model
+        auto = auto_trim(plant, band_from=band_from, family=family)
+    gain = auto["gain"] if cfg.trim_gain == "auto" else cfg.trim_gain
+    if gain is None:
+        return None
+    hold = auto["hold"] if cfg.trim_hold == "auto" else cfg.trim_hold
+    return {
+        "gain": float(gain),
+        "window": float(cfg.trim_window),
+        "hold": None if hold is None else int(hold),
+    }
 
 
 class Judge:
@@ -28,7 +48,7 @@ class Judge:
         self.plant = plant
         self.criterion = criterion_for(plant) if family is None else FamilyCriterion(family)
         self.eval_env = self.criterion.make_env(plant, **observation_options)
-        self.trim = cfg.eval.trim_for(plant, band_from=self.criterion.band_from, family=family)
+        self.trim = resolve_trim(cfg.eval, plant, band_from=self.criterion.band_from, family=family)
         if cfg.collector.trim and self.trim is None:
             raise ValidationError(
                 "collector.trim needs eval.trim_gain (the trim to collect with), and "

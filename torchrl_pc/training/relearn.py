@@ -45,6 +45,7 @@ from torchrl_pc.training.builders import make_plant_from_config
 from torchrl_pc.atomic import atomic_save, atomic_write_text
 from torchrl_pc.training.config import TrainConfig, make_config
 from torchrl_pc.run_record import ONNX_FILE, POLICY_FILE, write_summary
+from torchrl_pc.training.judge import resolve_trim
 from torchrl_pc.training.loop import train
 from torchrl_pc.training.run import TrainingRun
 from torchrl_pc.training.run_dir import RunDirectory
@@ -86,7 +87,7 @@ def relearn(cfg: TrainConfig, run_dir: str | Path) -> dict:
 def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
     """The rounds of :func:`relearn` in a claimed ``run_dir``."""
     criterion = criterion_for(plant)
-    trim = cfg.eval.trim_for(plant, band_from=criterion.band_from)  # the plant's own run's
+    trim = resolve_trim(cfg.eval, plant, band_from=criterion.band_from)  # the plant's own run's
     t0 = time.perf_counter()
     source, probes, rounds, check_env = str(cfg.init_from), [], [], None
     for k in range(1, cfg.relearn.max_rounds + 1):
