@@ -474,39 +474,55 @@ def evaluate_run(
     """
     run_dir = Path(run_dir)
     record, ctrls, all_sc, names = _report_inputs(run_dir, scenarios, mpc_horizon, model_error)
-    plant, env_kwargs = record.plant, record.eval_env
+    plant = record.plant
     out = run_dir / "report"
     out.mkdir(exist_ok=True)
     with _report_lock(out, run_dir):
+        results, grid = _compute(
+            record, ctrls, {n: all_sc[n] for n in names}, mpc_horizon, model_error, progress
+        )
         metrics, md = {}, _report_header(run_dir, record, ctrls, out)
-        horizon = resolve_mpc_horizon(plant, mpc_horizon)
-        if model_error:
-            me_ctrls = model_error_controllers(ctrls, plant, mpc_horizon=horizon)
-            variants = model_error_grid(plant)
-        total = len(names) + (len(variants) * len(me_ctrls) if model_error else 0)
-        tick = _Progress(progress, total)
-
-        for name in names:
-            tick(f"scenario {name}")
-            sc = all_sc[name]
-            tuned = estimator_baselines(plant, sc, horizon=horizon)
-            sc_ctrls = {**ctrls, **tuned}
-            res = {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in sc_ctrls.items()}
+        for name, (res, tuned) in results.items():
             metrics[name] = {c: r["summary"] for c, r in res.items()}
-            md += _render_scenario(name, sc, res, metrics[name], tuned, plant, out)
-        if model_error:
-            grid = run_model_error(
-                me_ctrls,
-                plant,
-                variants=variants,
-                progress=lambda s: tick(f"model error, {s}"),
-                **env_kwargs,
-            )
+            md += _render_scenario(name, all_sc[name], res, metrics[name], tuned, plant, out)
+        if grid is not None:
             metrics["model_error"] = grid
             md += model_error_section(grid, out, title=f"{plant.name}: model error")
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
         (out / "report.md").write_text("\n".join(md) + "\n")
         return metrics
+
+
+def _compute(record, ctrls: dict, scenarios: dict, mpc_horizon, model_error: bool, progress):
+    """The report's numbers, before anything is rendered: per scenario ``(results,
+    tuned)`` (controller -> :func:`run_scenario`'s output, and the estimator baselines
+    tuned to it), and the model-error grid (None without ``model_error``)."""
+    plant, env_kwargs = record.plant, record.eval_env
+    horizon = resolve_mpc_horizon(plant, mpc_horizon)
+    if model_error:
+        me_ctrls = model_error_controllers(ctrls, plant, mpc_horizon=horizon)
+        variants = model_error_grid(plant)
+    total = len(scenarios) + (len(variants) * len(me_ctrls) if model_error else 0)
+    tick = _Progress(progress, total)
+    results = {}
+    for name, sc in scenarios.items():
+        tick(f"scenario {name}")
+        tuned = estimator_baselines(plant, sc, horizon=horizon)
+        sc_ctrls = {**ctrls, **tuned}
+        results[name] = (
+            {c: run_scenario(sc, f, plant, **env_kwargs) for c, f in sc_ctrls.items()},
+            tuned,
+        )
+    grid = None
+    if model_error:
+        grid = run_model_error(
+            me_ctrls,
+            plant,
+            variants=variants,
+            progress=lambda s: tick(f"model error, {s}"),
+            **env_kwargs,
+        )
+    return results, grid
 
 
 class _Progress:
