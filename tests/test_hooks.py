@@ -13,19 +13,12 @@ from torchrl_pc.training.judge import Judge
 from torchrl_pc.training.learner import Learner
 from torchrl_pc.validation import ValidationError
 
-SMALL = {
-    "logger": {"backend": "none"},
-    "collector": {"total_frames": 3072, "init_random_frames": 512},
-    "eval": {"every_frames": 1024, "stop_when_solved": False},
-    "checkpoint": {"every_evals": 1},
-}
+from test_reliability import _cfg as reliability_cfg
 
 
 def _cfg(**sections):
-    out = {k: dict(v) for k, v in SMALL.items()}
-    for k, v in sections.items():
-        out[k] = {**out.get(k, {}), **v} if isinstance(v, dict) else v
-    return out
+    """test_reliability's small run, checkpointed at every evaluation."""
+    return reliability_cfg(**{"checkpoint": {"every_evals": 1}, **sections})
 
 
 class StopAfterEvals(Hook):

@@ -35,18 +35,18 @@ def test_per_beta_anneals_with_frames_and_priorities_follow_the_td_error(make_cf
     for _ in range(3):
         frames_before = run.frames
         run.collect()
-        seen.append((frames_before, run.replay.sampler.beta))
+        seen.append((frames_before, run.learner.replay.sampler.beta))
     for frames, beta in seen:  # set from the frames before the batch, then held at beta_end
         assert beta == pytest.approx(0.4 + min(frames / 512, 1.0) * 0.6)
     assert seen[-1][1] == pytest.approx(1.0)
     run.update(1)  # the loop's own priority write must leave sampling working
-    batch = run.replay.sample()
+    batch = run.learner.replay.sample()
     idx = batch["index"]
     # a known td_error through the loop's public path: one transition far above the rest
     batch["td_error"] = torch.zeros(len(idx))
     batch["td_error"][0] = 1e6
-    run.replay.update_tensordict_priority(batch)
-    hits = sum(int((run.replay.sample()["index"] == idx[0]).any()) for _ in range(20))
+    run.learner.replay.update_tensordict_priority(batch)
+    hits = sum(int((run.learner.replay.sample()["index"] == idx[0]).any()) for _ in range(20))
     assert hits == 20  # sampled in (nearly) every batch once its priority dominates
 
 
@@ -91,8 +91,8 @@ def test_eval_policy_target_judges_the_target_actor(make_cfg, tmp_path):
     run.update(8)  # the live actor moves by lr per update, the target by tau of that
     run.evaluate()
     got = run.last_metrics["mean_iae"]
-    with run.loss.target_actor_network_params.to_module(run.agent.actor):
-        target = run.criterion.evaluate(run.agent.actor_net.action, run.plant)
-    live = run.criterion.evaluate(run.agent.actor_net.action, run.plant)
+    with run.learner.loss.target_actor_network_params.to_module(run.agent.actor):
+        target = run.judge.criterion.evaluate(run.agent.actor_net.action, run.plant)
+    live = run.judge.criterion.evaluate(run.agent.actor_net.action, run.plant)
     assert got == pytest.approx(target["summary"]["mean_iae"], rel=1e-6)
     assert got != pytest.approx(live["summary"]["mean_iae"], rel=1e-6)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from torchrl_pc.plants.lti import _ends_in
 from torchrl_pc.validation import ValidationError
 
 __all__ = ["RestPoints", "jacobians", "newton"]
@@ -47,24 +48,8 @@ class RestPoints:
         return jacobians(self.plant.f, self.plant.h, x, u, steps)
 
     def steady_state(self, u, x_guess=None) -> tuple[torch.Tensor, torch.Tensor]:
-        """The rest state under a constant input: ``f(x, u) = 0``, solved by Newton from
-        ``x_guess`` (default the operating point's state).
-
-        Parameters
-        ----------
-        u : tensor ``[..., n_u]``
-        x_guess : tensor ``[..., n_x]``, optional
-
-        Returns
-        -------
-        x_ss : tensor ``[..., n_x]``
-        y_ss : tensor ``[..., n_y]``
-
-        Raises
-        ------
-        ValueError
-            Where Newton finds no rest point (naming the inputs).
-        """
+        """The rest state under constant inputs ``u`` (see
+        :meth:`~torchrl_pc.plants.nonlinear.NonlinearPlant.steady_state`)."""
         u = torch.as_tensor(u, dtype=_F64)
         shape = u.shape[:-1]
         u2 = u.reshape(-1, self.plant.n_u)
@@ -96,30 +81,10 @@ class RestPoints:
         return x.reshape(*shape, self.plant.n_x), self.plant.h(x).reshape(*shape, self.plant.n_y)
 
     def rest(self, y) -> tuple[torch.Tensor, torch.Tensor]:
-        """The rest point whose output is ``y``: state ``x`` and constant input ``u`` with
-        ``f(x, u) = 0`` and ``h(x) = y``, by damped Newton (least squares where
-        ``n_u != n_y``) on the branch of the operating point. Where no rest point has output
-        ``y`` the result is the nearest found; check it with :meth:`rest_miss`.
-
-        Each row starts from the nearest point of a table of rest points over the output
-        box (built at the first call, each point by continuation from the operating
-        point), so that one Newton solve of a few iterations suffices: an env resetting a
-        few of its copies every step calls this each step.
-
-        Parameters
-        ----------
-        y : tensor ``[..., n_y]``
-
-        Returns
-        -------
-        x : tensor ``[..., n_x]``
-        u : tensor ``[..., n_u]``
-        """
-        y = torch.as_tensor(y, dtype=_F64)
-        if y.shape[-1] != self.plant.n_y:
-            raise ValidationError(
-                f"y must end in n_y = {self.plant.n_y} entries, got shape {tuple(y.shape)}"
-            )
+        """:meth:`~torchrl_pc.plants.nonlinear.NonlinearPlant.rest`, each
+        row from the nearest point of :meth:`table` (one Newton solve of a few iterations:
+        an env resetting a few of its copies every step calls this each step)."""
+        y = _ends_in(y, self.plant.n_y, "y", _F64)
         shape = y.shape[:-1]
         y2 = y.reshape(-1, self.plant.n_y)
         table = self.table()

@@ -183,26 +183,6 @@ class TrainingRun:
         """The training env of N plants (the collection's)."""
         return self.collection.env
 
-    @property
-    def replay(self):
-        return self.learner.replay
-
-    @property
-    def loss(self):
-        return self.learner.loss
-
-    @property
-    def criterion(self):
-        return self.judge.criterion
-
-    @property
-    def eval_env(self):
-        return self.judge.eval_env
-
-    def deployed(self, action_fn):
-        """The controller the criterion judges: the actor, inside the trim when configured."""
-        return self.judge.deployed(action_fn)
-
     # ------------------------------------------------------------------ phases
     @property
     def wall_s(self) -> float:
