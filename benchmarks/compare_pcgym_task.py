@@ -175,7 +175,7 @@ def run_ours(seed: int, budget: float, overrides: tuple[str, ...] = ()) -> dict:
         start = time.perf_counter()
         if "task" not in envs:  # built once, with the run's observation
             envs["task"] = task_env(run.plant, **run.judge.eval_env.observation_options)
-        cost, _ = run_task(run.judge.deployed(run.agent.actor_net.action), envs["task"])
+        cost, _ = run_task(run.judge.deployed(run.agent.actor_net.controller()), envs["task"])
         curve.append((run.frames, run.wall_s - scoring[0], cost))
         scoring[0] += time.perf_counter() - start
 

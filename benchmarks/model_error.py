@@ -2,10 +2,12 @@
 and the true-plant MPC oracle on the model-error grid, over seeds.
 
 Run:  python benchmarks/model_error.py --plant fopdt --seeds 0 1 2 [--out runs/model_error]
+      [--kinds nominal robust memory]
 
 For each seed it trains (or reuses, where ``<out>/<plant>_<kind>_s<seed>/summary.json``
-exists) a run on the nominal plant (``plant=<plant>``) and one on its family
-(``plant=<plant> preset=robust``), then runs every deployed controller, and once the
+exists) a run of each kind: on the nominal plant (``nominal``: ``plant=<plant>``), on its
+family (``robust``: ``preset=robust``) and on its family with a policy with memory
+(``memory``: ``preset=robust agent.memory=gru``), then runs every deployed controller, and once the
 model-based baselines designed on the model, on the true plants of
 ``torchrl_pc.evaluation.model_error.model_error_grid`` (the nominal episodes). It prints,
 per variant, the median over seeds of each controller's median IAE, its worst IAE, the
@@ -24,16 +26,23 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-KINDS = {"nominal": [], "robust": ["preset=robust"]}
+#: Each kind of run: its overrides and its column in the table.
+KINDS = {
+    "nominal": ([], "nominal-trained"),
+    "robust": (["preset=robust"], "family-trained"),
+    "memory": (["preset=robust", "agent.memory=gru"], "family-trained GRU"),
+}
+DEFAULT_KINDS = ("nominal", "robust")
 
 
-def train_missing(plant: str, seeds: list[int], out: Path, jobs: int, frames=None) -> None:
+def train_missing(plant: str, seeds, out: Path, jobs: int, frames=None, kinds=DEFAULT_KINDS):
     """Train every run of the study that has no ``summary.json`` yet, ``jobs`` at a time
     (``frames``: a smaller budget than the recipe's, for a smoke run)."""
     budget = [] if frames is None else [f"collector.total_frames={frames}"]
     todo = []
     for seed in seeds:
-        for kind, extra in KINDS.items():
+        for kind in kinds:
+            extra = KINDS[kind][0]
             run = out / f"{plant}_{kind}_s{seed}"
             if not (run / "summary.json").is_file():
                 todo.append(
@@ -58,7 +67,7 @@ def train_missing(plant: str, seeds: list[int], out: Path, jobs: int, frames=Non
                 raise SystemExit(f"training failed (run it alone to see why): {' '.join(c)}")
 
 
-def evaluate(plant_name: str, seeds: list[int], out: Path, names=None) -> dict:
+def evaluate(plant_name: str, seeds, out: Path, names=None, kinds=DEFAULT_KINDS) -> dict:
     import torch
 
     from torchrl_pc.evaluation.model_error import model_error_grid, run_model_error
@@ -72,14 +81,14 @@ def evaluate(plant_name: str, seeds: list[int], out: Path, names=None) -> dict:
     torch.set_num_threads(1)
     results: dict = {"runs": {}, "baselines": None}
     for seed in seeds:
-        for kind in KINDS:
+        for kind in kinds:
             run = out / f"{plant_name}_{kind}_s{seed}"
             record = RunRecord.read(run)
             s, plant, policy = record.summary, record.plant, record.policy()
             horizon = resolve_mpc_horizon(plant, None)
             ctrls = controllers_for(
                 plant,
-                lambda o, p=policy: p(o.float()),
+                policy,
                 mpc_horizon=horizon,
                 trim=record.trim,
                 layout=record.layout,
@@ -102,10 +111,10 @@ def evaluate(plant_name: str, seeds: list[int], out: Path, names=None) -> dict:
     return results
 
 
-def table(results: dict, seeds: list[int]) -> list[str]:
+def table(results: dict, seeds: list[int], kinds=DEFAULT_KINDS) -> list[str]:
     base = results["baselines"]
     variants = list(base)
-    cols = [("nominal-trained", "nominal"), ("family-trained", "robust")]
+    cols = [(KINDS[k][1], k) for k in kinds]
     names = [c for c, _ in cols] + list(next(iter(base.values())))
 
     def cell(rows: list[dict]) -> str:
@@ -154,13 +163,14 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--frames", type=int, help="training budget (default: the recipe's)")
     parser.add_argument("--variants", nargs="+", help="a subset of the grid, by name")
+    parser.add_argument("--kinds", nargs="+", choices=list(KINDS), default=list(DEFAULT_KINDS))
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    train_missing(args.plant, args.seeds, args.out, args.jobs, args.frames)
-    results = evaluate(args.plant, args.seeds, args.out, args.variants)
+    train_missing(args.plant, args.seeds, args.out, args.jobs, args.frames, args.kinds)
+    results = evaluate(args.plant, args.seeds, args.out, args.variants, args.kinds)
     print(f"{args.plant}, seeds {args.seeds}: median IAE / worst IAE / least settled / "
           "limit-cycling episodes (the learned: medians over seeds, least, sum)")  # fmt: skip
-    print("\n".join(table(results, args.seeds)))
+    print("\n".join(table(results, args.seeds, args.kinds)))
 
 
 if __name__ == "__main__":

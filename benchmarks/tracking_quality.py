@@ -36,9 +36,7 @@ SISO = ["nominal", "unseen_setpoints", "output_noise_0.1", "output_noise_0.3", "
 def evaluate(run_dir: Path, scenarios: list[str], baselines: bool) -> dict[str, dict]:
     record = RunRecord.read(run_dir)
     plant, kw, policy = record.plant, record.eval_env, record.policy()
-    ctrls = controllers_for(
-        plant, lambda obs: policy(obs.float()), trim=record.trim, layout=record.layout
-    )
+    ctrls = controllers_for(plant, policy, trim=record.trim, layout=record.layout)
     if not baselines:
         ctrls = {c: f for c, f in ctrls.items() if c.startswith("ddpg")}
     all_sc = scenarios_for(plant)

@@ -15,7 +15,7 @@ from torchrl_pc.deploy import Controller
 from torchrl_pc.evaluation.metrics import tracking_error
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.training import train
-from torchrl_pc.run_record import ONNX_FILE, OnnxPolicy, RunRecord
+from torchrl_pc.run_record import ONNX_FILE, RunRecord, StatefulPolicy, load_policy
 from torchrl_pc.training.run_dir import LOCK_FILE
 
 from conftest import ROOT
@@ -36,8 +36,9 @@ def test_importing_the_deploy_module_imports_no_torch():
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Two short runs (their controllers need not be good, only the same everywhere): fopdt
-    with its load-rejecting trim and a 3-sample input history, and the column with a trim
+    """Three short runs (their controllers need not be good, only the same everywhere):
+    fopdt with its load-rejecting trim and a 3-sample input history, the same with a policy
+    with memory (a GRU, its state carried by the controller), and the column with a trim
     and output and input histories (MIMO)."""
     from torchrl_pc.training import compose_recipe
 
@@ -46,6 +47,7 @@ def runs(tmp_path_factory):
     out = {}
     for name, recipe, overrides in [
         ("siso", "ddpg_siso", ["plant=fopdt"]),
+        ("siso_gru", "ddpg_siso", ["plant=fopdt", "agent.memory=gru", "agent.memory_size=8"]),
         (
             "mimo",
             "ddpg_mimo",
@@ -76,7 +78,7 @@ def _deployed_iae(ctrl: Controller, scenario, plant, env_kwargs):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["siso", "mimo"])
+@pytest.mark.parametrize("kind", ["siso", "siso_gru", "mimo"])
 @pytest.mark.parametrize("scenario", ["nominal", "disturbance_step_input"])
 def test_deployed_controller_equals_the_env_evaluation(runs, kind, scenario):
     run = runs[kind]
@@ -84,8 +86,10 @@ def test_deployed_controller_equals_the_env_evaluation(runs, kind, scenario):
     summary = record.summary
     assert summary["policy"]["controller"] == "controller.onnx" and summary["trim"] is not None
     plant = record.plant
-    onnx = OnnxPolicy(run / ONNX_FILE)
-    bare = lambda o: onnx(o.float())  # noqa: E731
+    onnx = load_policy(run / ONNX_FILE)  # a recurrent one is stateful, reset by the trim
+    bare = onnx if isinstance(onnx, StatefulPolicy) else (lambda o: onnx(o.float()))
+    memory = "recurrent_state" in Controller.load(run).state_names
+    assert memory == (kind == "siso_gru") == isinstance(onnx, StatefulPolicy)
     evaluated = IntegralTrim(
         bare,
         record.layout,

@@ -287,10 +287,12 @@ def test_a_family_whose_weakest_member_holds_no_setpoint_is_refused():
 
 
 @pytest.mark.slow
-def test_a_family_trained_fopdt_controller_settles_off_its_model(make_cfg, tmp_path):
+@pytest.mark.parametrize("memory", ["none", "gru"])
+def test_a_family_trained_fopdt_controller_settles_off_its_model(make_cfg, tmp_path, memory):
     """preset=robust on fopdt, a CI budget: the deployed controller settles every episode
     of a plant with 0.7 times the gain and of one with two more samples of dead time,
-    offset-free and without a limit cycle (the nominal-trained one limit-cycles at +2)."""
+    offset-free and without a limit cycle (the nominal-trained one limit-cycles at +2);
+    with the history-window MLP and with the policy with memory (agent.memory=gru)."""
     from torchrl_pc.evaluation.report import deployed_controller
     from torchrl_pc.run_record import RunRecord
     from torchrl_pc.training import train
@@ -303,6 +305,7 @@ def test_a_family_trained_fopdt_controller_settles_off_its_model(make_cfg, tmp_p
             "seed=0",
             "collector.total_frames=60000",
             "eval.max_wall_time_s=null",  # the frames alone: the same run on a loaded machine
+            f"agent.memory={memory}",
         ),  # fmt: skip
         tmp_path,
         progress=False,

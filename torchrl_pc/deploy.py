@@ -1,11 +1,11 @@
 """The learned controller on a plant PC: numpy and onnxruntime, no torch.
 
 ``Controller.load(run_dir)`` reads the run's ``controller.onnx`` (the deployed
-controller exported by training: the actor, the observation's histories and, where
-the run has one, its load-rejecting trim) and ``summary.json`` (the input bounds and
-the model, for the input at rest). Each sample: measure, call :meth:`Controller.step`,
-apply the input it returns. It runs exactly the controller the run's report
-evaluated, one loop or a batch of them::
+controller exported by training: the actor, the observation's histories, a recurrent
+actor's state and, where the run has one, its load-rejecting trim) and ``summary.json``
+(the input bounds and the model, for the input at rest). Each sample: measure, call
+:meth:`Controller.step`, apply the input it returns. It runs exactly the controller the
+run's report evaluated, one loop or a batch of them::
 
     from torchrl_pc.deploy import Controller
 
@@ -53,6 +53,9 @@ class Controller:
         )
         self.inputs = [i.name for i in self.session.get_inputs()]
         self.state_names = self.inputs[2:]
+        shapes = {i.name: i.shape for i in self.session.get_inputs()}
+        # a policy with memory (agent.memory): its state's width
+        self.memory_size = int(shapes["recurrent_state"][-1]) if "recurrent_state" in shapes else 0
         p = summary["plant"]
         self.u_low = np.asarray(p["u_bounds"][0], dtype=np.float64)
         self.u_high = np.asarray(p["u_bounds"][1], dtype=np.float64)
@@ -110,6 +113,7 @@ class Controller:
         state = {
             "y_hist": np.repeat(y0[:, None, :], self.history_y, 1).astype(f32),
             "u_hist": np.repeat(u0[:, None, :], self.history_u, 1).astype(f32),
+            "recurrent_state": np.zeros((b, 1, self.memory_size), f32),
             "z": np.zeros((b, self.n_y), f32),
             "prev": np.zeros((b, self.n_y), f32),
             "age": np.zeros((b, 1), f32),

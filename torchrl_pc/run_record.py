@@ -10,7 +10,8 @@ A training run (:func:`torchrl_pc.training.train`) or a re-learning
   (``trim``), the family and the criterion's name; a re-learning names the run whose
   policy it deploys (``policy.from``) instead of a plant;
 - ``policy.pt2`` and ``policy.onnx`` (:data:`POLICY_FILE`, :data:`ONNX_FILE`): the kept
-  actor, through ``torch.export`` and ONNX;
+  actor, through ``torch.export`` and ONNX (a recurrent actor's with its state as a second
+  input and output);
 - ``controller.onnx`` (:data:`CONTROLLER_FILE`): the deployed controller, trim included,
   for :class:`torchrl_pc.deploy.Controller`.
 
@@ -41,6 +42,7 @@ __all__ = [
     "write_summary",
     "load_policy",
     "OnnxPolicy",
+    "StatefulPolicy",
     "plant_from_summary",
     "plant_record",
     "layout_from_summary",
@@ -149,8 +151,13 @@ class RunRecord:
         return dict(self.summary.get("eval_env") or {})
 
     def policy(self):
-        """The exported actor (``policy.pt2``): ``float32 [B, obs_dim] -> [B, n_u]``."""
-        return load_policy(self.path)
+        """The exported actor (``policy.pt2``) as a controller: ``[B, obs_dim] -> [B, n_u]``,
+        any float dtype in; a recurrent actor's is a :class:`StatefulPolicy` (``reset(n)``
+        before each batch of episodes, as :func:`~torchrl_pc.evaluation.run_episodes` does)."""
+        policy = load_policy(self.path)
+        if isinstance(policy, StatefulPolicy):
+            return policy
+        return lambda obs: policy(torch.as_tensor(obs, dtype=torch.float32))
 
 
 def layout_from_summary(summary: dict) -> dict[str, slice]:
@@ -237,13 +244,22 @@ def load_policy(path: str | Path):
         )
     try:
         if path.suffix == ".onnx":
-            return OnnxPolicy(path)
-        return torch.export.load(str(path)).module()
+            policy = OnnxPolicy(path)
+            shapes = policy.input_shapes
+        else:
+            program = torch.export.load(str(path))
+            shapes = [
+                list(n.meta["val"].shape) for n in program.graph.nodes if n.op == "placeholder"
+            ][-len(program.graph_signature.user_inputs) :]
+            policy = program.module()
     except Exception as err:
         first = str(err).splitlines()[0][:200] if str(err) else ""
         raise ValidationError(
             f"policy {path}: not an exported policy ({type(err).__name__}: {first})"
         ) from err
+    if len(shapes) == 3:  # (observation, recurrent_state, is_init): a policy with memory
+        return StatefulPolicy(policy, memory_size=int(shapes[1][-1]))
+    return policy
 
 
 class OnnxPolicy:
@@ -261,9 +277,63 @@ class OnnxPolicy:
         import onnxruntime
 
         self.session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        inputs = self.session.get_inputs()
+        self.input_names = [i.name for i in inputs]
+        self.input_shapes = [list(i.shape) for i in inputs]
 
-    def __call__(self, obs):
+    def __call__(self, obs, *state):
+        if state:  # a recurrent policy's step: (obs, state, is_init) -> (action, state')
+            feed = dict(zip(self.input_names, (obs, *state), strict=True))
+            out = self.session.run(None, {k: _numpy(v) for k, v in feed.items()})
+            return tuple(torch.from_numpy(o) for o in out)
         if isinstance(obs, torch.Tensor):
             out = self.session.run(None, {"observation": obs.detach().float().cpu().numpy()})
             return torch.from_numpy(out[0])
         return self.session.run(None, {"observation": np.asarray(obs, dtype=np.float32)})[0]
+
+
+def _numpy(v) -> np.ndarray:
+    if isinstance(v, torch.Tensor):
+        v = v.detach().cpu().numpy()
+    v = np.asarray(v)
+    return v if v.dtype == np.bool_ else v.astype(np.float32)
+
+
+class StatefulPolicy:
+    """A recurrent step ``step(obs, state, is_init) -> (action, state')`` called as a
+    controller is, ``obs -> action``.
+
+    ``step`` is a recurrent actor's
+    (:meth:`~torchrl_pc.agents.memory.RecurrentActorNet.action`) or its exported program
+    (``policy.pt2`` / ``policy.onnx``); ``state`` is ``[B, 1, memory_size]``. :meth:`reset`
+    starts ``n_envs`` loops (the next call marks every row's episode start), and each call
+    advances the state by one sample: call it once per sample, as
+    :func:`~torchrl_pc.evaluation.run_episodes` and the trim do.
+
+    Examples
+    --------
+    >>> counter = StatefulPolicy(lambda o, s, i: (s[:, 0, :1], s + 1), memory_size=1)
+    >>> counter.reset(2)
+    >>> [float(counter(torch.zeros(2, 1))[0, 0]) for _ in range(3)]
+    [0.0, 1.0, 2.0]
+    """
+
+    def __init__(self, step, *, memory_size: int):
+        self.step, self.memory_size = step, int(memory_size)
+        self.state: torch.Tensor | None = None
+        self._start = True
+
+    def reset(self, n_envs: int) -> None:
+        """Start ``n_envs`` loops (zero state)."""
+        self.state = torch.zeros(n_envs, 1, self.memory_size)
+        self._start = True
+
+    @torch.no_grad()
+    def __call__(self, obs) -> torch.Tensor:
+        obs = torch.as_tensor(obs, dtype=torch.float32)
+        if self.state is None or self.state.shape[0] != obs.shape[0]:
+            self.reset(obs.shape[0])
+        is_init = torch.full((obs.shape[0], 1), self._start, dtype=torch.bool)
+        action, self.state = self.step(obs, self.state, is_init)
+        self._start = False
+        return torch.as_tensor(action)

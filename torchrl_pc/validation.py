@@ -42,6 +42,7 @@ __all__ = [
     "check_matrix",
     "check_frames_per_batch",
     "check_target_update",
+    "check_memory_fits",
 ]
 
 
@@ -202,3 +203,23 @@ def check_target_update(kind: str, tau: float, hard_every: int) -> None:
     check_choice("loss.target_update", kind, ("soft", "hard"))
     check_range("loss.tau", tau, low=0.0, high=1.0, low_open=True)
     check_int("loss.hard_every", hard_every, low=1)
+
+
+def check_memory_fits(memory: str, *, loss_implementation: str, collector_trim: bool) -> None:
+    """A policy with memory (``agent.memory`` other than ``none``) trains from the replayed
+    state through ``loss.implementation=direct`` only, and collects without the trim (which
+    wraps a stateless actor)."""
+    if memory == "none":
+        return
+    if loss_implementation != "direct":
+        raise ValidationError(
+            f"loss.implementation={loss_implementation} with agent.memory={memory}: the "
+            "recurrent actor trains from the replayed state through loss.implementation=direct "
+            "only (torchrl's DDPGLoss would write its own successor state over the stored one)"
+        )
+    if collector_trim:
+        raise ValidationError(
+            f"collector.trim=true with agent.memory={memory}: the collecting trim wraps a "
+            "stateless actor; set collector.trim=false (the deployed controller is still "
+            "judged inside its trim, eval.trim_gain)"
+        )

@@ -18,11 +18,15 @@ from torchrl_pc.validation import (
     check_range,
 )
 
-__all__ = ["AgentConfig", "LOSS_IMPLEMENTATIONS"]
+__all__ = ["AgentConfig", "LOSS_IMPLEMENTATIONS", "MEMORY_KINDS"]
 
 #: ``loss.implementation``: the project's :class:`~torchrl_pc.agents.direct_loss.DirectDDPGLoss`
 #: or torchrl's ``DDPGLoss``.
 LOSS_IMPLEMENTATIONS = ("direct", "torchrl")
+
+#: ``agent.memory``: none (the observation-window MLP) or a GRU
+#: (:mod:`torchrl_pc.agents.memory`).
+MEMORY_KINDS = ("none", "gru")
 
 
 @dataclass
@@ -54,6 +58,12 @@ class AgentConfig:
     """Final layers drawn from U[-init_scale, init_scale]."""
     max_move: float | None = None
     """Velocity-form actor: ``u = u_(t-1) + move``, move bounded by this fraction of the range."""
+    memory: str = "none"
+    """``gru``: a policy with memory, the actor a GRU whose state the collector carries and
+    the replay stores (``torchrl_pc.agents.memory``); ``none``: the observation-window
+    MLP. With ``gru``, ``agent.actor_hidden`` sizes the head after the GRU."""
+    memory_size: int = 32
+    """Width of the GRU's state (with ``agent.memory=gru``)."""
     exploration: str = "ou"
     """Exploration noise: ``ou`` (Ornstein-Uhlenbeck, the paper) or ``gaussian``."""
     ou_theta: float = 0.15
@@ -85,6 +95,13 @@ class AgentConfig:
         check_range("agent.init_scale", self.init_scale, low=0.0, low_open=True)
         if self.max_move is not None:
             check_range("agent.max_move", self.max_move, low=0.0, high=1.0, low_open=True)
+        check_choice("agent.memory", self.memory, MEMORY_KINDS)
+        check_int("agent.memory_size", self.memory_size, low=1)
+        if self.memory != "none" and self.actor_batch_norm:
+            raise ValidationError(
+                f"agent.actor_batch_norm=true with agent.memory={self.memory}: the recurrent "
+                "actor has no batch norm; leave agent.actor_batch_norm off"
+            )
         check_choice("agent.exploration", self.exploration, ("ou", "gaussian"))
         check_range("agent.ou_theta", self.ou_theta, low=0.0, low_open=True)
         check_range("agent.sigma_init", self.sigma_init, low=0.0)

@@ -24,9 +24,10 @@ from torchrl.objectives import DDPGLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from torchrl_pc.agents.config import LOSS_IMPLEMENTATIONS, AgentConfig
 from torchrl_pc.agents.direct_loss import DirectDDPGLoss
+from torchrl_pc.agents.memory import STATE_KEY, RecurrentActorNet
 from torchrl_pc.agents.networks import ActorNet, CriticNet
 from torchrl_pc.envs.process_control import ProcessControlEnv
-from torchrl_pc.validation import check_choice, check_target_update
+from torchrl_pc.validation import check_choice, check_memory_fits, check_target_update
 from torchrl_pc.validation import ValidationError
 
 __all__ = [
@@ -49,8 +50,18 @@ class Agent:
     critic: ValueOperator
     policy: TensorDictSequential
     noise: torch.nn.Module
-    actor_net: ActorNet
+    actor_net: ActorNet | RecurrentActorNet
     critic_net: CriticNet
+
+    @property
+    def memory(self) -> str:
+        """The actor's memory, as ``agent.memory`` names it (``none`` or ``gru``)."""
+        return "gru" if isinstance(self.actor_net, RecurrentActorNet) else "none"
+
+    @property
+    def recurrent(self) -> bool:
+        """Whether the actor carries a state (``agent.memory``)."""
+        return self.memory != "none"
 
 
 def _u_prev_index(env: ProcessControlEnv, cfg: AgentConfig) -> int | None:
@@ -80,19 +91,24 @@ def make_agent(env: ProcessControlEnv, cfg: AgentConfig | None = None) -> Agent:
     cfg = cfg or AgentConfig()
     loc, scale = env.observation_loc, env.observation_scale
     low, high = env.u_box.low.float(), env.u_box.high.float()
-    actor_net = ActorNet(
-        loc,
-        scale,
-        low,
-        high,
-        hidden=cfg.actor_hidden,
-        batch_norm=cfg.actor_batch_norm,
-        action_mode=cfg.action_mode,
-        invert_margin=cfg.invert_margin,
-        init_scale=cfg.init_scale,
-        max_move=cfg.max_move,
-        u_prev_index=_u_prev_index(env, cfg),
-    )
+    shared = {
+        "hidden": cfg.actor_hidden,
+        "action_mode": cfg.action_mode,
+        "invert_margin": cfg.invert_margin,
+        "init_scale": cfg.init_scale,
+        "max_move": cfg.max_move,
+        "u_prev_index": _u_prev_index(env, cfg),
+    }
+    if cfg.memory == "gru":
+        actor_net = RecurrentActorNet(loc, scale, low, high, memory_size=cfg.memory_size, **shared)
+        actor = TensorDictModule(
+            actor_net,
+            in_keys=["observation", STATE_KEY, "is_init"],
+            out_keys=["action", ("next", STATE_KEY)],
+        )
+    else:
+        actor_net = ActorNet(loc, scale, low, high, batch_norm=cfg.actor_batch_norm, **shared)
+        actor = TensorDictModule(actor_net, in_keys=["observation"], out_keys=["action"])
     critic_net = CriticNet(
         loc,
         scale,
@@ -103,7 +119,6 @@ def make_agent(env: ProcessControlEnv, cfg: AgentConfig | None = None) -> Agent:
         action_layer=cfg.critic_action_layer,
         init_scale=cfg.init_scale,
     )
-    actor = TensorDictModule(actor_net, in_keys=["observation"], out_keys=["action"])
     critic = ValueOperator(
         critic_net, in_keys=["observation", "action"], out_keys=["state_action_value"]
     )
@@ -165,6 +180,7 @@ def make_loss(agent: Agent, *, gamma: float, loss_function: str, implementation:
     if not 0.0 <= gamma <= 1.0:
         raise ValidationError(f"gamma must be in [0, 1], got {gamma}")
     check_choice("loss.implementation", implementation, LOSS_IMPLEMENTATIONS)
+    check_memory_fits(agent.memory, loss_implementation=implementation, collector_trim=False)
     cls = DirectDDPGLoss if implementation == "direct" else DDPGLoss
     loss = cls(
         agent.actor, agent.critic, loss_function=loss_function, delay_actor=True, delay_value=True

@@ -21,7 +21,9 @@ batch, losses, priorities, gradients and batch-norm statistics (a test).
 
 It needs TD(0) targets, the only estimator the recipe uses, and the plain
 ``TensorDictModule`` / ``ValueOperator`` over one ``nn.Module`` that
-:func:`~torchrl_pc.agents.make_agent` builds.
+:func:`~torchrl_pc.agents.make_agent` builds. A recurrent actor (``agent.memory=gru``,
+:mod:`~torchrl_pc.agents.memory`) acts one step from the replayed state, its target one
+step from the replayed successor state.
 """
 
 from __future__ import annotations
@@ -90,6 +92,7 @@ class DirectDDPGLoss(DDPGLoss):
                 if leaf in owner._parameters:  # the target is a buffer, not a Parameter
                     del owner._parameters[leaf]
                 owner._buffers[leaf] = tensor
+                setattr(owner, leaf, tensor)  # through its __setattr__: nn.GRU's weight list
             self._bound[name] = module
         live = getattr(self, name).module
         if module.training != live.training:
@@ -126,12 +129,19 @@ class DirectDDPGLoss(DDPGLoss):
         weights = self._maybe_get_priority_weight(tensordict)
         # Critic: Q(s, a) against r + gamma (1 - terminated) Q'(s', mu'(s')).
         pred = critic(obs, action).squeeze(-1)
+        nxt = tensordict.get("next")
+        next_obs = nxt.get(self.actor_network.in_keys[0])
+        recurrent = len(self.actor_network.in_keys) > 1  # (obs, state, is_init): memory
         with torch.no_grad():
-            nxt = tensordict.get("next")
-            next_obs = nxt.get(self.actor_network.in_keys[0])
-            q_next = self._target("value_network")(
-                next_obs, self._target("actor_network")(next_obs)
-            )
+            if recurrent:  # the target actor one step on from the stored successor state
+                state_key = self.actor_network.in_keys[1]
+                next_init = torch.zeros_like(tensordict.get("is_init"))
+                next_action = self._target("actor_network")(
+                    next_obs, nxt.get(state_key), next_init
+                )[0]
+            else:
+                next_action = self._target("actor_network")(next_obs)
+            q_next = self._target("value_network")(next_obs, next_action)
             not_term = (~nxt.get(self.tensor_keys.terminated)).to(q_next.dtype)
             target = nxt.get(self.tensor_keys.reward) + estimator.gamma * not_term * q_next
             target = target.squeeze(-1)
@@ -139,7 +149,12 @@ class DirectDDPGLoss(DDPGLoss):
         td_error = (pred - target).detach().pow(2)
         tensordict.set(self.tensor_keys.priority, td_error, inplace=True)
         # Actor: -Q(s, mu(s)).
-        loss_actor = _mean(-critic(obs, actor(obs)).squeeze(-1), weights)
+        if recurrent:  # one step from the state the actor had when it acted
+            state = tensordict.get(state_key).detach()
+            pi = actor(obs, state, tensordict.get("is_init"))[0]
+        else:
+            pi = actor(obs)
+        loss_actor = _mean(-critic(obs, pi).squeeze(-1), weights)
         pred = pred.detach()
         return TensorDict(
             {

@@ -216,8 +216,10 @@ class IntegralTrim:
         self.age: torch.Tensor | None = None  # samples since the last setpoint step, [E, 1]
 
     def reset(self, n_envs: int) -> None:
-        """Zero the trim of ``n_envs`` plant copies."""
+        """Zero the trim of ``n_envs`` plant copies (and reset a stateful policy's loops)."""
         self.z = self.prev = self.age = None
+        if hasattr(self.policy, "reset"):
+            self.policy.reset(n_envs)
 
     def __call__(self, obs: torch.Tensor, start: torch.Tensor | None = None) -> torch.Tensor:
         """The policy's action on ``obs`` with the shifted setpoint; ``start`` (``[E, 1]``

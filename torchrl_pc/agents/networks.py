@@ -26,7 +26,7 @@ from torch import nn
 from torchrl_pc.agents.inverting_gradients import InvertGradients
 from torchrl_pc.validation import ValidationError
 
-__all__ = ["ActorNet", "CriticNet", "ACTION_MODES", "ExportedPolicy"]
+__all__ = ["ActorNet", "BoundedActor", "CriticNet", "ACTION_MODES", "ExportedPolicy"]
 
 #: How the actor keeps actions inside the bounds.
 ACTION_MODES = ("invert", "tanh", "clip", "none")
@@ -83,7 +83,68 @@ def _head_to_action(
     return u_center + u_half * z
 
 
-class ActorNet(nn.Module):
+def _check_action(u_low, obs_dim: int, action_mode: str, max_move, u_prev_index) -> int:
+    """The actor's action options checked (the number of inputs returned)."""
+    if action_mode not in ACTION_MODES:
+        raise ValidationError(f"unknown action_mode {action_mode!r}; choose one of {ACTION_MODES}")
+    n_u = int(torch.as_tensor(u_low).numel())
+    if max_move is not None:
+        if not 0.0 < max_move <= 1.0:  # also False for NaN
+            raise ValidationError(f"max_move must be in (0, 1] of the input range, got {max_move}")
+        if u_prev_index is None or not 0 <= u_prev_index <= obs_dim - n_u:
+            raise ValidationError(
+                f"max_move needs u_prev_index, the start of u_(t-1) in the observation "
+                f"(0 .. {obs_dim - n_u}), got {u_prev_index}"
+            )
+    return n_u
+
+
+class BoundedActor(nn.Module):
+    """What every actor shares: its bounds, its action mode and the mapping of the head's
+    output to an action in engineering units (:class:`ActorNet`,
+    :class:`~torchrl_pc.agents.memory.RecurrentActorNet`)."""
+
+    def _init_action(self, u_low, u_high, action_mode, invert_margin, max_move, u_prev_index):
+        u_low = torch.as_tensor(u_low, dtype=torch.float32)
+        u_high = torch.as_tensor(u_high, dtype=torch.float32)
+        self.incremental = max_move is not None
+        self.u_prev_index = int(u_prev_index) if self.incremental else 0
+        self.n_u = u_low.numel()
+        self.register_buffer("u_low", u_low.clone())
+        self.register_buffer("u_high", u_high.clone())
+        self.register_buffer("u_center", (u_low + u_high) / 2)
+        self.register_buffer("u_half", (u_high - u_low) / 2)
+        self.register_buffer("u_move", (u_high - u_low) * (max_move or 0.0))
+        self.action_mode = action_mode
+        self.invert = (
+            InvertGradients(u_low, u_high, margin=invert_margin)
+            if action_mode == "invert"
+            else None
+        )
+
+    def _to_action(self, z: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """The head's output ``z`` as the action (clamped with ``action_mode="clip"``)."""
+        p = _head_to_action(
+            z,
+            obs,
+            self.incremental,
+            self.action_mode == "tanh",
+            self.u_prev_index,
+            self.n_u,
+            self.u_center,
+            self.u_half,
+            self.u_move,
+        )
+        if self.action_mode == "clip":
+            p = torch.clamp(p, self.u_low, self.u_high)
+        return p
+
+    def _hook(self, p: torch.Tensor) -> torch.Tensor:
+        """The training-only inverting-gradients hook (eq 5), where the mode has it."""
+        return p if self.invert is None else self.invert(p)
+
+
+class ActorNet(BoundedActor):
     """Deterministic policy ``obs [B, obs_dim] -> action [B, n_u]`` in engineering units.
 
     Parameters
@@ -143,65 +204,25 @@ class ActorNet(nn.Module):
         u_prev_index: int | None = None,
     ):
         super().__init__()
-        if action_mode not in ACTION_MODES:
-            raise ValidationError(
-                f"unknown action_mode {action_mode!r}; choose one of {ACTION_MODES}"
-            )
-        u_low = torch.as_tensor(u_low, dtype=torch.float32)
-        u_high = torch.as_tensor(u_high, dtype=torch.float32)
-        obs_dim, n_u = int(torch.as_tensor(obs_loc).numel()), u_low.numel()
-        if max_move is not None:
-            if not 0.0 < max_move <= 1.0:  # also False for NaN
-                raise ValidationError(
-                    f"max_move must be in (0, 1] of the input range, got {max_move}"
-                )
-            if u_prev_index is None or not 0 <= u_prev_index <= obs_dim - n_u:
-                raise ValidationError(
-                    f"max_move needs u_prev_index, the start of u_(t-1) in the observation "
-                    f"(0 .. {obs_dim - n_u}), got {u_prev_index}"
-                )
-        self.incremental = max_move is not None
-        self.u_prev_index = int(u_prev_index) if self.incremental else 0
-        self.n_u = n_u
+        obs_dim = int(torch.as_tensor(obs_loc).numel())
+        n_u = _check_action(u_low, obs_dim, action_mode, max_move, u_prev_index)
         self.normalize = _Affine(obs_loc, obs_scale)
         hidden = list(hidden)
         self.body = nn.Sequential(*_mlp([obs_dim, *hidden], batch_norm))
         self.head = _final(hidden[-1] if hidden else obs_dim, n_u, init_scale)
-        self.register_buffer("u_low", u_low.clone())
-        self.register_buffer("u_high", u_high.clone())
-        self.register_buffer("u_center", (u_low + u_high) / 2)
-        self.register_buffer("u_half", (u_high - u_low) / 2)
-        self.register_buffer("u_move", (u_high - u_low) * (max_move or 0.0))
-        self.action_mode = action_mode
-        self.invert = (
-            InvertGradients(u_low, u_high, margin=invert_margin)
-            if action_mode == "invert"
-            else None
-        )
+        self._init_action(u_low, u_high, action_mode, invert_margin, max_move, u_prev_index)
 
     def action(self, obs: torch.Tensor) -> torch.Tensor:
         """The action before the training-only gradient hook."""
-        z = self.head(self.body(self.normalize(obs)))
-        p = _head_to_action(
-            z,
-            obs,
-            self.incremental,
-            self.action_mode == "tanh",
-            self.u_prev_index,
-            self.n_u,
-            self.u_center,
-            self.u_half,
-            self.u_move,
-        )
-        if self.action_mode == "clip":
-            p = torch.clamp(p, self.u_low, self.u_high)
-        return p
+        return self._to_action(self.head(self.body(self.normalize(obs))), obs)
+
+    def controller(self):
+        """The deterministic policy as evaluations call it, ``obs -> action``
+        (:meth:`action`; a recurrent actor's is stateful)."""
+        return self.action
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        p = self.action(obs)
-        if self.invert is not None:
-            p = self.invert(p)
-        return p
+        return self._hook(self.action(obs))
 
 
 class CriticNet(nn.Module):

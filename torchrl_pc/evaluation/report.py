@@ -90,8 +90,7 @@ def deployed_controller(run_dir: str | Path, *, key: str = "run_dir"):
     >>> u = ctrl(obs)  # doctest: +SKIP
     """
     record = RunRecord.read(run_dir, key=key).policy_run(key=key)
-    policy = record.policy()
-    actor = lambda obs: policy(obs.float())  # noqa: E731  (the export takes float32)
+    actor = record.policy()
     if record.trim is None:
         return actor
     return _inside_trim(actor, record.trim, record.layout, record.plant)
@@ -553,8 +552,7 @@ def _report_inputs(run_dir: Path, scenarios, mpc_horizon, model_error: bool):
         )
     policy = record.policy()
     _check_policy_fits(policy, record.summary, plant, run_dir)
-    pol = lambda obs: policy(obs.float())  # noqa: E731
-    ctrls = controllers_for(plant, pol, mpc_horizon=mpc_horizon, trim=record.trim,
+    ctrls = controllers_for(plant, policy, mpc_horizon=mpc_horizon, trim=record.trim,
                             layout=record.layout)  # fmt: skip
     if record.eval_env.get("include_setpoint", True) is False:
         raise ValidationError(

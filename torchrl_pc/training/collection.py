@@ -10,6 +10,7 @@ import math
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import RandomPolicy
 
@@ -19,6 +20,7 @@ from torchrl_pc.envs.process_control import ProcessControlEnv
 from torchrl_pc.training.builders import make_collector, make_environment
 from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.torchrl_state import collector_carrier, set_collector_carrier
+from torchrl_pc.validation import check_memory_fits
 
 __all__ = ["Collection", "PREFILL_SEED_OFFSET"]
 
@@ -54,6 +56,11 @@ class Collection:
         self.sigma: float | None = None  # the exploration scale of the last batch
         self.trimmed_actor = None
         self.policy = agent.policy
+        check_memory_fits(
+            agent.memory,
+            loss_implementation=cfg.loss.implementation,
+            collector_trim=cfg.collector.trim,
+        )
         if cfg.collector.trim:
             self.trimmed_actor = TrimmedActor(
                 agent.actor_net, env.observation_layout, **trim_kwargs
@@ -79,7 +86,7 @@ class Collection:
             discount=self.cfg.loss.gamma,
         )
         with torch.no_grad():
-            return env.rollout(
+            return self._carrying_state(env).rollout(
                 math.ceil(n / env.n_envs),
                 RandomPolicy(env.action_spec),
                 break_when_any_done=False,
@@ -89,8 +96,17 @@ class Collection:
         """Make the collector (the actor in eval mode: it acts on the plants)."""
         self.agent.actor_net.eval()
         self.collector = make_collector(
-            self.env, self.policy, frames_per_batch=self.cfg.collector.frames_per_batch
+            self._carrying_state(self.env),
+            self.policy,
+            frames_per_batch=self.cfg.collector.frames_per_batch,
         )
+
+    def _carrying_state(self, env: ProcessControlEnv):
+        """``env``, with the recurrent actor's ``TensorDictPrimer`` where the agent has
+        memory (the state then rides in the tensordict, zeroed at each reset)."""
+        if not self.agent.recurrent:
+            return env
+        return TransformedEnv(env, self.agent.actor_net.primer())
 
     def collect(self, frames: int) -> TensorDictBase:
         """One batch from the plants, exploring at the scale annealed to ``frames``."""

@@ -42,6 +42,7 @@ from torchrl_pc.validation import (
     check_frames_per_batch,
     check_int,
     check_matrix,
+    check_memory_fits,
     check_range,
 )
 from torchrl_pc.validation import ValidationError
@@ -508,6 +509,11 @@ class TrainConfig:
                 "relearn.model_based=true needs init_from=<run_dir>: the trained run whose "
                 "policy re-learns on the changed plant"
             )
+        check_memory_fits(
+            self.agent.memory,
+            loss_implementation=self.loss.implementation,
+            collector_trim=c.trim,
+        )
         if c.trim and self.eval.trim_gain is None:
             raise ValidationError("collector.trim needs eval.trim_gain (the trim to collect with)")
         if self.agent.max_move is not None and e.history_u < 1:

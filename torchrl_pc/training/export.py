@@ -5,7 +5,9 @@
 
 - ``policy.pt2``: a ``torch.export`` program, loaded with ``torch.export.load``;
 - ``policy.onnx``: the same graph in ONNX, run by onnxruntime with numpy alone
-  (input ``"observation"`` ``float32 [B, obs_dim]``, output ``"action"`` ``[B, n_u]``);
+  (input ``"observation"`` ``float32 [B, obs_dim]``, output ``"action"`` ``[B, n_u]``; a
+  recurrent actor's also takes ``"recurrent_state"`` ``[B, 1, memory_size]`` and
+  ``"is_init"`` ``bool [B, 1]`` and returns ``"recurrent_state_next"``);
 - with ``controller=``, ``controller.onnx``: the whole deployed controller, the
   observation's histories and the trim included, its state as explicit inputs and
   outputs (:class:`~torchrl_pc.agents.deployed.DeployedController`), which
@@ -22,11 +24,13 @@ from __future__ import annotations
 
 import copy
 import logging
+import warnings
 from pathlib import Path
 
 import torch
 
 from torchrl_pc.agents.deployed import DeployedController
+from torchrl_pc.agents.memory import STATE_KEY, ExportedRecurrentPolicy, RecurrentActorNet
 from torchrl_pc.agents.networks import ActorNet, ExportedPolicy
 from torchrl_pc.atomic import atomic_save
 from torchrl_pc.run_record import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE
@@ -43,17 +47,23 @@ def export_policy(
     Returns the paths. Each file is written to a temporary name and renamed, so
     a reader never sees half a policy.
     """
-    if not isinstance(actor, ActorNet):
-        raise TypeError(f"export_policy needs an ActorNet, got {type(actor).__name__}")
+    if not isinstance(actor, ActorNet | RecurrentActorNet):
+        raise TypeError(
+            f"export_policy needs an ActorNet or a RecurrentActorNet, got {type(actor).__name__}"
+        )
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    policy = ExportedPolicy(copy.deepcopy(actor)).eval()
-    example = torch.zeros(2, int(actor.normalize.loc.numel()))
+    policy = _exported(actor)
+    args = (torch.zeros(2, int(actor.normalize.loc.numel())),)
+    inputs, outputs = ["observation"], ["action"]
+    if isinstance(actor, RecurrentActorNet):
+        args += (actor.initial_state(2), torch.ones(2, 1, dtype=torch.bool))
+        inputs, outputs = inputs + [STATE_KEY, "is_init"], outputs + [f"{STATE_KEY}_next"]
     batch = torch.export.Dim("batch", min=1, max=2**31 - 2)
-    program = torch.export.export(policy, (example,), dynamic_shapes={"obs": {0: batch}})
+    program = _export(policy, args, tuple({0: batch} for _ in args))
     paths = {"pt2": directory / POLICY_FILE, "onnx": directory / ONNX_FILE}
     atomic_save(program, paths["pt2"], saver=torch.export.save)
-    _save_onnx(program, (example,), paths["onnx"], inputs=["observation"], outputs=["action"])
+    _save_onnx(program, args, paths["onnx"], inputs=inputs, outputs=outputs)
     if controller is not None:
         paths["controller"] = export_controller(actor, directory, **controller)
     return paths
@@ -71,7 +81,7 @@ def export_controller(
     and the next state, each ``<name>_next``.
     """
     module = DeployedController(
-        ExportedPolicy(copy.deepcopy(actor)).eval(),
+        _exported(actor),
         layout,
         u_low=u_low,
         u_high=u_high,
@@ -84,6 +94,7 @@ def export_controller(
         "z": (b, module.n_y),
         "prev": (b, module.n_y),
         "age": (b, 1),
+        STATE_KEY: (b, 1, getattr(actor, "memory_size", 0)),
     }
     args = [torch.zeros(b, module.n_y), torch.zeros(b, module.n_y)]
     for name in module.names:
@@ -95,7 +106,7 @@ def export_controller(
     dyn = ({0: batch}, {0: batch})
     if module.names:  # the *state of forward
         dyn += (tuple({0: batch} for _ in module.names),)
-    program = torch.export.export(module, tuple(args), dynamic_shapes=dyn)
+    program = _export(module, tuple(args), dyn)
     path = Path(directory) / CONTROLLER_FILE
     _save_onnx(
         program,
@@ -105,6 +116,21 @@ def export_controller(
         outputs=["u"] + [f"{n}_next" for n in module.names if n != "start"],
     )
     return path
+
+
+def _export(module, args: tuple, dynamic_shapes):
+    """``torch.export.export``, without its warning about ``nn.GRU``'s cached weight list
+    (``_flat_weights``, rebuilt from the parameters it exports; harmless)."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"The tensor attributes .*_flat_weights")
+        return torch.export.export(module, args, dynamic_shapes=dynamic_shapes)
+
+
+def _exported(actor):
+    """The deployment module of ``actor`` (a copy, eval mode)."""
+    if isinstance(actor, RecurrentActorNet):
+        return ExportedRecurrentPolicy(copy.deepcopy(actor)).eval()
+    return ExportedPolicy(copy.deepcopy(actor)).eval()
 
 
 def _save_onnx(program, args: tuple, path: Path, *, inputs: list, outputs: list) -> None:

@@ -17,6 +17,7 @@ import torch
 from tensordict import TensorDictBase
 
 from torchrl_pc.agents.ddpg import Agent, ddpg_update, make_loss, make_target_updater
+from torchrl_pc.agents.memory import STATE_KEY
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
 from torchrl_pc.training.config import TrainConfig
 from torchrl_pc.training.torchrl_state import load_replay_state_dict, replay_state_dict
@@ -32,6 +33,10 @@ REPLAY_KEYS = (
     ("next", "done"),
     ("next", "terminated"),
 )
+
+#: What a transition also keeps with a recurrent actor (``agent.memory``): the state it
+#: acted from, its successor and the episode-start flag that zeroes the state.
+MEMORY_REPLAY_KEYS = (STATE_KEY, ("next", STATE_KEY), "is_init")
 
 #: Loss entries that must stay finite (TorchRL's DDPGLoss outputs).
 _WATCHED = ("loss_value", "loss_actor", "pred_value_max", "target_value_max")
@@ -80,6 +85,7 @@ class Learner:
         )
         self.replay = make_replay_buffer(cfg.replay, seed=cfg.seed)
         self._replay_cfg = cfg.replay
+        self._keys = REPLAY_KEYS + (MEMORY_REPLAY_KEYS if agent.recurrent else ())
         self._grad_clip = cfg.optim.grad_clip
 
     def anneal(self, frames: int) -> None:
@@ -94,7 +100,7 @@ class Learner:
 
     def extend(self, data: TensorDictBase) -> None:
         """Store a batch of transitions (any batch shape)."""
-        self.replay.extend(data.reshape(-1).select(*REPLAY_KEYS))
+        self.replay.extend(data.reshape(-1).select(*self._keys))
 
     def update(self, n: int) -> TensorDictBase | None:
         """``n`` DDPG updates: sample, :func:`~torchrl_pc.agents.ddpg.ddpg_update`,

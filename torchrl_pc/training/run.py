@@ -127,7 +127,7 @@ class TrainingRun:
         self.judge = Judge(
             self.plant, self.family, cfg, observation_options=env.observation_options
         )
-        self.judge.deployed(self.agent.actor_net.action)  # a bad trim fails here, not later
+        self.judge.deployed(self.agent.actor_net.controller())  # a bad trim fails here, not later
         self.collection = Collection(env, self.agent, cfg, trim_kwargs=self.judge.trim_kwargs)
         self.solve = SolveMonitor(cfg)
         self.hooks = Hooks(
@@ -228,7 +228,7 @@ class TrainingRun:
         self.next_eval += self.cfg.eval.every_frames
         self.evals += 1
         with self._eval_weights():  # the live actor, or the target actor's weights in it
-            result = self.judge.evaluate(self.agent.actor_net.action)
+            result = self.judge.evaluate(self.agent.actor_net.controller())
             self.last_metrics = dict(result["summary"])
             self.hooks.call("on_evaluate", self, result)
         return result
@@ -284,7 +284,7 @@ class TrainingRun:
         ``signal`` names the signal that interrupted the run (``stop_reason="interrupted"``).
         """
         if self.solve.kept_actor is None:  # never evaluated: evaluate and export the final policy
-            final = self.judge.evaluate(self.agent.actor_net.action)
+            final = self.judge.evaluate(self.agent.actor_net.controller())
             self.last_metrics = dict(final["summary"])
             self.solve.tracker.kept = {
                 "frames": self.frames,
@@ -295,7 +295,7 @@ class TrainingRun:
         actor = self._kept_actor()
         # policy.pt2, policy.onnx and controller.onnx (the deployed controller)
         export_policy(actor, self.run_dir, controller=self.judge.controller_spec())
-        policy_eval = self.judge.evaluate(actor.action)
+        policy_eval = self.judge.evaluate(actor.controller())
         fig = plot_responses(
             {"ddpg": policy_eval["traj"]},
             plant=self.plant,
