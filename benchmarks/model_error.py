@@ -2,7 +2,7 @@
 and the true-plant MPC oracle on the model-error grid, over seeds.
 
 Run:  python benchmarks/model_error.py --plant fopdt --seeds 0 1 2 [--out runs/model_error]
-      [--kinds nominal robust memory]
+      [--kinds nominal robust memory] [--results docs/results/model_error_fopdt.json]
 
 For each seed it trains (or reuses, where ``<out>/<plant>_<kind>_s<seed>/summary.json``
 exists) a run of each kind: on the nominal plant (``nominal``: ``plant=<plant>``), on its
@@ -26,6 +26,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
+
 #: Each kind of run: its overrides and its column in the table.
 KINDS = {
     "nominal": ([], "nominal-trained"),
@@ -111,7 +114,9 @@ def evaluate(plant_name: str, seeds, out: Path, names=None, kinds=DEFAULT_KINDS)
     return results
 
 
-def table(results: dict, seeds: list[int], kinds=DEFAULT_KINDS) -> list[str]:
+def table(results: dict, seeds: list[int], kinds=DEFAULT_KINDS) -> dict:
+    """The grid as a results-file table: ``columns``, ``rows`` (the cells as printed) and
+    ``notes`` (each controller's worst case, least settled, nominal IAE and training)."""
     base = results["baselines"]
     variants = list(base)
     cols = [(KINDS[k][1], k) for k in kinds]
@@ -124,25 +129,20 @@ def table(results: dict, seeds: list[int], kinds=DEFAULT_KINDS) -> list[str]:
         cycles = sum(r["limit_cycles"] for r in rows)
         return f"{med:.3g} / {worst:.3g} / {settled:.2f} / {cycles}"
 
-    lines = [
-        "| variant | " + " | ".join(names) + " |",
-        "|---" * (len(names) + 1) + "|",
-    ]
+    rows = []
     for v in variants:
         cells = [cell([results["runs"][(k, s)]["grid"][v] for s in seeds]) for _, k in cols]
         cells += [cell([base[v][c]]) for c in base[v]]
-        lines.append(f"| {v} | " + " | ".join(cells) + " |")
-    lines.append("")
+        rows.append([v, *cells])
+    notes = []
     for label, kind in cols:
-        worst = [max(r["grid"][v]["worst_iae"] for v in variants) for (k, _), r in
-                 results["runs"].items() if k == kind]  # fmt: skip
-        settled = [min(r["grid"][v]["frac_settled"] for v in variants) for (k, _), r in
-                   results["runs"].items() if k == kind]  # fmt: skip
-        nominal = [r["grid"]["nominal"]["median_iae"] for (k, _), r in results["runs"].items()
-                   if k == kind]  # fmt: skip
-        times = [r["wall_s"] for (k, _), r in results["runs"].items() if k == kind]
-        solved = sum(r["solved"] for (k, _), r in results["runs"].items() if k == kind)
-        lines.append(
+        runs = [r for (k, _), r in results["runs"].items() if k == kind]
+        worst = [max(r["grid"][v]["worst_iae"] for v in variants) for r in runs]
+        settled = [min(r["grid"][v]["frac_settled"] for v in variants) for r in runs]
+        nominal = [r["grid"]["nominal"]["median_iae"] for r in runs]
+        times = [r["wall_s"] for r in runs]
+        solved = sum(r["solved"] for r in runs)
+        notes.append(
             f"{label}: worst IAE over the grid {statistics.median(worst):.3g} (median of seeds), "
             f"least settled {min(settled):.2f}, nominal median IAE "
             f"{statistics.median(nominal):.3g}, trained {statistics.median(times):.0f} s "
@@ -151,8 +151,14 @@ def table(results: dict, seeds: list[int], kinds=DEFAULT_KINDS) -> list[str]:
     for c in base["nominal"]:
         worst = max(base[v][c]["worst_iae"] for v in variants)
         settled = min(base[v][c]["frac_settled"] for v in variants)
-        lines.append(f"{c}: worst IAE over the grid {worst:.3g}, least settled {settled:.2f}")
-    return lines
+        notes.append(f"{c}: worst IAE over the grid {worst:.3g}, least settled {settled:.2f}")
+    return {"columns": ["variant", *names], "rows": rows, "notes": notes}
+
+
+def markdown(t: dict) -> str:
+    lines = ["| " + " | ".join(t["columns"]) + " |", "|---" * len(t["columns"]) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in t["rows"]]
+    return "\n".join([*lines, "", *t["notes"]])
 
 
 def main() -> None:
@@ -164,13 +170,20 @@ def main() -> None:
     parser.add_argument("--frames", type=int, help="training budget (default: the recipe's)")
     parser.add_argument("--variants", nargs="+", help="a subset of the grid, by name")
     parser.add_argument("--kinds", nargs="+", choices=list(KINDS), default=list(DEFAULT_KINDS))
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     train_missing(args.plant, args.seeds, args.out, args.jobs, args.frames, args.kinds)
     results = evaluate(args.plant, args.seeds, args.out, args.variants, args.kinds)
     print(f"{args.plant}, seeds {args.seeds}: median IAE / worst IAE / least settled / "
           "limit-cycling episodes (the learned: medians over seeds, least, sum)")  # fmt: skip
-    print("\n".join(table(results, args.seeds, args.kinds)))
+    grid = table(results, args.seeds, args.kinds)
+    print(markdown(grid))
+    if args.results is not None:
+        data = {f"{k} s{seed}": r for (k, seed), r in results["runs"].items()}
+        write_results(args.results, "model_error.py", {"grid": grid},
+                      data={"runs": data, "baselines": results["baselines"]})  # fmt: skip
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,12 @@
 """What a benchmark's results file records about the run that wrote it: the command, the
-commit, the date, the machine's cores and architecture, and the torch version."""
+commit (and whether the measured code had uncommitted changes), the date, the machine's
+cores and architecture, and the torch and torchrl versions; :func:`write_results` writes
+such a file with the tables its docs page shows (``tools/results_pages.py`` renders them
+into the page, so no table is copied by hand)."""
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import subprocess
@@ -21,9 +25,24 @@ def commit() -> str:
         return "unknown"
 
 
+def dirty(paths) -> bool:
+    """Whether ``paths`` have uncommitted changes (False outside a git checkout)."""
+    try:
+        out = subprocess.run(
+            ["git", "status", "--porcelain", "--", *paths],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        return bool(out.stdout.strip())
+    except (OSError, subprocess.CalledProcessError):
+        return False
+
+
 def stamp(script: str) -> dict:
     """The provenance entries of a results file written by ``benchmarks/<script>``."""
     import torch
+    import torchrl
 
     return {
         "command": " ".join(["python", f"benchmarks/{script}", *sys.argv[1:]]),
@@ -32,4 +51,25 @@ def stamp(script: str) -> dict:
         "cores": os.cpu_count(),
         "machine": platform.machine(),
         "torch": torch.__version__,
+        "torchrl": torchrl.__version__,
     }
+
+
+def write_results(path, script: str, tables: dict, *, data=None, measures=None) -> None:
+    """Write the results file ``path`` of a run of ``benchmarks/<script>``.
+
+    ``tables`` maps a table's name to ``{"columns": [...], "rows": [[...], ...]}`` (cells
+    as the page shows them) and optionally ``"notes"`` (lines under it); ``data`` holds the
+    raw numbers; ``measures`` the paths whose code the numbers measured (default: the
+    package and the script), from which ``tools/results_pages.py`` decides staleness.
+    """
+    measures = list(measures or ["torchrl_pc", f"benchmarks/{script}"])
+    out = {
+        "provenance": {**stamp(script), "dirty": dirty(measures)},
+        "measures": measures,
+        "tables": tables,
+        "data": data,
+    }
+    with open(path, "w") as f:
+        json.dump(out, f, indent=1, sort_keys=False)
+        f.write("\n")

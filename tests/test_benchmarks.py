@@ -1,6 +1,7 @@
 """Smoke runs of the benchmark scripts on tiny budgets: each runs and prints its table."""
 
 import importlib.util
+import json
 import subprocess
 import sys
 
@@ -139,10 +140,17 @@ def test_model_error_benchmark_runs(tmp_path):
     out = _bench(
         "model_error.py", "--plant", "paper_machine", "--seeds", "0", "--frames", "1024",
         "--variants", "nominal", "delay +2", "--out", str(tmp_path),
+        "--results", str(tmp_path / "results.json"),
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| delay +2 | " in out.stdout and "family-trained: worst IAE" in out.stdout
     assert (tmp_path / "paper_machine_robust_s0" / "controller.onnx").is_file()
+    results = json.loads((tmp_path / "results.json").read_text())  # what a page renders
+    grid = results["tables"]["grid"]
+    assert [r[0] for r in grid["rows"]] == ["nominal", "delay +2"]
+    assert grid["columns"][:3] == ["variant", "nominal-trained", "family-trained"]
+    assert "model_error.py --plant paper_machine" in results["provenance"]["command"]
+    assert results["measures"] == ["torchrl_pc", "benchmarks/model_error.py"]
 
 
 @pytest.mark.skipif(

@@ -120,16 +120,16 @@ def test_memory_options_are_checked_by_name():
 
 
 def test_a_run_with_memory_repeats_and_resumes_exactly(tmp_path):
-    """Same seed, same numbers; a checkpoint (the collector's carried state and the
-    replayed states in it) resumes to the uninterrupted run's end."""
+    """A checkpoint (the collector's carried state and the replayed states in it) resumes
+    to the uninterrupted run's end, so the same seed gives the same numbers with it too."""
     mem = {"agent": {"memory": "gru", "memory_size": 8}, "checkpoint": {"every_evals": 1}}
-    full = train(_cfg(**mem), tmp_path / "full", progress=False)
-    again = train(_cfg(**mem), tmp_path / "again", progress=False)
-    assert _numbers(full) == _numbers(again)
-    train(_cfg(**mem, collector={"total_frames": 2048}), tmp_path / "part", progress=False)
-    resumed = train(_cfg(**mem, resume=str(tmp_path / "part")), tmp_path / "part",
-                    progress=False)  # fmt: skip
+    full = train(_cfg(**mem, collector={"total_frames": 2048}), tmp_path / "full",
+                 progress=False)  # fmt: skip
+    train(_cfg(**mem, collector={"total_frames": 1024}), tmp_path / "part", progress=False)
+    resumed = train(_cfg(**mem, collector={"total_frames": 2048}, resume=str(tmp_path / "part")),
+                    tmp_path / "part", progress=False)  # fmt: skip
     assert _numbers(full)["last_eval"] == _numbers(resumed)["last_eval"]
+    assert full["total_updates"] == resumed["total_updates"] > 0
     a, b = load_checkpoint(tmp_path / "full"), load_checkpoint(tmp_path / "part")
     assert any("gru" in k for k in a["actor"])
     assert all(torch.equal(a["actor"][k], b["actor"][k]) for k in a["actor"])

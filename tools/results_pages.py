@@ -1,0 +1,146 @@
+"""Render the measured tables of the docs pages from their results files.
+
+A page marks a generated table with two comments; everything between them is written by
+this script from the results file (``benchmarks/provenance.py`` ``write_results``), never
+by hand::
+
+    <!-- results: docs/results/model_error_fopdt.json grid -->
+    ... the table, its notes and where it came from ...
+    <!-- /results -->
+
+Run:  python tools/results_pages.py           # rewrite every marked block
+      python tools/results_pages.py --check   # exit 1 naming each block out of date
+
+**Stale.** A block says its numbers are stale when the code they measured changed after
+the commit they ran on: ``git diff --quiet <commit> HEAD -- <measures>`` fails, where
+``measures`` are the results file's paths (the package and the benchmark script by
+default), or when they ran on uncommitted changes of those paths (``dirty``). The
+numbers then stay on the page, flagged, until the command is run again. Outside a git
+checkout nothing is flagged.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BLOCK = re.compile(
+    r"(<!-- results: (?P<file>\S+) (?P<table>\S+) -->\n)(?P<body>.*?)(<!-- /results -->)",
+    re.S,
+)
+
+
+def _git(*args: str) -> subprocess.CompletedProcess | None:
+    try:
+        return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True)
+    except OSError:
+        return None
+
+
+def changed_since(commit: str, paths: list[str]) -> bool | None:
+    """Whether ``paths`` changed between ``commit`` and HEAD (None: not a git checkout or
+    an unknown commit)."""
+    known = _git("cat-file", "-e", f"{commit}^{{commit}}")
+    if known is None or known.returncode != 0:
+        return None
+    diff = _git("diff", "--quiet", commit, "HEAD", "--", *paths)
+    return None if diff is None else diff.returncode != 0
+
+
+def is_ancestor(commit: str) -> bool | None:
+    """Whether ``commit`` is an ancestor of HEAD (None outside a git checkout)."""
+    out = _git("merge-base", "--is-ancestor", commit, "HEAD")
+    if out is None or _git("rev-parse", "HEAD").returncode != 0:
+        return None
+    return out.returncode == 0
+
+
+def _cell(v) -> str:
+    return str(v).replace("|", "\\|")
+
+
+def render(results: dict, file: str, table: str) -> str:
+    """The markdown block of ``table`` of a results file (``file`` as the page names it)."""
+    if table not in results["tables"]:
+        raise SystemExit(f"{file}: no table {table!r} (has {sorted(results['tables'])})")
+    t = results["tables"][table]
+    lines = [
+        "| " + " | ".join(_cell(c) for c in t["columns"]) + " |",
+        "|" + "---|" * len(t["columns"]),
+    ]
+    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in t["rows"]]
+    if t.get("notes"):
+        lines += [""] + [f"- {n}" for n in t["notes"]]
+    p = results["provenance"]
+    lines += [
+        "",
+        f"*Generated from `{file}` by `python tools/results_pages.py`; measured with "
+        f"`{p['command']}` on commit `{p['commit']}`, {p['date']}, {p['cores']} cores "
+        f"({p['machine']}), torch {p['torch']}, torchrl {p.get('torchrl', '?')}.*",
+    ]
+    stale = changed_since(p["commit"], results["measures"])
+    if p.get("dirty"):
+        lines += ["", "**Measured on uncommitted changes** of " + _paths(results) + "."]
+    elif stale:
+        lines += [
+            "",
+            f"**Stale**: {_paths(results)} changed after commit `{p['commit']}`, which "
+            "these numbers measured; run the command again.",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def _paths(results: dict) -> str:
+    return ", ".join(f"`{m}`" for m in results["measures"])
+
+
+def blocks(page: Path):
+    """``(file, table, body)`` of every generated block of ``page``."""
+    for m in BLOCK.finditer(page.read_text()):
+        yield m.group("file"), m.group("table"), m.group("body")
+
+
+def update(page: Path) -> bool:
+    """Rewrite ``page``'s generated blocks; True when it changed."""
+    text = page.read_text()
+
+    def sub(m: re.Match) -> str:
+        results = json.loads((ROOT / m.group("file")).read_text())
+        body = render(results, m.group("file"), m.group("table"))
+        return m.group(1) + body + m.group(5)
+
+    new = BLOCK.sub(sub, text)
+    if new != text:
+        page.write_text(new)
+    return new != text
+
+
+def pages() -> list[Path]:
+    return sorted(p for p in (ROOT / "docs").rglob("*.md") if "<!-- results: " in p.read_text())
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="fail on a block out of date")
+    args = parser.parse_args()
+    stale = []
+    for page in pages():
+        for file, table, body in blocks(page):
+            results = json.loads((ROOT / file).read_text())
+            if args.check and body != render(results, file, table):
+                stale.append(f"{page.relative_to(ROOT)}: {file} {table}")
+        if not args.check and update(page):
+            print(f"rewrote {page.relative_to(ROOT)}")
+    if stale:
+        print("out of date (run python tools/results_pages.py):\n  " + "\n  ".join(stale))
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
