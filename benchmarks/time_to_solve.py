@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/time_to_solve.py [--seeds 0 1 2 3 4] [--presets fast sample_efficient]
       [--stability 20] [--max-wall 60] [--set key=value ...]
-      [--implementations direct torchrl]
+      [--implementations direct torchrl] [--results docs/results/time_to_solve.json]
 
 For each preset and seed it trains with the recipe's config (hydra compose of
 torchrl_pc/recipes/config/ddpg_siso.yaml, logger off), stopping at the first solved
@@ -22,7 +22,12 @@ import statistics
 import sys
 import tempfile
 
+from pathlib import Path
+
 from torchrl_pc.training import compose_recipe, train
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 
 def run(preset: str, seed: int, stability: int, max_wall: float, extra: list[str]) -> dict:
@@ -55,6 +60,7 @@ def main() -> None:
         "--implementations", nargs="+", default=[], choices=["direct", "torchrl"],
         help="loss.implementation values to run side by side (default: the config's)",
     )  # fmt: skip
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     variants = [(p, i) for p in args.presets for i in (args.implementations or [None])]
 
@@ -62,7 +68,7 @@ def main() -> None:
         f"{'preset':<17} {'seed':>4} {'solved':>6} {'wall s':>8} {'frames':>8} {'updates':>8} "
         f"{'stability':>9}"
     )
-    rows = {}
+    rows, table = {}, []
     for seed in args.seeds:
         for preset, impl in variants:
             label = preset if impl is None else f"{preset}/{impl}"
@@ -75,11 +81,14 @@ def main() -> None:
                 flush=True,
             )
             rows.setdefault(label, []).append(s)
+            table.append([label, seed, s["solved"], f"{s['wall_time_s']:.1f}", s["frames"],
+                          s["updates"], stab])  # fmt: skip
     print()
     print(
         f"{'preset':<17} {'solved':>7} {'median s':>9} {'min-max s':>12} {'median frames':>14} "
         f"{'min-max frames':>16} {'stability':>9}"
     )
+    summary = []
     for preset, runs in rows.items():
         ok = [r for r in runs if r["solved"]]
         walls = [r["wall_time_s"] for r in ok] or [float("nan")]
@@ -91,7 +100,22 @@ def main() -> None:
             f"{min(walls):>5.1f}-{max(walls):<6.1f} {statistics.median(frames):>14.0f} "
             f"{min(frames):>7.0f}-{max(frames):<8.0f} {stab:>9}"
         )
+        summary.append([preset, f"{len(ok)}/{len(runs)}", f"{statistics.median(walls):.1f}",
+                        f"{min(walls):.1f}-{max(walls):.1f}", f"{statistics.median(frames):.0f}",
+                        f"{min(frames):.0f}-{max(frames):.0f}", stab])  # fmt: skip
     sys.stdout.flush()
+    if args.results is not None:
+        head = ["preset", "seed", "solved", "wall s", "frames", "updates", "stability"]
+        tables = {
+            "runs": {"columns": head, "rows": table},
+            "summary": {
+                "columns": ["preset", "solved", "median s", "min-max s", "median frames",
+                            "min-max frames", "stability"],
+                "rows": summary,
+            },
+        }  # fmt: skip
+        write_results(args.results, "time_to_solve.py", tables)
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":

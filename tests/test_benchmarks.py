@@ -114,19 +114,19 @@ def test_profile_training_benchmark_runs():
     assert "tottime" in out.stdout
 
 
-def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames():
+def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames(tmp_path):
     out = _bench("time_to_solve.py", "--seeds", "0", "--presets", "fast", "--stability", "0",
                  "--implementations", "direct", "torchrl",
-                 "--set", "collector.total_frames=3072", "eval.every_frames=1024")  # fmt: skip
+                 "--set", "collector.total_frames=3072", "eval.every_frames=1024",
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
-    rows = {
-        line.split()[0]: line.split()
-        for line in out.stdout.splitlines()
-        if line.startswith("fast/") and len(line.split()) == 7
-    }
-    assert set(rows) == {"fast/direct", "fast/torchrl"}, out.stdout
+    printed = [line.split() for line in out.stdout.splitlines() if line.startswith("fast/")]
+    runs = [r for r in printed if r[1] == "0"]  # one row per run (then one per preset)
+    assert [r[0] for r in runs] == ["fast/direct", "fast/torchrl"], out.stdout
     # same numbers: same frames and updates (only the wall time may differ)
-    assert rows["fast/direct"][4:6] == rows["fast/torchrl"][4:6]
+    assert runs[0][4:6] == runs[1][4:6] and int(runs[0][5]) > 0
+    tables = json.loads((tmp_path / "r.json").read_text())["tables"]  # what the page shows
+    assert [[str(v) for v in r] for r in tables["runs"]["rows"]] == runs
 
 
 def test_family_step_benchmark_runs():
