@@ -44,6 +44,35 @@ def run(preset: str, seed: int, stability: int, max_wall: float, extra: list[str
         return train(cfg, d, progress=False)
 
 
+def targets(rows: dict) -> list[list[str]]:
+    """The benchmark's targets (module docstring) against the runs of the presets run."""
+    out = []
+
+    def solved(preset):
+        return [r for r in rows[preset] if r["solved"]]
+
+    if "fast" in rows:
+        walls = [r["wall_time_s"] for r in solved("fast")]
+        n, med = len(rows["fast"]), statistics.median(walls) if walls else float("inf")
+        worst = max(walls) if len(walls) == n else float("inf")
+        out.append(["`fast`: median wall time to solved <= 10 s", f"{med:.1f} s",
+                    "met" if med <= 10 else "not met"])  # fmt: skip
+        out.append(["`fast`: every seed solved within 30 s", f"max {worst:.1f} s",
+                    "met" if worst <= 30 else "not met"])  # fmt: skip
+    if "sample_efficient" in rows:
+        frames = [r["frames"] for r in solved("sample_efficient")]
+        med = statistics.median(frames) if frames else float("inf")
+        out.append(["`sample_efficient`: median frames to solved <= 5,000", f"{med:,.0f}",
+                    "met" if med <= 5000 else "not met"])  # fmt: skip
+    for preset in rows:
+        stabs = [r["stability"] for r in solved(preset) if r["stability"] is not None]
+        if stabs:
+            mean = statistics.mean(stabs)
+            out.append([f"stability after the first solve >= 0.9 (`{preset}`)", f"{mean:.2f}",
+                        "met" if mean >= 0.9 else "not met"])  # fmt: skip
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
@@ -114,6 +143,8 @@ def main() -> None:
                 "rows": summary,
             },
         }  # fmt: skip
+        if targets(rows):
+            tables["targets"] = {"columns": ["target", "measured", ""], "rows": targets(rows)}
         write_results(args.results, "time_to_solve.py", tables)
         print(f"results: {args.results}")
 
