@@ -10,15 +10,15 @@ STAMP := $(VENV)/.installed
 TORCH_SPEC := torch==2.14.1
 ARGS ?=
 
-.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations mutation model-error wheel-check docs
+.PHONY: venv train train-mimo report report-mimo test test-fast bench catalogue soak lint clean ablations mutation model-error results results-quick wheel-check docs
 
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet "$(TORCH_SPEC)"
-	$(PY) -m pip install --quiet -e ".[dev,docs,ray,sb3,pcgym]"
+	$(PY) -m pip install --quiet --no-cache-dir --upgrade pip
+	$(PY) -m pip install --quiet --no-cache-dir "$(TORCH_SPEC)"
+	$(PY) -m pip install --quiet --no-cache-dir -e ".[dev,docs,ray,sb3,pcgym]"
 	touch $(STAMP)
 
 train: $(STAMP)
@@ -54,10 +54,26 @@ bench: $(STAMP)
 catalogue: $(STAMP)
 	$(PY) benchmarks/catalogue.py $(ARGS)
 
-# Nominal- and family-trained controllers on the model-error grid, 3 seeds per plant
-# (docs/model_error.md; about 10 min a plant).
+# Nominal-trained, family-trained and family-trained GRU controllers on the model-error
+# grid, 3 seeds per plant (docs/model_error.md; about 10-25 min a plant, reusing the runs of
+# runs/model_error that finished), each written to its results file, then the pages.
 model-error: $(STAMP)
-	for p in fopdt sopdt paper_machine; do $(PY) benchmarks/model_error.py --plant $$p $(ARGS) || exit 1; done
+	for p in fopdt sopdt paper_machine; do $(PY) benchmarks/model_error.py --plant $$p \
+		--kinds nominal robust memory --results docs/results/model_error_$$p.json $(ARGS) || exit 1; done
+	$(PY) tools/results_pages.py
+
+# Every study with a results file (docs/results/), re-run on this machine, then the pages
+# regenerated from the files (tools/results_pages.py); `results-quick` the cheap ones.
+results: model-error
+	$(PY) benchmarks/time_to_solve.py --results docs/results/time_to_solve.json
+	$(PY) tools/results_pages.py
+
+results-quick: $(STAMP)
+	$(PY) benchmarks/time_to_solve.py --presets fast --seeds 0 1 2 --stability 0 \
+		--results docs/results/time_to_solve_quick.json
+	$(PY) benchmarks/model_error.py --plant paper_machine --kinds nominal robust memory \
+		--results docs/results/model_error_paper_machine.json
+	$(PY) tools/results_pages.py
 
 # 30 minutes of MIMO training with periodic checkpoints; memory and checkpoints watched.
 soak: $(STAMP)

@@ -1,6 +1,7 @@
 """Plant-steps per second of ProcessControlEnv against a bare torch loop doing the same math.
 
 Run:  python benchmarks/env_throughput.py [--steps 200] [--batches 1 64 4096 65536]
+      [--results docs/results/env_throughput.json]
 
 For each batch size N it times, in the same process:
 - ``bare``: a plain torch loop with the env's per-step math (clip, state update,
@@ -17,13 +18,18 @@ The target is ``env.step / bare <= 2`` at N = 4096.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import torch
 from tensordict.nn import TensorDictModule
 
 from torchrl_pc.envs import ProcessControlEnv
 from torchrl_pc.plants import paper_machine
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 
 def bare_loop(n: int, steps: int, u: torch.Tensor, resets: bool = False) -> float:
@@ -87,6 +93,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 4096, 65536])
     parser.add_argument("--repeats", type=int, default=3, help="best of this many timings")
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     torch.manual_seed(0)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, {args.steps} steps")
@@ -95,6 +102,7 @@ def main() -> None:
         f"{'bare+reset /s':>15} | {'rollout steps/s':>15} | {'ratio':>6}"
     )
     print("-" * 98)
+    rows = []
     for n in args.batches:
         u = torch.rand(n, 1) * 100.0
         steps = args.steps if n < 65536 else max(args.steps // 4, 20)
@@ -107,6 +115,16 @@ def main() -> None:
             f"{n:>7} | {rate(tb):>13.3e} | {rate(ts):>16.3e} | {ts / tb:>5.2f}x | "
             f"{rate(tbr):>15.3e} | {rate(tr):>15.3e} | {tr / tbr:>5.2f}x"
         )
+        rows.append([n, f"{rate(tb):.3e}", f"{rate(ts):.3e}", f"{ts / tb:.2f}x",
+                     f"{rate(tbr):.3e}", f"{rate(tr):.3e}", f"{tr / tbr:.2f}x"])  # fmt: skip
+    if args.results is not None:
+        head = ["N", "bare steps/s", "env.step steps/s", "ratio", "bare+reset steps/s",
+                "rollout steps/s", "ratio"]  # fmt: skip
+        threads = torch.get_num_threads()
+        note = f"torch threads {threads}, {args.steps} steps, best of {args.repeats}"
+        tables = {"throughput": {"columns": head, "rows": rows, "notes": [note]}}
+        write_results(args.results, "env_throughput.py", tables)
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":

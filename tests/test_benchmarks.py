@@ -129,6 +129,15 @@ def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames(tmp_pat
     assert [[str(v) for v in r] for r in tables["runs"]["rows"]] == runs
 
 
+def test_env_throughput_benchmark_runs_and_writes_its_results(tmp_path):
+    out = _bench("env_throughput.py", "--steps", "5", "--batches", "1", "8", "--repeats", "1",
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = json.loads((tmp_path / "r.json").read_text())["tables"]["throughput"]["rows"]
+    assert [r[0] for r in rows] == [1, 8] and all(r[3].endswith("x") for r in rows)
+    assert any(line.split()[0] == "8" and rows[1][2] in line for line in out.stdout.splitlines())
+
+
 def test_family_step_benchmark_runs():
     out = _bench("family_step.py", "--batches", "8", "--steps", "5", "--repeats", "1")
     assert out.returncode == 0, out.stderr[-3000:]
