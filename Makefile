@@ -69,6 +69,7 @@ results: model-error
 	$(PY) tools/results_pages.py
 
 results-quick: $(STAMP)
+	$(PY) benchmarks/env_throughput.py --results docs/results/env_throughput.json
 	$(PY) benchmarks/time_to_solve.py --presets fast --seeds 0 1 2 --stability 0 \
 		--results docs/results/time_to_solve_quick.json
 	$(PY) benchmarks/model_error.py --plant paper_machine --kinds nominal robust memory \

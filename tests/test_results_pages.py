@@ -1,0 +1,91 @@
+"""The measured tables of the docs are generated from results files, in sync with them,
+stamped with a commit of this history, and flagged when the code they measured moved on."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+sys.path.insert(0, str(ROOT / "tools"))
+import results_pages  # noqa: E402  (tools/results_pages.py)
+
+GIT = (ROOT / ".git").exists()
+
+
+def _results_files():
+    return sorted((ROOT / "docs" / "results").glob("*.json"))
+
+
+def test_every_generated_table_is_in_sync_with_its_results_file():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "results_pages.py"), "--check"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    used = {file for page in results_pages.pages() for file, _, _ in results_pages.blocks(page)}
+    files = {f"docs/results/{p.name}" for p in _results_files()}
+    assert files and used == files  # every results file is on a page, every block has one
+
+
+@pytest.mark.skipif(not GIT, reason="not a git checkout: the commits cannot be checked")
+@pytest.mark.parametrize("path", _results_files(), ids=lambda p: p.name)
+def test_each_results_file_ran_on_a_commit_of_this_history(path):
+    p = json.loads(path.read_text())["provenance"]
+    assert results_pages.is_ancestor(p["commit"]), (path.name, p["commit"])
+    for key in ("command", "date", "cores", "machine", "torch", "torchrl", "dirty"):
+        assert key in p, (path.name, key)
+
+
+def _fake(commit: str, measures: list[str], dirty=False) -> dict:
+    return {
+        "provenance": {
+            "command": "python benchmarks/x.py",
+            "commit": commit,
+            "date": "d",
+            "cores": 2,
+            "machine": "m",
+            "torch": "t",
+            "torchrl": "r",
+            "dirty": dirty,
+        },  # fmt: skip
+        "measures": measures,
+        "tables": {"t": {"columns": ["a", "b"], "rows": [["1", "x|y"]], "notes": ["n"]}},
+    }
+
+
+@pytest.mark.skipif(not GIT, reason="not a git checkout: staleness is not decided")
+def test_a_table_is_flagged_stale_when_the_code_it_measured_changed():
+    first = subprocess.run(["git", "rev-list", "--max-parents=0", "HEAD"], cwd=ROOT,
+                           capture_output=True, text=True).stdout.split()[0]  # fmt: skip
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
+                          text=True).stdout.strip()  # fmt: skip
+    old = results_pages.render(_fake(first, ["torchrl_pc"]), "f.json", "t")
+    assert "**Stale**: `torchrl_pc` changed after commit" in old
+    now = results_pages.render(_fake(head, ["torchrl_pc"]), "f.json", "t")
+    assert "Stale" not in now and "| 1 | x\\|y |" in now and "- n" in now
+    dirty = results_pages.render(_fake(head, ["torchrl_pc"], dirty=True), "f.json", "t")
+    assert "**Measured on uncommitted changes** of `torchrl_pc`" in dirty
+    with pytest.raises(SystemExit, match="no table 'u'"):
+        results_pages.render(_fake(head, ["torchrl_pc"]), "f.json", "u")
+
+
+def test_a_hand_edit_inside_a_block_is_caught(tmp_path, monkeypatch):
+    page = tmp_path / "docs" / "p.md"
+    page.parent.mkdir()
+    (tmp_path / "r.json").write_text(json.dumps(_fake("0" * 40, ["x"])))
+    page.write_text("intro\n<!-- results: r.json t -->\nold\n<!-- /results -->\nend\n")
+    monkeypatch.setattr(results_pages, "ROOT", tmp_path)
+    assert results_pages.pages() == [page]
+    assert results_pages.update(page) and not results_pages.update(page)  # written, then in sync
+    text = page.read_text()
+    assert text.startswith("intro\n<!-- results: r.json t -->\n| a | b |") and text.endswith(
+        "<!-- /results -->\nend\n"
+    )
+    page.write_text(text.replace("| 1 |", "| 2 |"))
+    ((file, table, body),) = results_pages.blocks(page)
+    assert body != results_pages.render(json.loads((tmp_path / file).read_text()), file, table)
