@@ -36,7 +36,10 @@ def test_every_generated_table_is_in_sync_with_its_results_file():
 @pytest.mark.parametrize("path", _results_files(), ids=lambda p: p.name)
 def test_each_results_file_ran_on_a_commit_of_this_history(path):
     p = json.loads(path.read_text())["provenance"]
-    assert results_pages.is_ancestor(p["commit"]), (path.name, p["commit"])
+    ancestor = results_pages.is_ancestor(p["commit"])
+    if ancestor is None:
+        pytest.skip("a shallow clone without the commit the results ran on")
+    assert ancestor, (path.name, p["commit"])
     for key in ("command", "date", "cores", "machine", "torch", "torchrl", "dirty"):
         assert key in p, (path.name, key)
 

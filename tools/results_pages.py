@@ -53,11 +53,15 @@ def changed_since(commit: str, paths: list[str]) -> bool | None:
 
 
 def is_ancestor(commit: str) -> bool | None:
-    """Whether ``commit`` is an ancestor of HEAD (None outside a git checkout)."""
-    out = _git("merge-base", "--is-ancestor", commit, "HEAD")
-    if out is None or _git("rev-parse", "HEAD").returncode != 0:
+    """Whether ``commit`` is an ancestor of HEAD (None outside a git checkout, or in a
+    shallow clone that does not hold it)."""
+    head = _git("rev-parse", "HEAD")
+    if head is None or head.returncode != 0:
         return None
-    return out.returncode == 0
+    if _git("cat-file", "-e", f"{commit}^{{commit}}").returncode != 0:
+        shallow = _git("rev-parse", "--is-shallow-repository").stdout.strip() == "true"
+        return None if shallow else False
+    return _git("merge-base", "--is-ancestor", commit, "HEAD").returncode == 0
 
 
 def _cell(v) -> str:
