@@ -1,6 +1,7 @@
 """Time per DDPG update against a bare PyTorch DDPG update on the same networks and batch.
 
 Run:  python benchmarks/update_cost.py [--updates 300] [--repeats 3] [--batch 128]
+      [--results docs/results/update_cost.json]
 
 For the ``fast`` networks (64-64, no batch norm) and the paper's 400-300 with batch norm
 on actor and critic, on the paper machine, it times in one process:
@@ -31,7 +32,9 @@ from __future__ import annotations
 import argparse
 import copy
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import torch
 
@@ -42,6 +45,9 @@ from torchrl_pc.plants import paper_machine
 from torchrl_pc.training.builders import make_optimizers, make_replay_buffer
 from torchrl_pc.training.config import ReplayConfig
 from torchrl_pc.training.learner import REPLAY_KEYS
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 NETS = {
     "fast 64-64": AgentConfig(),
@@ -115,12 +121,14 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=300)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--batch", type=int, default=128)
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, batch {args.batch}")
     print(
         f"{'networks':<20} {'project ms':>11} {'given batch ms':>15} {'before ms':>10} "
         f"{'bare ms':>8} {'project/bare':>13} {'given/bare':>11} {'before/bare':>12}"
     )
+    rows = []
     for name, cfg in NETS.items():
         t = measure(cfg, args)
         print(
@@ -129,6 +137,17 @@ def main() -> None:
             f"{t['given'] / t['bare']:>10.2f}x {t['before'] / t['bare']:>11.2f}x",
             flush=True,
         )
+        times = [f"{t[k]:.3f}" for k in ("project", "given", "before", "bare")]
+        ratios = [f"{t[k] / t['bare']:.2f}x" for k in ("project", "given", "before")]
+        rows.append([name, *times, *ratios])
+    if args.results is not None:
+        head = ["networks", "project ms", "given batch ms", "before ms", "bare ms",
+                "project/bare", "given/bare", "before/bare"]  # fmt: skip
+        note = (f"torch threads {torch.get_num_threads()}, batch {args.batch}, median of "
+                f"{args.repeats} x {args.updates} updates after a warm-up")  # fmt: skip
+        tables = {"updates": {"columns": head, "rows": rows, "notes": [note]}}
+        write_results(args.results, "update_cost.py", tables)
+        print(f"results: {args.results}")
 
 
 def measure(cfg: AgentConfig, args) -> dict[str, float]:

@@ -58,12 +58,16 @@ def test_soak_benchmark_runs(tmp_path):
     assert "every checkpoint loadable: True" in out.stdout
 
 
-def test_update_cost_benchmark_runs():
-    out = _bench("update_cost.py", "--updates", "3", "--repeats", "1", "--batch", "32")
+def test_update_cost_benchmark_runs(tmp_path):
+    out = _bench("update_cost.py", "--updates", "3", "--repeats", "1", "--batch", "32",
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     for name in ("fast 64-64", "paper 400-300 + BN"):
         assert name in out.stdout
     assert out.stdout.count("x") >= 4  # both ratios on both rows
+    rows = json.loads((tmp_path / "r.json").read_text())["tables"]["updates"]["rows"]
+    assert [r[0] for r in rows] == ["fast 64-64", "paper 400-300 + BN"]
+    assert all(r[2] in out.stdout and r[6].endswith("x") for r in rows)
 
 
 def test_compare_pcgym_benchmark_runs():
