@@ -2,6 +2,7 @@
 
 Run:  python benchmarks/catalogue.py [--plants fopdt sopdt ...] [--seeds 0 1 2]
       [--max-wall 600] [--frames 1500000] [--out runs/catalogue]
+      [--results docs/results/catalogue.json]
 
 For each plant and seed it trains ``recipes/ddpg_siso.py plant=<name>`` with the
 recipe defaults (bounds are the only per-plant settings, and they live in the
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 from pathlib import Path
 
 from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
@@ -37,6 +39,9 @@ from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import PLANTS
 from torchrl_pc.run_record import RunRecord
 from torchrl_pc.training import compose_recipe, train
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 DEFAULT_PLANTS = [p for p in PLANTS if p not in PAPER_PLANTS]
 
@@ -83,6 +88,7 @@ def main() -> None:
     parser.add_argument(
         "--evaluate-only", action="store_true", help="re-evaluate the runs under --out"
     )
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     taken = [
         d
@@ -116,6 +122,9 @@ def main() -> None:
         _print_row(name, per_seed)
     print()
     print(_table(rows))
+    if args.results is not None:
+        write_results(args.results, "catalogue.py", _tables(rows))
+        print(f"results: {args.results}")
 
 
 def _med(xs):
@@ -157,41 +166,48 @@ def _print_row(name, per_seed) -> None:
     print(json.dumps(r), flush=True)
 
 
+def _tables(rows) -> dict:
+    """The two tables of docs/benchmarks/catalogue.md: against the MPC and SIMC PI, and
+    against the best baseline of each scenario."""
+    plants, best = [], []
+    for name, per_seed in rows:
+        r = _row(name, per_seed)
+        plants.append([
+            name, r["solved"], f"{r['wall']:.0f}", f"{r['frames']:.0f}",
+            f"{r['nominal']:.2f} ({r['nominal'] / r['nominal_mpc']:.2f}x)",
+            f"{r['noise']:.2f} ({r['noise'] / r['noise_mpc']:.2f}x)",
+            f"{r['d_in']:.2f} ({r['d_in'] / r['d_in_pi']:.2f}x)",
+            f"{r['d_out']:.2f} ({r['d_out'] / r['d_out_pi']:.2f}x)",
+        ])  # fmt: skip
+        best.append([name] + [
+            f"{r[k] / r[k + '_best']:.2f}x {r[k + '_best_name']} ({r[k + '_best']:.3g})"
+            for k in ("nominal", "noise", "d_in", "d_out")
+        ])  # fmt: skip
+    return {
+        "plants": {
+            "columns": ["plant", "solved", "median s", "median frames", "nominal IAE (x MPC)",
+                        "noise IAE (x MPC)", "input-load IAE (x SIMC PI)",
+                        "output-load IAE (x SIMC PI)"],
+            "rows": plants,
+        },
+        "best": {
+            "columns": ["plant", "nominal", "output noise", "input load", "output load"],
+            "rows": best,
+            "notes": ["learned IAE / the best baseline's IAE, and which baseline that is"],
+        },
+    }  # fmt: skip
+
+
 def _table(rows) -> str:
-    head = (
-        "| plant | solved | median s | median frames | nominal IAE (x MPC) | noise IAE (x MPC) "
-        "| input-load IAE (x SIMC PI) | output-load IAE (x SIMC PI) |\n"
-        "|---|---|---|---|---|---|---|---|"
-    )
-    lines = [head]
-    for name, per_seed in rows:
-        r = _row(name, per_seed)
-        lines.append(
-            f"| {name} | {r['solved']} | {r['wall']:.0f} | {r['frames']:.0f} "
-            f"| {r['nominal']:.2f} ({r['nominal'] / r['nominal_mpc']:.2f}x) "
-            f"| {r['noise']:.2f} ({r['noise'] / r['noise_mpc']:.2f}x) "
-            f"| {r['d_in']:.2f} ({r['d_in'] / r['d_in_pi']:.2f}x) "
-            f"| {r['d_out']:.2f} ({r['d_out'] / r['d_out_pi']:.2f}x) |"
-        )
-    lines += [
-        "",
-        "Against the best baseline of each scenario (learned IAE / best baseline's IAE, and "
-        "which baseline that is):",
-        "",
-        "| plant | nominal | output noise | input load | output load |",
-        "|---|---|---|---|---|",
-    ]
-    for name, per_seed in rows:
-        r = _row(name, per_seed)
-        lines.append(
-            f"| {name} | "
-            + " | ".join(
-                f"{r[k] / r[k + '_best']:.2f}x {r[k + '_best_name']} ({r[k + '_best']:.3g})"
-                for k in ("nominal", "noise", "d_in", "d_out")
-            )
-            + " |"
-        )
-    return "\n".join(lines)
+    t = _tables(rows)
+
+    def md(table):
+        out = ["| " + " | ".join(table["columns"]) + " |", "|---" * len(table["columns"]) + "|"]
+        return out + ["| " + " | ".join(r) + " |" for r in table["rows"]]
+
+    lines = md(t["plants"]) + ["", "Against the best baseline of each scenario (learned IAE / "
+                               "best baseline's IAE, and which baseline that is):", ""]  # fmt: skip
+    return "\n".join(lines + md(t["best"]))
 
 
 if __name__ == "__main__":

@@ -34,11 +34,17 @@ def test_catalogue_benchmark_runs(tmp_path):
         "20",
         "--out",
         str(tmp_path),
+        "--results",
+        str(tmp_path / "r.json"),
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| delay_dominant | " in out.stdout and "x MPC" in out.stdout
     assert "Against the best baseline of each scenario" in out.stdout
     assert (tmp_path / "delay_dominant_s0" / "policy.onnx").is_file()
+    tables = json.loads((tmp_path / "r.json").read_text())["tables"]
+    row = tables["plants"]["rows"][0]
+    assert row[0] == "delay_dominant" and "| " + " | ".join(row) + " |" in out.stdout
+    assert tables["best"]["rows"][0][0] == "delay_dominant"
 
 
 @pytest.mark.slow
