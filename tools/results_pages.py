@@ -135,6 +135,9 @@ def main() -> int:
     stale = []
     for page in pages():
         for file, table, body in blocks(page):
+            if not (ROOT / file).is_file():
+                where = page.relative_to(ROOT)
+                raise SystemExit(f"{where}: no results file {file} (run its command)")
             results = json.loads((ROOT / file).read_text())
             if args.check and body != render(results, file, table):
                 stale.append(f"{page.relative_to(ROOT)}: {file} {table}")
