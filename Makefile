@@ -70,10 +70,14 @@ results: model-error
 
 results-quick: $(STAMP)
 	$(PY) benchmarks/env_throughput.py --results docs/results/env_throughput.json
+	$(PY) benchmarks/update_cost.py --results docs/results/update_cost.json
 	$(PY) benchmarks/time_to_solve.py --presets fast --seeds 0 1 2 --stability 0 \
 		--results docs/results/time_to_solve_quick.json
 	$(PY) benchmarks/model_error.py --plant paper_machine --kinds nominal robust memory \
 		--results docs/results/model_error_paper_machine.json
+	rm -rf runs/results_quick/catalogue
+	$(PY) benchmarks/catalogue.py --plants fopdt --seeds 0 --out runs/results_quick/catalogue \
+		--results docs/results/catalogue_quick.json
 	$(PY) tools/results_pages.py
 
 # 30 minutes of MIMO training with periodic checkpoints; memory and checkpoints watched.
