@@ -42,11 +42,16 @@ def _git(*args: str) -> subprocess.CompletedProcess | None:
         return None
 
 
+def _has_commit(commit: str) -> bool:
+    """Whether the checkout holds ``commit`` (False outside a git checkout)."""
+    known = _git("cat-file", "-e", f"{commit}^{{commit}}")
+    return known is not None and known.returncode == 0
+
+
 def changed_since(commit: str, paths: list[str]) -> bool | None:
     """Whether ``paths`` changed between ``commit`` and HEAD (None: not a git checkout or
     an unknown commit)."""
-    known = _git("cat-file", "-e", f"{commit}^{{commit}}")
-    if known is None or known.returncode != 0:
+    if not _has_commit(commit):
         return None
     diff = _git("diff", "--quiet", commit, "HEAD", "--", *paths)
     return None if diff is None else diff.returncode != 0
@@ -58,7 +63,7 @@ def is_ancestor(commit: str) -> bool | None:
     head = _git("rev-parse", "HEAD")
     if head is None or head.returncode != 0:
         return None
-    if _git("cat-file", "-e", f"{commit}^{{commit}}").returncode != 0:
+    if not _has_commit(commit):
         shallow = _git("rev-parse", "--is-shallow-repository").stdout.strip() == "true"
         return None if shallow else False
     return _git("merge-base", "--is-ancestor", commit, "HEAD").returncode == 0
