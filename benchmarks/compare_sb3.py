@@ -1,7 +1,7 @@
 """Time to solved: this project's DDPG against Stable-Baselines3 TD3 and DDPG.
 
 Run:  python benchmarks/compare_sb3.py [--seeds 0 1 2] [--budget 300] [--noise 0.1]
-      [--algos TD3 DDPG] [--jobs 2] [--stability 5]
+      [--algos TD3 DDPG] [--jobs 2] [--stability 5] [--results docs/results/compare_sb3.json]
 
 Every run gets one CPU thread (`--jobs` runs at once, one per core) and the same wall
 budget. SB3 (the `sb3` extra: `pip install -e ".[sb3]"`) trains on this project's
@@ -17,8 +17,9 @@ its stability) or at the budget. This project's rows: `recipes/ddpg_siso.py` def
 
 Prints one row per run and a table: seeds solved, median wall time and plant steps to
 solved, stability, final IAE, and the ratio of wall times against the faster SB3
-algorithm. Targets: the defaults >= 50x faster than the faster SB3 algorithm;
-`sample_efficient` <= 3,000 plant steps median, fewer than SB3.
+algorithm; ``--results`` writes them to a results file for the docs page
+(``tools/results_pages.py``). Targets: the defaults >= 50x faster than the faster SB3
+algorithm; `sample_efficient` <= 3,000 plant steps median, fewer than SB3.
 """
 
 from __future__ import annotations
@@ -27,8 +28,13 @@ import argparse
 import importlib.util
 import multiprocessing as mp
 import statistics
+import sys
 import tempfile
 import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 
 def run_ours(preset: str, seed: int, budget: float, stability: int) -> dict:
@@ -113,6 +119,77 @@ def run_sb3(algo: str, seed: int, budget: float, stability: int, noise: float) -
     }
 
 
+RUN_COLUMNS = ["run", "seed", "solved", "wall s", "plant steps", "stability", "final IAE"]
+SUMMARY_COLUMNS = ["run", "solved", "median wall s to solved", "median plant steps to solved",
+                   "stability", "final IAE", "faster than the faster SB3"]  # fmt: skip
+
+
+def _median(xs):
+    return statistics.median(xs) if xs else float("nan")
+
+
+def _sb3_medians(rows: dict, key: str) -> dict[str, float]:
+    """Each SB3 run name that solved a seed: the median of ``key`` over its solved seeds."""
+    return {
+        name: _median([r[key] for r in rs if r["solved"]])
+        for name, rs in rows.items()
+        if name.startswith("SB3") and any(r["solved"] for r in rs)
+    }
+
+
+def _faster_sb3(rows: dict) -> str | None:
+    """The SB3 run name with the smallest median wall time to solved (None: none solved)."""
+    walls = _sb3_medians(rows, "wall_s")
+    return min(walls, key=walls.get) if walls else None
+
+
+def summarize(rows: dict) -> tuple[list[list], str | None]:
+    """One summary row per run name (medians over its solved seeds, the seeds' own values
+    in brackets) and the name of the faster SB3 run."""
+    best = _faster_sb3(rows)
+    best_wall = _median([r["wall_s"] for r in rows[best] if r["solved"]]) if best else None
+    out = []
+    for name, rs in rows.items():
+        ok = [r for r in rs if r["solved"]]
+        walls = [r["wall_s"] for r in ok]
+        steps = [r["steps"] for r in ok]
+        stabs = [r["stability"] for r in ok if r["stability"] is not None]
+        missed = [str(r["seed"]) for r in rs if not r["solved"]]
+        each = ", ".join(f"{w:.1f}" for w in walls)
+        if missed:
+            each += ("; " if each else "") + f"seed {', '.join(missed)} not solved"
+        ratio = f"{best_wall / _median(walls):.1f}x" if ok and best_wall else "-"
+        out.append([
+            name, f"{len(ok)}/{len(rs)}", f"{_median(walls):.1f} ({each})" if ok else "-",
+            f"{_median(steps):,.0f} ({', '.join(f'{s:,}' for s in steps)})" if ok else "-",
+            f"{_median(stabs):.2f}" if stabs else "-", f"{_median([r['iae'] for r in rs]):.3g}",
+            ratio,
+        ])  # fmt: skip
+    return out, best
+
+
+def targets(rows: dict, best: str | None) -> list[list[str]]:
+    """The benchmark's targets (module docstring) against the runs."""
+    out = []
+    fast = [r for r in rows.get("torchrl-pc fast", []) if r["solved"]]
+    target = "defaults (`fast`) >= 50x faster to solved than the faster SB3"
+    if fast and best:
+        best_wall = _median([r["wall_s"] for r in rows[best] if r["solved"]])
+        ratio = best_wall / _median([r["wall_s"] for r in fast])
+        out.append([target, f"{ratio:.1f}x", "met" if ratio >= 50 else "not met"])
+    elif fast and any(n.startswith("SB3") for n in rows):
+        out.append([target, "SB3 solved no seed within the budget", "not measured"])
+    eff = [r["steps"] for r in rows.get("torchrl-pc sample_efficient", []) if r["solved"]]
+    if eff:
+        med = _median(eff)
+        sb3 = min(_sb3_medians(rows, "steps").values(), default=None)
+        ok = med <= 3000 and (sb3 is None or med < sb3)
+        fewer = "" if sb3 is None else f" (SB3's fewest: {sb3:,.0f})"
+        out.append(["`sample_efficient` <= 3,000 median plant steps, fewer than SB3",
+                    f"{med:,.0f}{fewer}", "met" if ok else "not met"])  # fmt: skip
+    return out
+
+
 def _job(job):
     name, fn, args = job
     kind = {"ours": run_ours, "sb3": run_sb3}[fn]
@@ -128,6 +205,7 @@ def main() -> None:
     parser.add_argument("--presets", nargs="+", default=["fast", "sample_efficient"])
     parser.add_argument("--stability", type=int, default=5)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     jobs = [(f"torchrl-pc {p}", "ours", (p, s, args.budget, args.stability))
             for p in args.presets for s in args.seeds]  # fmt: skip
@@ -138,9 +216,13 @@ def main() -> None:
         print("Stable-Baselines3 is not installed (pip install -e '.[sb3]'): its rows are left out")
         jobs = [j for j in jobs if j[1] != "sb3"]
     rows: dict[str, list[dict]] = {}
+    runs = []
     with mp.get_context("spawn").Pool(args.jobs) as pool:
         for name, a, r in pool.imap(_job, jobs):
-            rows.setdefault(name, []).append(r)
+            rows.setdefault(name, []).append({"seed": a[1], **r})
+            runs.append([name, a[1], r["solved"], f"{r['wall_s']:.1f}", r["steps"],
+                         "-" if r["stability"] is None else f"{r['stability']:.2f}",
+                         f"{r['iae']:.3g}"])  # fmt: skip
             stab = "-" if r["stability"] is None else f"{r['stability']:.2f}"
             print(
                 f"{name:<28} seed {a[1]}: solved {r['solved']}, {r['wall_s']:.1f} s, "
@@ -148,26 +230,28 @@ def main() -> None:
                 flush=True,
             )
 
-    def med(xs):
-        return statistics.median(xs) if xs else float("nan")
-
-    sb3_best = min((med([r["wall_s"] for r in rs if r["solved"]]) for n, rs in rows.items()
-                    if n.startswith("SB3") and any(r["solved"] for r in rs)),
-                   default=float("nan"))  # fmt: skip
+    summary, best = summarize(rows)
     print(f"\none thread per run, {args.budget:.0f} s budget, seeds {args.seeds}\n")
-    print(
-        "| run | solved | median wall s to solved | median plant steps to solved | "
-        "stability | final IAE | faster than the faster SB3 |\n|---|---|---|---|---|---|---|"
-    )
-    for name, rs in rows.items():
-        ok = [r for r in rs if r["solved"]]
-        stabs = [r["stability"] for r in ok if r["stability"] is not None]
-        w = med([r["wall_s"] for r in ok])
-        ratio = f"{sb3_best / w:.1f}x" if ok and sb3_best == sb3_best else "-"
-        print(
-            f"| {name} | {len(ok)}/{len(rs)} | {w:.1f} | {med([r['steps'] for r in ok]):.0f} | "
-            f"{med(stabs):.2f} | {med([r['iae'] for r in rs]):.3g} | {ratio} |"
-        )
+    print("| " + " | ".join(SUMMARY_COLUMNS) + " |\n" + "|---" * len(SUMMARY_COLUMNS) + "|")
+    for row in summary:
+        print("| " + " | ".join(str(c) for c in row) + " |")
+    if args.results is not None:
+        tables = {
+            "runs": {"columns": RUN_COLUMNS, "rows": runs},
+            "summary": {
+                "columns": SUMMARY_COLUMNS,
+                "rows": summary,
+                "notes": [
+                    f"One torch thread per run, {args.budget:.0f} s wall budget per run, "
+                    f"seeds {', '.join(map(str, args.seeds))}; in brackets the seeds' own "
+                    f"values; the last column: the median wall time of the faster SB3 "
+                    f"algorithm ({best or 'none solved'}) over the run's."
+                ],
+            },
+            "targets": {"columns": ["target", "measured", ""], "rows": targets(rows, best)},
+        }
+        write_results(args.results, "compare_sb3.py", tables, data=rows)
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":
