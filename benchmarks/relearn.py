@@ -1,7 +1,7 @@
 """Online re-learning after the journal's plant change (gain x2), in plant time.
 
 Run:  python benchmarks/relearn.py [--seeds 0 1 2] [--probe-frames 32] [--noise 0.01]
-      [--model-free] [--figure docs/figures/relearn.png]
+      [--model-free] [--figure docs/figures/relearn.png] [--results docs/results/relearn.json]
 
 For each seed: train the paper machine with the recipe defaults (`fast`), double the
 plant's gain, then re-learn with one plant, where every frame is one plant second:
@@ -16,7 +16,8 @@ plant's gain, then re-learn with one plant, where every frame is one plant secon
 
 Prints a table of the plant seconds until the criterion holds again on the changed
 plant (and the compute spent), and with `--figure` plots output, input and the
-criterion's IAE through the change for the first seed.
+criterion's IAE through the change for the first seed; ``--results`` writes the table to a
+results file for the docs page (``tools/results_pages.py``).
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ from torchrl_pc.evaluation.report import deployed_controller
 from torchrl_pc.training import compose_recipe, load_policy, make_plant_from_config, train
 from torchrl_pc.training.config import make_config
 from torchrl_pc.training.relearn import relearn
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 CHANGE = "plant.gain_scale=2"
 
@@ -154,6 +158,7 @@ def main() -> None:
     parser.add_argument("--model-free", action="store_true")
     parser.add_argument("--max-frames", type=int, default=8192)
     parser.add_argument("--figure", type=Path, default=None)
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     rows: dict[str, list[dict]] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -193,20 +198,25 @@ def main() -> None:
                 if args.figure and seed == args.seeds[0] and name.startswith("model-based, "):
                     if "noise" not in name:
                         figure(base, out, args.figure)
-    print(
-        "\n| re-learning (one plant, gain x2) | seeds solved | plant s to the criterion (per seed) "
-        "| median | compute s (median) |\n|---|---|---|---|---|"
-    )
+    columns = ["re-learning, one plant, gain x2", "seeds solved",
+               f"plant s to the criterion (seeds {', '.join(map(str, args.seeds))})",
+               "median", "compute s (median)"]  # fmt: skip
+    table = []
     for name, rs in rows.items():
         ok = [r["plant_s"] for r in rs if r["solved"]]
         per = ", ".join(
             f"{r['plant_s']:.0f}" if r["solved"] else f">{r['plant_s']:.0f}" for r in rs
         )
         med = f"{statistics.median(ok):.0f}" if ok else "-"
-        print(
-            f"| {name} | {len(ok)}/{len(rs)} | {per} | {med} | "
-            f"{statistics.median(r['wall_s'] for r in rs):.0f} |"
-        )
+        table.append([name, f"{len(ok)}/{len(rs)}", per, med,
+                      f"{statistics.median(r['wall_s'] for r in rs):.0f}"])  # fmt: skip
+    print("\n| " + " | ".join(columns) + " |\n" + "|---" * len(columns) + "|")
+    for row in table:
+        print("| " + " | ".join(row) + " |")
+    if args.results is not None:
+        tables = {"relearn": {"columns": columns, "rows": table}}
+        write_results(args.results, "relearn.py", tables, data=rows)
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":
