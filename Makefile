@@ -64,8 +64,16 @@ model-error: $(STAMP)
 
 # Every study with a results file (docs/results/), re-run on this machine, then the pages
 # regenerated from the files (tools/results_pages.py); `results-quick` the cheap ones.
-results: model-error
+results: model-error ablations
 	$(PY) benchmarks/time_to_solve.py --results docs/results/time_to_solve.json
+	$(PY) benchmarks/compare_sb3.py --seeds 0 1 2 --budget 300 --jobs 2 \
+		--results docs/results/compare_sb3.json
+	$(PY) benchmarks/relearn.py --seeds 0 1 2 --noise 0.01 --model-free \
+		--figure docs/figures/relearn.png --results docs/results/relearn.json
+	$(PY) benchmarks/scaling.py --figure docs/figures/scaling.png --results docs/results/scaling.json
+	$(PY) benchmarks/profile_training.py --frames 16384 --results docs/results/profile_training.json
+	$(PY) benchmarks/profile_training.py --frames 16384 --set loss.implementation=torchrl \
+		--results docs/results/profile_training_torchrl.json
 	$(PY) tools/results_pages.py
 
 results-quick: $(STAMP)
@@ -109,5 +117,6 @@ clean:
 	rm -rf $(VENV) outputs runs wandb .pytest_cache mutants build dist site
 
 ablations: $(STAMP)
-	ABLATION_FIGURE=docs/figures/ablation_curves.png \
+	ABLATION_FIGURE=docs/figures/ablation_curves.png ABLATION_RESULTS=docs/results/ablations.json \
 		$(PY) notebooks/execute.py notebooks/ablations.ipynb
+	$(PY) tools/results_pages.py

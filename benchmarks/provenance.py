@@ -12,13 +12,20 @@ import platform
 import subprocess
 import sys
 from datetime import date
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]  # git runs here, whatever the caller's directory
 
 
 def commit() -> str:
     """The checkout's short commit hash, or ``"unknown"`` outside a git checkout."""
     try:
         out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=ROOT,
         )
         return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
@@ -33,19 +40,21 @@ def dirty(paths) -> bool:
             capture_output=True,
             text=True,
             check=True,
+            cwd=ROOT,
         )
         return bool(out.stdout.strip())
     except (OSError, subprocess.CalledProcessError):
         return False
 
 
-def stamp(script: str) -> dict:
-    """The provenance entries of a results file written by ``benchmarks/<script>``."""
+def stamp(script: str, command: str | None = None) -> dict:
+    """The provenance entries of a results file written by ``benchmarks/<script>`` (or by
+    ``command``, where the run was not started as that script)."""
     import torch
     import torchrl
 
     return {
-        "command": " ".join(["python", f"benchmarks/{script}", *sys.argv[1:]]),
+        "command": command or " ".join(["python", f"benchmarks/{script}", *sys.argv[1:]]),
         "commit": commit(),
         "date": date.today().isoformat(),
         "cores": os.cpu_count(),
@@ -55,17 +64,20 @@ def stamp(script: str) -> dict:
     }
 
 
-def write_results(path, script: str, tables: dict, *, data=None, measures=None) -> None:
+def write_results(
+    path, script: str, tables: dict, *, data=None, measures=None, command=None
+) -> None:
     """Write the results file ``path`` of a run of ``benchmarks/<script>``.
 
     ``tables`` maps a table's name to ``{"columns": [...], "rows": [[...], ...]}`` (cells
     as the page shows them) and optionally ``"notes"`` (lines under it); ``data`` holds the
     raw numbers; ``measures`` the paths whose code the numbers measured (default: the
-    package and the script), from which ``tools/results_pages.py`` decides staleness.
+    package and the script), from which ``tools/results_pages.py`` decides staleness;
+    ``command`` the command that ran it, where it is not ``python benchmarks/<script>``.
     """
     measures = list(measures or ["torchrl_pc", f"benchmarks/{script}"])
     out = {
-        "provenance": {**stamp(script), "dirty": dirty(measures)},
+        "provenance": {**stamp(script, command), "dirty": dirty(measures)},
         "measures": measures,
         "tables": tables,
         "data": data,

@@ -92,3 +92,28 @@ def test_a_hand_edit_inside_a_block_is_caught(tmp_path, monkeypatch):
     page.write_text(text.replace("| 1 |", "| 2 |"))
     ((file, table, body),) = results_pages.blocks(page)
     assert body != results_pages.render(json.loads((tmp_path / file).read_text()), file, table)
+
+
+def test_a_notebook_is_stale_when_its_code_changed_not_its_outputs(tmp_path, monkeypatch):
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    def notebook(code: str, output: str) -> str:
+        cell = {"cell_type": "code", "source": [code], "outputs": [{"text": output}]}
+        return json.dumps({"cells": [{"cell_type": "markdown", "source": ["# n"]}, cell]})
+
+    def commit(code: str, output: str) -> str:
+        (tmp_path / "n.ipynb").write_text(notebook(code, output))
+        git("add", "n.ipynb")
+        git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True,
+                              text=True).stdout.strip()  # fmt: skip
+
+    git("init", "-q")
+    monkeypatch.setattr(results_pages, "ROOT", tmp_path)
+    measured = commit("x = 1", "")
+    commit("x = 1", "executed: 1")  # the run's outputs saved in place
+    assert results_pages.changed_since(measured, ["n.ipynb"]) is False
+    commit("x = 2", "executed: 1")
+    assert results_pages.changed_since(measured, ["n.ipynb"]) is True
+    assert results_pages.changed_since("0" * 40, ["n.ipynb"]) is None  # not in this history

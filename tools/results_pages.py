@@ -15,8 +15,9 @@ Run:  python tools/results_pages.py           # rewrite every marked block
 the commit they ran on: ``git diff --quiet <commit> HEAD -- <measures>`` fails, where
 ``measures`` are the results file's paths (the package and the benchmark script by
 default), or when they ran on uncommitted changes of those paths (``dirty``). The
-numbers then stay on the page, flagged, until the command is run again. Outside a git
-checkout nothing is flagged.
+numbers then stay on the page, flagged, until the command is run again. A notebook among
+the ``measures`` counts as changed when its code cells did (executing it in place rewrites
+its outputs, not its code). Outside a git checkout nothing is flagged.
 """
 
 from __future__ import annotations
@@ -48,13 +49,30 @@ def _has_commit(commit: str) -> bool:
     return known is not None and known.returncode == 0
 
 
+def _code_cells(rev: str, notebook: str) -> list[str] | None:
+    """The code cells' sources of ``notebook`` at ``rev`` (None where it does not exist)."""
+    shown = _git("show", f"{rev}:{notebook}")
+    if shown is None or shown.returncode != 0:
+        return None
+    cells = json.loads(shown.stdout)["cells"]
+    return ["".join(c["source"]) for c in cells if c["cell_type"] == "code"]
+
+
 def changed_since(commit: str, paths: list[str]) -> bool | None:
     """Whether ``paths`` changed between ``commit`` and HEAD (None: not a git checkout or
-    an unknown commit)."""
+    an unknown commit). A notebook counts as changed when its code cells did: executing
+    it rewrites only its outputs."""
     if not _has_commit(commit):
         return None
-    diff = _git("diff", "--quiet", commit, "HEAD", "--", *paths)
-    return None if diff is None else diff.returncode != 0
+    files = [p for p in paths if not p.endswith(".ipynb")]
+    if files:
+        diff = _git("diff", "--quiet", commit, "HEAD", "--", *files)
+        if diff is None:
+            return None
+        if diff.returncode != 0:
+            return True
+    notebooks = [p for p in paths if p.endswith(".ipynb")]
+    return any(_code_cells(commit, n) != _code_cells("HEAD", n) for n in notebooks)
 
 
 def is_ancestor(commit: str) -> bool | None:
