@@ -1,7 +1,7 @@
 """Where a training run's time goes: phases timed, then profiled with cProfile.
 
 Run:  python benchmarks/profile_training.py [--frames 16384] [--seed 0] [--top 25]
-      [--set key=value ...]
+      [--set key=value ...] [--results docs/results/profile_training.json]
 
 Builds a :class:`~torchrl_pc.training.run.TrainingRun` of the recipe defaults (paper
 machine) and drives its phases as :func:`torchrl_pc.training.loop.train` does (collect,
@@ -11,6 +11,9 @@ stopping at the first solve. Two passes of the same run (same seed):
 1. wall time per phase (no profiler attached), as shares of the total;
 2. the same under cProfile: the functions with the most own time (``tottime``), which
    say which layer (torch kernels, tensordict, TorchRL, this project) the time is in.
+
+``--results`` writes both (the phases and the ``--top`` functions) to a results file for
+the docs page (``tools/results_pages.py``).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import argparse
 import cProfile
 import io
 import pstats
+import sys
 import tempfile
 import time
 from collections import defaultdict
@@ -29,6 +33,9 @@ import torch
 from torchrl_pc.training import compose_recipe
 from torchrl_pc.training.config import make_config
 from torchrl_pc.training.run import TrainingRun
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 
 def drive(cfg, run_dir: Path) -> dict[str, float]:
@@ -66,6 +73,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--top", type=int, default=25)
     parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     composed = compose_recipe("ddpg_siso", [
         "logger.backend=none", f"seed={args.seed}", f"collector.total_frames={args.frames}",
@@ -79,23 +87,44 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         spent = drive(cfg, Path(d) / "plain")
         total = sum(spent.values())
+        phases = [[name, f"{s:.2f}", f"{100 * s / total:.0f} %"]
+                  for name, s in sorted(spent.items(), key=lambda kv: -kv[1])]  # fmt: skip
+        phases.append(["total", f"{total:.2f}", ""])
         print("\n| phase | s | share |\n|---|---|---|")
-        for name, s in sorted(spent.items(), key=lambda kv: -kv[1]):
-            print(f"| {name} | {s:.2f} | {100 * s / total:.0f} % |")
-        print(f"| total | {total:.2f} | |")
+        for row in phases:
+            print("| " + " | ".join(row) + " |")
         n_upd = cfg.collector.updates_per_batch * (args.frames // cfg.collector.frames_per_batch)
-        print(
-            f"\nper update: {1e3 * spent['update'] / n_upd:.2f} ms; per collected frame: "
+        per = (
+            f"per update: {1e3 * spent['update'] / n_upd:.2f} ms; per collected frame: "
             f"{1e6 * spent['collect'] / args.frames:.1f} us"
         )
+        print(f"\n{per}")
         prof = cProfile.Profile()
         prof.enable()
         drive(cfg, Path(d) / "profiled")
         prof.disable()
+    stats = pstats.Stats(prof).sort_stats("tottime")
     buf = io.StringIO()
     pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(args.top)
     print("\ncProfile, by own time (tottime):")
     print("\n".join(buf.getvalue().splitlines()[4:]))
+    if args.results is not None:
+        top = sorted(stats.get_stats_profile().func_profiles.items(),
+                     key=lambda kv: -kv[1].tottime)[: args.top]  # fmt: skip
+        tables = {
+            "phases": {
+                "columns": ["phase", "s", "share"],
+                "rows": phases,
+                "notes": [f"{args.frames:,} frames, {torch.get_num_threads()} threads. {per}."],
+            },
+            "profile": {
+                "columns": ["function", "calls", "own s", "cumulative s"],
+                "rows": [[f"`{name}` ({Path(f.file_name).name}:{f.line_number})", f.ncalls,
+                          f"{f.tottime:.3f}", f"{f.cumtime:.3f}"] for name, f in top],
+            },
+        }  # fmt: skip
+        write_results(args.results, "profile_training.py", tables)
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/scaling.py [--plants 1 4 16 64 256 1024 4096 16384 65536]
       [--states 1 2 4 8 16 32 64] [--train-plants 8 16 64 256 1024] [--train-states 1 2 4 8]
-      [--max-wall 120] [--figure docs/figures/scaling.png]
+      [--max-wall 120] [--figure docs/figures/scaling.png] [--results docs/results/scaling.json]
 
 Four measurements, each a table (and a panel of the figure):
 
@@ -16,6 +16,9 @@ Four measurements, each a table (and a panel of the figure):
    update-to-data ratio 1/8), paper machine, seed 0;
 4. the training throughput (frames/s) and whether it solved within `--max-wall`,
    against the state dimension (random stable plants, their plant-scaled criterion).
+
+``--results`` writes the four tables to a results file for the docs page
+(``tools/results_pages.py``).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from torchrl_pc.training.config import EnvConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from compare_pcgym import step_and_reset_time  # noqa: E402  (one timing loop)
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 
 def random_plant(n: int, seed: int = 0) -> LTIPlant:
@@ -99,6 +103,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--max-wall", type=float, default=120.0)
     p.add_argument("--figure", type=Path, default=None)
+    p.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = p.parse_args()
     torch.manual_seed(0)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}")
@@ -117,14 +122,15 @@ def main() -> None:
         plant = random_plant(k)
         width = make_environment(plant, EnvConfig(), num_envs=1).obs_dim
         t = step_time(plant, 4096, args.steps, args.repeats)
-        by_x.append((k, 4096 / t, 1e9 * t / 4096))
+        by_x.append((k, 4096 / t, 1e9 * t / 4096, width))
         print(f"| {k} | {width} | {4096 / t:.3g} | {1e9 * t / 4096:.3g} |")
 
     print("\n| plants (training) | frames per batch | solved | wall s to solved | frames to solved "
           "| frames/s |\n|---|---|---|---|---|---|")  # fmt: skip
-    by_train = []
+    by_train, fpbs = [], []
     for n in args.train_plants:
         fpb = max(256, 4 * n)
+        fpbs.append(fpb)
         s = train_run([f"env.num_envs={n}", f"collector.frames_per_batch={fpb}",
                        f"collector.updates_per_batch={fpb // 8}",
                        f"eval.every_frames={max(1024, fpb)}"], args.max_wall)  # fmt: skip
@@ -145,6 +151,41 @@ def main() -> None:
         rate = s["total_frames"] / s["total_wall_time_s"]
         by_train_x.append((k, s["solved"], s["wall_time_s"], s["frames"], rate))
         print(f"| {k} | {s['solved']} | {s['wall_time_s']:.1f} | {s['frames']} | {rate:.3g} |")
+
+    if args.results is not None:
+        tables = {
+            "plants": {
+                "columns": ["plants", "plant-steps/s", "ns per plant-step"],
+                "rows": [[f"{n:,}", f"{r:.2g}", f"{ns:,.3g}"] for n, r, ns in by_n],
+                "notes": [f"`step_and_maybe_reset` on the paper machine, best of {args.repeats} "
+                          f"x {args.steps} calls, {torch.get_num_threads()} threads."],
+            },
+            "states": {
+                "columns": ["plant states (random stable SISO, 4,096 plants)",
+                            "observation width (`observation: auto`)", "ns per plant-step"],
+                "rows": [[k, width, f"{ns:,.3g}"] for k, _, ns, width in by_x],
+            },
+            "training": {
+                "columns": ["plants (training, seed 0)", "frames per batch", "solved",
+                            "wall s to solved", "frames to solved", "training frames/s"],
+                "rows": [[f"{n:,}", f"{fpb:,}", ok, f"{w:.1f}", f"{f:,}", f"{rate:,.0f}"]
+                         for (n, ok, w, f, rate), fpb in zip(by_train, fpbs, strict=True)],
+                "notes": ["Updates per batch = frames per batch / 8 (the defaults' "
+                          f"update-to-data ratio); at most {args.max_wall:.0f} s per run."],
+            },
+            "train_states": {
+                "columns": ["plant states (training, seed 0)", "solved", "wall s", "frames",
+                            "frames/s"],
+                "rows": [[k, ok, f"{w:.1f}", f"{f:,}", f"{rate:,.0f}"]
+                         for k, ok, w, f, rate in by_train_x],
+                "notes": [f"Random stable plants, their plant-scaled criterion, at most "
+                          f"{args.max_wall:.0f} s per run (wall s: to solved, or the run's "
+                          "wall time when not solved)."],
+            },
+        }  # fmt: skip
+        measures = ["torchrl_pc", "benchmarks/scaling.py", "benchmarks/compare_pcgym.py"]
+        write_results(args.results, "scaling.py", tables, measures=measures)
+        print(f"results: {args.results}")
 
     if args.figure:
         import matplotlib.pyplot as plt

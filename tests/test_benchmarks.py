@@ -90,38 +90,64 @@ def test_compare_pcgym_benchmark_runs():
 @pytest.mark.slow
 def test_relearn_benchmark_runs(tmp_path):
     fig = tmp_path / "relearn.png"  # the figure runs the re-learned run's deployed controller
-    out = _bench("relearn.py", "--seeds", "0", "--probe-frames", "32", "--figure", str(fig))
+    out = _bench("relearn.py", "--seeds", "0", "--probe-frames", "32", "--figure", str(fig),
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| model-based, 32-s probes | " in out.stdout
     assert fig.stat().st_size > 10_000
+    table = json.loads((tmp_path / "r.json").read_text())["tables"]["relearn"]  # the page's
+    assert table["rows"][0][0] == "model-based, 32-s probes" and table["rows"][0][1] == "1/1"
+    assert "| " + " | ".join(table["rows"][0]) + " |" in out.stdout
 
 
 @pytest.mark.slow
 def test_scaling_benchmark_runs(tmp_path):
     out = _bench("scaling.py", "--plants", "1", "16", "--states", "1", "3", "--train-plants",
                  "16", "--train-states", "2", "--max-wall", "3", "--steps", "3", "--repeats",
-                 "1", "--figure", str(tmp_path / "s.png"))  # fmt: skip
+                 "1", "--figure", str(tmp_path / "s.png"),
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     for row in ("| 16 | ", "| 3 | ", "| 2 | "):
         assert row in out.stdout
     assert (tmp_path / "s.png").is_file()
+    results = json.loads((tmp_path / "r.json").read_text())
+    tables = results["tables"]
+    assert [r[0] for r in tables["plants"]["rows"]] == ["1", "16"]
+    assert [r[:2] for r in tables["states"]["rows"]] == [[1, 2], [3, 10]]  # auto: 2(k-1), +2
+    assert [r[0] for r in tables["training"]["rows"]] == ["16"]
+    assert [r[0] for r in tables["train_states"]["rows"]] == [2]
+    assert "benchmarks/compare_pcgym.py" in results["measures"]  # its timing loop
 
 
 @pytest.mark.slow
-def test_compare_sb3_benchmark_runs():
+def test_compare_sb3_benchmark_runs(tmp_path):
     out = _bench("compare_sb3.py", "--seeds", "0", "--budget", "6", "--jobs", "1",
-                 "--algos", "TD3", "--presets", "sample_efficient", "--stability", "0")  # fmt: skip
+                 "--algos", "TD3", "--presets", "sample_efficient", "--stability", "0",
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| torchrl-pc sample_efficient | " in out.stdout
     assert "| SB3 TD3 (noise 0.1) | " in out.stdout or "not installed" in out.stdout
+    tables = json.loads((tmp_path / "r.json").read_text())["tables"]  # what the page shows
+    runs, summary = tables["runs"]["rows"], tables["summary"]["rows"]
+    assert [r[:2] for r in runs][0] == ["torchrl-pc sample_efficient", 0]
+    assert [r[0] for r in summary] == [r[0] for r in runs]  # one seed: one row per run
+    for row in summary:
+        assert "| " + " | ".join(row) + " |" in out.stdout
 
 
-def test_profile_training_benchmark_runs():
-    out = _bench("profile_training.py", "--frames", "1536", "--top", "5")
+def test_profile_training_benchmark_runs(tmp_path):
+    out = _bench("profile_training.py", "--frames", "1536", "--top", "5",
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     for phase in ("| collect | ", "| update | ", "| evaluate | ", "| finish (export"):
         assert phase in out.stdout
     assert "tottime" in out.stdout
+    tables = json.loads((tmp_path / "r.json").read_text())["tables"]
+    phases = {r[0]: float(r[1]) for r in tables["phases"]["rows"]}
+    total = phases.pop("total")
+    assert {"collect", "update", "evaluate"} <= set(phases)
+    assert abs(sum(phases.values()) - total) < 0.05  # the shares add up
+    assert len(tables["profile"]["rows"]) == 5
 
 
 def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames(tmp_path):
