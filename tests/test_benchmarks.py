@@ -229,3 +229,28 @@ def test_the_pcgym_task_cost_is_pcgym_s_reward_and_both_envs_give_it():
     replay = iter(torch.tensor(tc).reshape(-1, 1, 1).float())
     ours, _ = task.run_task(lambda obs: next(replay), task.task_env(cstr()))
     assert abs(ours / task.task_cost(ca, tc) - 1) < 1e-3
+
+
+def test_baselines_table_bolds_the_best_baseline_and_judges_the_deployed_controller():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import baselines  # benchmarks/baselines.py
+
+    def s(iae):
+        return {"mean_iae": iae}
+
+    metrics = {
+        "nominal": {"ddpg": s(4.0), "ddpg + trim": s(2.0), "PI (SIMC)": s(3.0), "MPC": s(2.5)},
+        "input_load": {"ddpg": s(9.0), "ddpg + trim": s(6.0), "PI (SIMC)": s(1.5), "MPC": s(2)},
+        "model_error": {"grid": []},  # a report's model-error section is not a scenario
+    }
+    columns, rows = baselines.table(metrics)
+    assert columns == ["scenario", "ddpg", "ddpg + trim", "PI (SIMC)", "MPC",
+                       "ddpg + trim / best baseline"]  # fmt: skip
+    assert rows == [
+        ["nominal", "4", "2", "3", "**2.5**", "**0.80x**"],
+        ["input_load", "9", "6", "**1.5**", "2", "4.00x"],
+    ]
+    bare = {k: {c: v for c, v in per.items() if c != "ddpg + trim"}
+            for k, per in metrics.items() if k != "model_error"}  # fmt: skip
+    columns, rows = baselines.table(bare)
+    assert columns[-1] == "ddpg / best baseline" and rows[0][-1] == "1.60x"
