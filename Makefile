@@ -74,6 +74,11 @@ results: model-error ablations
 	$(PY) benchmarks/profile_training.py --frames 16384 --results docs/results/profile_training.json
 	$(PY) benchmarks/profile_training.py --frames 16384 --set loss.implementation=torchrl \
 		--results docs/results/profile_training_torchrl.json
+	rm -rf runs/results/baselines_siso runs/results/baselines_mimo
+	$(PY) benchmarks/baselines.py --recipe ddpg_siso --set preset=noise_robust \
+		--run-dir runs/results/baselines_siso --results docs/results/baselines_siso.json
+	$(PY) benchmarks/baselines.py --recipe ddpg_mimo --run-dir runs/results/baselines_mimo \
+		--results docs/results/baselines_mimo.json
 	$(PY) tools/results_pages.py
 
 results-quick: $(STAMP)
@@ -116,6 +121,8 @@ lint: $(STAMP)
 clean:
 	rm -rf $(VENV) outputs runs wandb .pytest_cache mutants build dist site
 
+# The ablation notebook executed in place (about 30 min: 100 trials on Ray Tune), its table
+# written to docs/results/ablations.json and its page regenerated.
 ablations: $(STAMP)
 	ABLATION_FIGURE=docs/figures/ablation_curves.png ABLATION_RESULTS=docs/results/ablations.json \
 		$(PY) notebooks/execute.py notebooks/ablations.ipynb
