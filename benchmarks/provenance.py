@@ -65,7 +65,7 @@ def stamp(script: str, command: str | None = None) -> dict:
 
 
 def write_results(
-    path, script: str, tables: dict, *, data=None, measures=None, command=None
+    path, script: str, tables: dict, *, data=None, measures=None, command=None, recorded=None
 ) -> None:
     """Write the results file ``path`` of a run of ``benchmarks/<script>``.
 
@@ -73,11 +73,18 @@ def write_results(
     as the page shows them) and optionally ``"notes"`` (lines under it); ``data`` holds the
     raw numbers; ``measures`` the paths whose code the numbers measured (default: the
     package and the script), from which ``tools/results_pages.py`` decides staleness;
-    ``command`` the command that ran it, where it is not ``python benchmarks/<script>``.
+    ``command`` the command that ran it, where it is not ``python benchmarks/<script>``;
+    ``recorded`` the provenance of an earlier run whose recorded numbers the tables are
+    rendered from (its commit, date and versions, not this process's; an entry it did not
+    record stays ``None``, never guessed).
     """
     measures = list(measures or ["torchrl_pc", f"benchmarks/{script}"])
     out = {
-        "provenance": {**stamp(script, command), "dirty": dirty(measures)},
+        "provenance": (
+            {k: recorded.get(k) for k in (*stamp(script, command), "dirty")}
+            if recorded is not None
+            else {**stamp(script, command), "dirty": dirty(measures)}
+        ),
         "measures": measures,
         "tables": tables,
         "data": data,

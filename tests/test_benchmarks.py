@@ -254,3 +254,35 @@ def test_baselines_table_bolds_the_best_baseline_and_judges_the_deployed_control
             for k, per in metrics.items() if k != "model_error"}  # fmt: skip
     columns, rows = baselines.table(bare)
     assert columns[-1] == "ddpg / best baseline" and rows[0][-1] == "1.60x"
+
+
+def test_nonlinear_tables_render_from_a_recorded_run_without_running_it(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import nonlinear  # benchmarks/nonlinear.py
+
+    def run(seed, solved, iae):
+        return {"seed": seed, "solved": solved, "frames": 1024 * (seed + 1),
+                "wall_time_s": 10.0, "mean_iae": iae, "settled_fraction": 1.0}  # fmt: skip
+
+    recorded = {  # the JSON the script wrote before results files: provenance at the top
+        "command": "python benchmarks/nonlinear.py --out x.json", "commit": "abc1234",
+        "date": "2026-12-18", "cores": 2, "machine": "x86_64", "torch": "2.14.1",
+        "plant": "cstr", "criterion": "wide_range_scaled",
+        "baselines": {"PI (SIMC), linearised": {"mean_iae": 3.0, "settled_fraction": 1.0},
+                      "MPC + KF (N=10), linearised": {"mean_iae": 2.0, "settled_fraction": 1.0},
+                      "NMPC, true model (N=10, oracle)": {"mean_iae": 1.0,
+                                                          "settled_fraction": 1.0}},
+        "learned": [run(0, True, 1.1), run(1, False, 1.6), run(2, True, 1.3)],
+    }  # fmt: skip
+    (tmp_path / "old.json").write_text(json.dumps(recorded))
+    nonlinear.render_recorded(tmp_path / "old.json", tmp_path / "r.json")
+    results = json.loads((tmp_path / "r.json").read_text())
+    assert results["provenance"]["commit"] == "abc1234"  # the recorded run's, not this one's
+    assert results["provenance"]["torchrl"] is None and results["provenance"]["dirty"] is None
+    rows = results["tables"]["controllers"]["rows"]
+    assert rows[0][1:] == ["1.3", "1.00, 1.00, 1.00", "1.30x"]  # the median seed over the oracle
+    assert [r[-1] for r in rows[1:]] == ["3.00x", "2.00x", "1.00x"]
+    assert results["tables"]["targets"]["rows"] == [
+        ["learned median IAE <= 0.8x the linearised MPC's", "0.65x", "met"],
+        ["learned median IAE within 1.2x the NMPC oracle's", "1.30x", "not met"],
+    ]

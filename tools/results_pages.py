@@ -103,7 +103,7 @@ def render(results: dict, file: str, table: str) -> str:
     lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in t["rows"]]
     if t.get("notes"):
         lines += [""] + [f"- {n}" for n in t["notes"]]
-    p = results["provenance"]
+    p = {k: "not recorded" if v is None else v for k, v in results["provenance"].items()}
     lines += [
         "",
         f"*Generated from `{file}` by `python tools/results_pages.py`; measured with "
@@ -111,7 +111,7 @@ def render(results: dict, file: str, table: str) -> str:
         f"({p['machine']}), torch {p['torch']}, torchrl {p.get('torchrl', '?')}.*",
     ]
     stale = changed_since(p["commit"], results["measures"])
-    if p.get("dirty"):
+    if p.get("dirty") is True:
         lines += ["", "**Measured on uncommitted changes** of " + _paths(results) + "."]
     elif stale:
         lines += [
