@@ -63,7 +63,9 @@ model-error: $(STAMP)
 	$(PY) tools/results_pages.py
 
 # Every study with a results file (docs/results/), re-run on this machine, then the pages
-# regenerated from the files (tools/results_pages.py); `results-quick` the cheap ones.
+# regenerated from the files (tools/results_pages.py): about 3 hours on a 2-core machine,
+# most of it the model-error grids, the ablations and the nonlinear NMPC oracle;
+# `results-quick` the cheap ones (a few minutes).
 results: model-error ablations
 	$(PY) benchmarks/time_to_solve.py --results docs/results/time_to_solve.json
 	$(PY) benchmarks/compare_sb3.py --seeds 0 1 2 --budget 300 --jobs 2 \
@@ -74,11 +76,18 @@ results: model-error ablations
 	$(PY) benchmarks/profile_training.py --frames 16384 --results docs/results/profile_training.json
 	$(PY) benchmarks/profile_training.py --frames 16384 --set loss.implementation=torchrl \
 		--results docs/results/profile_training_torchrl.json
-	rm -rf runs/results/baselines_siso runs/results/baselines_mimo
+	rm -rf runs/results/baselines_siso runs/results/baselines_siso_fast runs/results/baselines_mimo
 	$(PY) benchmarks/baselines.py --recipe ddpg_siso --set preset=noise_robust \
 		--run-dir runs/results/baselines_siso --results docs/results/baselines_siso.json
+	$(PY) benchmarks/baselines.py --recipe ddpg_siso --run-dir runs/results/baselines_siso_fast \
+		--results docs/results/baselines_siso_fast.json
 	$(PY) benchmarks/baselines.py --recipe ddpg_mimo --run-dir runs/results/baselines_mimo \
 		--results docs/results/baselines_mimo.json
+	rm -rf runs/results/catalogue_iu
+	$(PY) benchmarks/catalogue.py --plants integrating unstable --seeds 0 1 2 --max-wall 600 \
+		--out runs/results/catalogue_iu --results docs/results/catalogue_integrating_unstable.json
+	for p in cstr van_de_vusse; do $(PY) benchmarks/nonlinear.py --plant $$p \
+		--results docs/results/nonlinear_$$p.json || exit 1; done
 	$(PY) tools/results_pages.py
 
 results-quick: $(STAMP)
