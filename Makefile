@@ -68,6 +68,8 @@ model-error: $(STAMP)
 # `results-quick` the cheap ones (a few minutes).
 results: model-error ablations
 	$(PY) benchmarks/time_to_solve.py --results docs/results/time_to_solve.json
+	$(PY) benchmarks/env_throughput.py --results docs/results/env_throughput.json
+	$(PY) benchmarks/update_cost.py --results docs/results/update_cost.json
 	$(PY) benchmarks/compare_sb3.py --seeds 0 1 2 --budget 300 --jobs 2 \
 		--results docs/results/compare_sb3.json
 	$(PY) benchmarks/relearn.py --seeds 0 1 2 --noise 0.01 --model-free \

@@ -117,3 +117,32 @@ def test_a_notebook_is_stale_when_its_code_changed_not_its_outputs(tmp_path, mon
     commit("x = 2", "executed: 1")
     assert results_pages.changed_since(measured, ["n.ipynb"]) is True
     assert results_pages.changed_since("0" * 40, ["n.ipynb"]) is None  # not in this history
+
+
+def _make_targets() -> dict[str, str]:
+    """Each Makefile target's recipe text, by target name."""
+    out, name = {}, None
+    for line in (ROOT / "Makefile").read_text().splitlines():
+        head = line.split(":")[0]
+        if line and not line[0].isspace() and ":" in line and " " not in head:
+            name = head
+            out[name] = ""
+        elif name and line.startswith("\t"):
+            out[name] += line + "\n"
+    return out
+
+
+@pytest.mark.parametrize("path", _results_files(), ids=lambda p: p.name)
+def test_make_results_reruns_the_study_of_each_results_file(path):
+    """`make results` (with the targets it runs first) writes every results file again;
+    the quick checks' files, `make results-quick`."""
+    targets = _make_targets()
+    if path.name.endswith("_quick.json"):
+        recipe = targets["results-quick"]
+    else:
+        recipe = "".join(targets[t] for t in ("results", "model-error", "ablations"))
+    loops = ("model_error", "nonlinear")  # written by a loop over plants: <stem>_$$p.json
+    assert f"docs/results/{path.name}" in recipe or any(
+        f"docs/results/{stem}_$$p.json" in recipe and path.name.startswith(stem + "_")
+        for stem in loops
+    ), f"no make target writes {path.name}"
