@@ -3,7 +3,8 @@ each scored against an NMPC oracle on the same task.
 
 Run:  python benchmarks/compare_pcgym_task.py [--seeds 0] [--sb3-seeds 1] [--budget 300]
       [--sb3-steps 50000] [--algos SAC DDPG] [--eval-every 2000] [--jobs 2]
-      [--nmpc-iter 10] [--overrides KEY=VALUE ...] [--out results.json]
+      [--nmpc-iter 10] [--overrides KEY=VALUE ...] [--results docs/results/pcgym_cstr_task.json]
+      python benchmarks/compare_pcgym_task.py --from <a recorded run's JSON> --results <file>
 
 The task is the CSTR case study of pc-gym's paper (``PCGYM_CSTR_TASK``, its
 ``cstr_train.py``): from ``x0 = [Ca, T] = [0.8, 330]`` (not a rest point), 59 actions of
@@ -38,7 +39,11 @@ first comes within 10 % of the oracle's (and within 30 %), and the final gap
 ``J / J_oracle - 1`` (for this project's runs the controller the run deploys, for SB3's
 the last policy).
 Targets: torchrl-pc >= 50x less wall time to that threshold than the faster SB3
-algorithm, and a smaller final gap.
+algorithm, and a smaller final gap. ``--results`` writes the tables (runs, seeds, targets)
+and the raw numbers to a results file for ``docs/benchmarks/compare_pcgym_task.md``
+(``tools/results_pages.py``); ``--from`` renders that file from a recorded run's numbers
+(a results file, or the JSON the script wrote before results files) with that run's
+provenance, without running anything.
 """
 
 from __future__ import annotations
@@ -55,9 +60,9 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from provenance import stamp  # noqa: E402  (benchmarks/provenance.py)
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 from torchrl_pc.plants import PCGYM_CSTR_TASK as TASK  # noqa: E402
 
 #: pc-gym's episode: ``N`` samples, ``N - 1`` actions.
@@ -289,6 +294,99 @@ def reached(curve, target: float):
     return next(((w, s) for s, w, c in curve if c <= target), None)
 
 
+#: The oracles' names in the tables.
+ORACLES = {"nmpc": "NMPC, true model, N = 17", "pcgym": "pc-gym's oracle (do-mpc, IPOPT)"}
+
+
+def _med(xs):
+    return statistics.median(xs) if xs else float("nan")
+
+
+def _at(points) -> str:
+    """Median wall s and plant steps of the ``(wall s, steps)`` points, or ``-``."""
+    if not points:
+        return "-"
+    return f"{_med([w for w, _ in points]):.1f}, {_med([s for _, s in points]):,.0f}"
+
+
+def tables(ref: dict, runs: dict) -> dict:
+    """The page's tables from the oracle's ``ref`` and the learners' ``runs``."""
+    j_star = ref["nmpc"]["cost"]
+    rows, seeds = [], []
+    for name, rs in runs.items():
+        ok = [r["reached"] for r in rs if r["reached"]]
+        ok30 = [r["reached_loose"] for r in rs if r["reached_loose"]]
+        fin = _med([r["final_cost"] for r in rs])
+        ids = ", ".join(str(r["seed"]) for r in rs)
+        label = f"{name}, seed{'s' if len(rs) > 1 else ''} {ids}"
+        rows.append([
+            label, f"{len(ok)}/{len(rs)}", _at(ok), f"{len(ok30)}/{len(rs)}", _at(ok30),
+            f"{fin:.4g}", f"{fin / j_star - 1:+.1%}",
+            f"{_med([r['best_cost'] for r in rs]):.4g}",
+            f"{_med([r['total_steps'] for r in rs]):,.0f}, "
+            f"{_med([r['total_wall_s'] for r in rs]):,.0f}",
+        ])  # fmt: skip
+        seeds += [[name, r["seed"], f"{r['final_cost']:.4g}", f"{r['best_cost']:.4g}",
+                   _at([r["reached_loose"]] if r["reached_loose"] else []),
+                   r.get("solved", "-")] for r in rs]  # fmt: skip
+    rows += [[f"oracle: {ORACLES.get(name, name)}", "-", "-", "-", "-", f"{r['cost']:.4g}",
+              f"{r['cost'] / j_star - 1:+.1%}", "-", "-"] for name, r in ref.items()]  # fmt: skip
+    ours = {n: rs for n, rs in runs.items() if n.startswith("torchrl-pc")}
+    sb3 = {n: rs for n, rs in runs.items() if n.startswith("SB3")}
+    targets = []
+    for name, rs in ours.items():
+        hits = [r["reached"][0] for r in rs if r["reached"]]
+        sb3_hits = [_med([r["reached"][0] for r in v if r["reached"]]) for v in sb3.values()
+                    if any(r["reached"] for r in v)]  # fmt: skip
+        if hits and sb3_hits:
+            ratio = min(sb3_hits) / _med(hits)
+            targets.append([f"`{name}`: >= 50x less wall time to within 10 % of the oracle",
+                            f"{ratio:.1f}x", "met" if ratio >= 50 else "not met"])  # fmt: skip
+        else:
+            targets.append([f"`{name}`: >= 50x less wall time to within 10 % of the oracle",
+                            "no run of it or of SB3 came within 10 %", "not met"])  # fmt: skip
+        loose = [r["reached_loose"][0] for r in rs if r["reached_loose"]]
+        sb3_loose = [_med([r["reached_loose"][0] for r in v if r["reached_loose"]])
+                     for v in sb3.values() if any(r["reached_loose"] for r in v)]  # fmt: skip
+        if loose and sb3_loose:  # the looser level, where the 10 % one has no value
+            ratio = min(sb3_loose) / _med(loose)
+            targets.append([f"`{name}`: less wall time to within 30 % (no target; 50x at 10 %)",
+                            f"{ratio:.1f}x", "-"])  # fmt: skip
+        gap = _med([r["final_cost"] for r in rs]) / j_star - 1
+        best_sb3 = min((_med([r["final_cost"] for r in v]) / j_star - 1 for v in sb3.values()),
+                       default=None)  # fmt: skip
+        if best_sb3 is not None:
+            targets.append([f"`{name}`: a smaller final gap than SB3's",
+                            f"{gap:+.1%} against {best_sb3:+.1%}",
+                            "met" if gap < best_sb3 else "not met"])  # fmt: skip
+    return {
+        "runs": {
+            "columns": ["run", "reached J <= 1.1 J*", "wall s, plant steps to it (median)",
+                        "reached J <= 1.3 J*", "wall s, plant steps to it (median)",
+                        "final J (median)", "final gap", "best J seen (median)",
+                        "plant steps, wall s in all (median)"],
+            "rows": rows,
+            "notes": [f"J* = {j_star:.4g}: the NMPC oracle on the true model, N = 17. One CPU "
+                      "thread per run, the scoring's own time left out of every wall time."],
+        },
+        "seeds": {
+            "columns": ["run", "seed", "final J", "best J seen", "wall s, plant steps to "
+                        "within 30 %", "solved its own criterion"],
+            "rows": seeds,
+        },
+        "targets": {"columns": ["target", "measured", ""], "rows": targets},
+    }  # fmt: skip
+
+
+def render_recorded(source: Path, results: Path) -> None:
+    """Write ``results`` from the recorded run ``source`` (nothing is run)."""
+    old = json.loads(source.read_text())
+    data = old.get("data") or {"oracle": old["oracle"], "runs": old["runs"]}
+    t = tables(data["oracle"], data["runs"])
+    write_results(results, "compare_pcgym_task.py", t, data=data,
+                  recorded=old.get("provenance") or old)  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -308,8 +406,18 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=2000, help="SB3 steps per scoring")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--nmpc-iter", type=int, default=10, help="L-BFGS-B iterations a step")
-    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON")
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
+    parser.add_argument(
+        "--from", dest="source", type=Path,
+        help="render --results from this recorded run's JSON; run nothing",
+    )  # fmt: skip
     args = parser.parse_args()
+    if args.source is not None:
+        if args.results is None:
+            parser.error("--from needs --results (the file to write)")
+        render_recorded(args.source, args.results)
+        print(f"results: {args.results} (from {args.source})")
+        return
     ref = oracle(args.nmpc_iter)
     j_star = ref["nmpc"]["cost"]
     for name, r in ref.items():
@@ -345,34 +453,17 @@ def main() -> None:
                   f"{r['final_cost']:.4g} (gap {r['final_cost'] / j_star - 1:+.1%}), best "
                   f"{r['best_cost']:.4g}", flush=True)  # fmt: skip
 
-    def med(xs):
-        return statistics.median(xs) if xs else float("nan")
-
     print(f"\noracle J = {j_star:.4g} (NMPC, true model, N=17); one thread per run, "
           f"{args.budget:.0f} s budget, seeds {args.seeds} (SB3: "
-          f"{args.sb3_seeds or args.seeds})\n")  # fmt: skip
-    print("| run | reached J <= 1.1 J* | wall s, plant steps to it (median) | reached J <= 1.3 "
-          "J* | wall s, plant steps to it (median) | final J (median) | final gap | best J | "
-          "plant steps, wall s in all |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
-    for name, rs in runs.items():
-        ok = [r["reached"] for r in rs if r["reached"]]
-        ok30 = [r["reached_loose"] for r in rs if r["reached_loose"]]
-        fin = med([r["final_cost"] for r in rs])
-        print(f"| {name} | {len(ok)}/{len(rs)} | {med([w for w, _ in ok]):.1f}, "
-              f"{med([s for _, s in ok]):.0f} | {len(ok30)}/{len(rs)} | "
-              f"{med([w for w, _ in ok30]):.1f}, {med([s for _, s in ok30]):.0f} | "
-              f"{fin:.4g} | {fin / j_star - 1:+.1%} | "
-              f"{med([r['best_cost'] for r in rs]):.4g} | "
-              f"{med([r['total_steps'] for r in rs]):.0f}, "
-              f"{med([r['total_wall_s'] for r in rs]):.0f} |")  # fmt: skip
-    for name, r in ref.items():
-        print(f"| oracle: {name} | - | - | - | - | {r['cost']:.4g} | "
-              f"{r['cost'] / j_star - 1:+.1%} | - | - |")  # fmt: skip
-    if args.out:
-        args.out.write_text(json.dumps(
-            {**stamp("compare_pcgym_task.py"), "oracle": ref, "runs": runs}, indent=2
-        ))  # fmt: skip
+          f"{args.sb3_seeds or args.seeds})")  # fmt: skip
+    t = tables(ref, runs)
+    for table in t.values():
+        print("\n| " + " | ".join(table["columns"]) + " |\n" + "|---" * len(table["columns"]) + "|")
+        for row in table["rows"]:
+            print("| " + " | ".join(str(c) for c in row) + " |")
+    if args.results:
+        write_results(args.results, "compare_pcgym_task.py", t, data={"oracle": ref, "runs": runs})
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":

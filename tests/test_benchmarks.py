@@ -286,3 +286,34 @@ def test_nonlinear_tables_render_from_a_recorded_run_without_running_it(tmp_path
         ["learned median IAE <= 0.8x the linearised MPC's", "0.65x", "met"],
         ["learned median IAE within 1.2x the NMPC oracle's", "1.30x", "not met"],
     ]
+
+
+def test_pcgym_task_tables_render_from_a_recorded_run_and_judge_the_targets(tmp_path):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import compare_pcgym_task as task  # benchmarks/compare_pcgym_task.py
+
+    def run(seed, final, reached, loose):
+        return {"seed": seed, "final_cost": final, "best_cost": final, "reached": reached,
+                "reached_loose": loose, "total_steps": 1000, "total_wall_s": 50.0}  # fmt: skip
+
+    recorded = {  # the JSON the script wrote before results files
+        "command": "python benchmarks/compare_pcgym_task.py --out x.json", "commit": "abc1234",
+        "date": "2026-12-18", "cores": 2, "machine": "x86_64", "torch": "2.14.1",
+        "oracle": {"nmpc": {"cost": 100.0, "eval_s": 1.0}},
+        "runs": {"torchrl-pc (recipe defaults)": [run(0, 105.0, [2.0, 512], [1.0, 256]),
+                                                  run(1, 107.0, [4.0, 1024], [3.0, 768])],
+                 "SB3 SAC on pc-gym": [run(1, 120.0, [300.0, 9000], [100.0, 4000])]},
+    }  # fmt: skip
+    (tmp_path / "old.json").write_text(json.dumps(recorded))
+    task.render_recorded(tmp_path / "old.json", tmp_path / "r.json")
+    results = json.loads((tmp_path / "r.json").read_text())
+    assert results["provenance"]["commit"] == "abc1234"
+    runs = results["tables"]["runs"]["rows"]
+    assert runs[0][:7] == ["torchrl-pc (recipe defaults), seeds 0, 1", "2/2", "3.0, 768",
+                           "2/2", "2.0, 512", "106", "+6.0%"]  # fmt: skip
+    assert runs[-1][0] == "oracle: NMPC, true model, N = 17" and runs[-1][5] == "100"
+    assert [r[1:] for r in results["tables"]["targets"]["rows"]] == [
+        ["100.0x", "met"],  # 300 s against the median 3 s
+        ["50.0x", "-"],
+        ["+6.0% against +20.0%", "met"],
+    ]
