@@ -88,6 +88,9 @@ results: model-error ablations
 	rm -rf runs/results/catalogue_iu
 	$(PY) benchmarks/catalogue.py --plants integrating unstable --seeds 0 1 2 --max-wall 600 \
 		--out runs/results/catalogue_iu --results docs/results/catalogue_integrating_unstable.json
+	rm -rf runs/results/catalogue_qt
+	$(PY) benchmarks/catalogue.py --plants quadruple_tank quadruple_tank_nmp --seeds 0 1 2 \
+		--max-wall 600 --out runs/results/catalogue_qt --results docs/results/catalogue_quadruple_tank.json
 	for p in cstr van_de_vusse; do $(PY) benchmarks/nonlinear.py --plant $$p \
 		--results docs/results/nonlinear_$$p.json || exit 1; done
 	$(PY) benchmarks/compare_pcgym_task.py --seeds 0 1 2 --sb3-seeds 1 --budget 1200 \
