@@ -63,7 +63,7 @@ model-error: $(STAMP)
 	$(PY) tools/results_pages.py
 
 # Every study with a results file (docs/results/), re-run on this machine, then the pages
-# regenerated from the files (tools/results_pages.py): about 3.5 hours on a 2-core machine,
+# regenerated from the files (tools/results_pages.py): about 4 hours on a 2-core machine,
 # most of it the model-error grids, the ablations and the nonlinear NMPC oracle;
 # `results-quick` the cheap ones (a few minutes).
 results: model-error ablations
@@ -95,6 +95,8 @@ results: model-error ablations
 		--results docs/results/nonlinear_$$p.json || exit 1; done
 	$(PY) benchmarks/compare_pcgym_task.py --seeds 0 1 2 --sb3-seeds 1 --budget 1200 \
 		--sb3-steps 50000 --eval-every 2000 --jobs 2 --results docs/results/pcgym_cstr_task.json
+	rm -rf runs/results/soak
+	$(PY) benchmarks/soak.py --out runs/results/soak --results docs/results/soak.json
 	$(PY) tools/results_pages.py
 
 results-quick: $(STAMP)

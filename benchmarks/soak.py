@@ -2,14 +2,16 @@
 checkpoints watched from outside.
 
 Run:  python benchmarks/soak.py [--minutes 30] [--every 60] [--out runs/soak]
+      [--results docs/results/soak.json]
 
 Starts ``recipes/ddpg_mimo.py`` (no stop at the solve, a wall budget of ``--minutes``,
 a checkpoint every ``--every`` seconds) as a subprocess, and every ``--every`` seconds
 records the trainee's resident memory (``VmRSS`` from ``/proc``), the frames of its
 latest checkpoint, and whether that checkpoint loads (``weights_only=True``). Prints one
 row per sample and a verdict: memory growth from the first sample taken with the replay
-buffer full to the last (target: under 5 %, no leak), every checkpoint loadable. Linux
-only (reads ``/proc``).
+buffer full to the last (target: under 5 %, no leak), every checkpoint loadable; with
+``--results``, the verdict and the samples as a results file for ``docs/benchmarks/soak.md``
+(``tools/results_pages.py``). Linux only (reads ``/proc``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from pathlib import Path
 from torchrl_pc.training import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 
 def rss_mb(pid: int) -> float:
@@ -39,6 +43,7 @@ def main() -> None:
     parser.add_argument("--every", type=float, default=60.0, help="seconds between samples")
     parser.add_argument("--out", default="runs/soak")
     parser.add_argument("--replay-size", type=int, default=100_000)
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     out = Path(args.out)
     if (out / "checkpoint.pt").exists():  # a run directory is never overwritten
@@ -81,17 +86,43 @@ def main() -> None:
         tail = (out / "soak_trainee.log").read_text()[-3000:]
         raise SystemExit(f"trainee failed ({proc.returncode}):\n{tail}")
     full_rows = [r for r in rows if r[3]]
+    memory = "-"
     if len(full_rows) >= 2:
         first, last = full_rows[0][1], full_rows[-1][1]
         growth = (last - first) / first
+        span = (full_rows[-1][0] - full_rows[0][0]) / 60
+        memory = f"{first:.1f} -> {last:.1f} MB ({100 * growth:+.1f} % over {span:.0f} min)"
         print(
-            f"resident memory with the buffer full: {first:.1f} MB -> {last:.1f} MB "
-            f"({100 * growth:+.1f} % over {(full_rows[-1][0] - full_rows[0][0]) / 60:.1f} min); "
+            f"resident memory with the buffer full: {memory}; "
             f"target < +5 %: {'met' if growth < 0.05 else 'NOT met'}"
         )
-    print(f"every checkpoint loadable: {all(r[4] for r in rows if r[4] is not None)}")
+    checked = [r[4] for r in rows if r[4] is not None]
+    print(f"every checkpoint loadable: {all(checked)}")
     final = load_checkpoint(out)["counters"]
     print(f"final checkpoint: {final['frames']} frames, {final['updates']} updates")
+    if args.results is not None:
+        verdict = [[f"the column recipe, {args.minutes:g} min", f"{final['frames']:,}",
+                    memory, f"{sum(checked)} of {len(checked)}"]]  # fmt: skip
+        samples = [[f"{t / 60:.1f}", f"{mem:.1f}", f"{frames or 0:,}", full, ok]
+                   for t, mem, frames, full, ok in rows]  # fmt: skip
+        tables = {
+            "soak": {
+                "columns": ["run", "frames", "resident memory, buffer full -> end",
+                            "checkpoints loadable"],
+                "rows": verdict,
+                "notes": [f"A checkpoint every {args.every:g} s, memory sampled as often; "
+                          f"replay buffer of {args.replay_size:,}; target: memory growth "
+                          "under 5 % with the buffer full, every checkpoint loadable."],
+            },
+            "samples": {
+                "columns": ["min", "resident MB", "checkpoint frames", "buffer full",
+                            "checkpoint loads"],
+                "rows": samples,
+            },
+        }  # fmt: skip
+        measures = ["torchrl_pc", "benchmarks/soak.py", "recipes"]
+        write_results(args.results, "soak.py", tables, measures=measures)
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":

@@ -58,10 +58,19 @@ def test_soak_benchmark_runs(tmp_path):
         "--replay-size",
         "2048",
         "--out",
-        str(tmp_path),
+        str(tmp_path / "run"),
+        "--results",
+        str(tmp_path / "r.json"),
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "every checkpoint loadable: True" in out.stdout
+    tables = json.loads((tmp_path / "r.json").read_text())["tables"]
+    ((run, frames, _, loadable),) = tables["soak"]["rows"]
+    samples = tables["samples"]["rows"]
+    checked = [r for r in samples if r[4] is not None]  # a checkpoint existed at the sample
+    assert checked and all(r[4] for r in checked)
+    assert loadable == f"{len(checked)} of {len(checked)}"
+    assert f"final checkpoint: {frames.replace(',', '')} frames" in out.stdout
 
 
 def test_update_cost_benchmark_runs(tmp_path):
