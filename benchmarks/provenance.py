@@ -47,6 +47,10 @@ def dirty(paths) -> bool:
         return False
 
 
+#: The entries of a results file's ``provenance``.
+KEYS = ("command", "commit", "date", "cores", "machine", "torch", "torchrl", "dirty")
+
+
 def stamp(script: str, command: str | None = None) -> dict:
     """The provenance entries of a results file written by ``benchmarks/<script>`` (or by
     ``command``, where the run was not started as that script)."""
@@ -81,7 +85,7 @@ def write_results(
     measures = list(measures or ["torchrl_pc", f"benchmarks/{script}"])
     out = {
         "provenance": (
-            {k: recorded.get(k) for k in (*stamp(script, command), "dirty")}
+            {k: recorded.get(k) for k in KEYS}
             if recorded is not None
             else {**stamp(script, command), "dirty": dirty(measures)}
         ),
