@@ -95,6 +95,7 @@ results: model-error ablations
 		--results docs/results/nonlinear_$$p.json || exit 1; done
 	$(PY) benchmarks/compare_pcgym_task.py --seeds 0 1 2 --sb3-seeds 1 --budget 1200 \
 		--sb3-steps 50000 --eval-every 2000 --jobs 2 --results docs/results/pcgym_cstr_task.json
+	$(PY) benchmarks/compare_pcgym.py --results docs/results/compare_pcgym.json
 	rm -rf runs/results/soak
 	$(PY) benchmarks/soak.py --out runs/results/soak --results docs/results/soak.json
 	$(PY) tools/results_pages.py

@@ -1,7 +1,7 @@
 """Env steps per second: this project's env against pc-gym's and a bare torch loop.
 
 Run:  python benchmarks/compare_pcgym.py [--batches 1 64 4096 65536] [--steps 200]
-      [--pcgym-steps 2000]
+      [--pcgym-steps 2000] [--results docs/results/compare_pcgym.json]
 
 In one process, with random actions and episode resets included everywhere:
 
@@ -27,6 +27,7 @@ steps/s; the nonlinear cstr at 4,096 plants >= 1,000x pc-gym's `cstr` per plant-
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import importlib.util
 import sys
 import time
@@ -41,6 +42,7 @@ from torchrl_pc.plants import LTIPlant, cstr, paper_machine
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from env_throughput import bare_loop  # noqa: E402  (the bare loop, one definition)
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 K, TAU, DT, EPISODE = 1.0, 0.5, 0.1, 100
 
@@ -121,13 +123,27 @@ def batched_time(plant: LTIPlant, n: int, steps: int, u: torch.Tensor, max_steps
     return step_and_reset_time(env, u, steps)
 
 
-def _table(title: str, rates: dict[str, float], ref_key: str) -> None:
-    """Print ``rates`` as a markdown table, each against ``ref_key``'s rate where measured."""
+METHODS = {"casadi": "CasADi", "jax": "JAX"}
+
+
+def _rate_rows(rates: dict[str, float], ref_key: str) -> list[list[str]]:
+    """``rates`` as table rows, each against ``ref_key``'s rate where it was measured."""
     ref = rates.get(ref_key)
-    print(f"\n| {title} | steps/s | x {ref_key if ref else '-'} |")
-    print("|---|---|---|")
-    for name, r in rates.items():
-        print(f"| {name} | {r:.3g} | {r / ref:.3g} |" if ref else f"| {name} | {r:.3g} | - |")
+    return [[name, f"{r:.3g}", f"{r / ref:.3g}" if ref else "-"] for name, r in rates.items()]
+
+
+def _print(columns: list[str], rows: list[list[str]]) -> None:
+    print("\n| " + " | ".join(columns) + " |\n|" + "---|" * len(columns))
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+
+
+def _plants(n: int) -> str:
+    return "1 plant" if n == 1 else f"{n:,} plants"
+
+
+def _verdict(met: bool, what: str) -> str:
+    return f"target {what}: {'met' if met else '**not met**'}"
 
 
 def main() -> None:
@@ -136,22 +152,24 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200, help="batched steps per timing")
     parser.add_argument("--pcgym-steps", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=3, help="best of this many timings")
+    parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     torch.manual_seed(0)
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}")
+    threads = torch.get_num_threads()
+    print(f"torch {torch.__version__}, threads {threads}")
     have_pcgym = importlib.util.find_spec("pcgym") is not None
-    rates: dict[str, float] = {}
+    pcgym: dict[tuple[str, str], float] = {}
     if have_pcgym:
         for model in ("first_order_system", "cstr"):
-            for method in ("casadi", "jax"):
+            for method in METHODS:
                 try:
-                    rates[f"pc-gym {model} ({method})"] = pcgym_rate(
-                        model, method, args.pcgym_steps
-                    )
+                    pcgym[model, method] = pcgym_rate(model, method, args.pcgym_steps)
                 except Exception as err:  # one integrator failing leaves the others
                     print(f"pc-gym {model} ({method}) failed: {type(err).__name__}: {err}")
     else:
         print("pc-gym is not installed (pip install pcgym): its rows are left out")
+    name = lambda model, method: f"pc-gym `{model}` ({METHODS[method]})"  # noqa: E731
+    rates = {name(*k): v for k, v in pcgym.items()}
     plant = first_order_plant()
     rates["torchrl-pc gymnasium adapter (1 plant)"] = max(
         gym_adapter_rate(plant, args.pcgym_steps) for _ in range(args.repeats)
@@ -160,30 +178,66 @@ def main() -> None:
         steps = args.steps if n < 65536 else max(args.steps // 4, 20)
         u = torch.rand(n, 1)
         t = min(batched_time(plant, n, steps, u, EPISODE) for _ in range(args.repeats))
-        rates[f"torchrl-pc step_and_maybe_reset, {n} plants"] = n * steps / t
-    ref_key = "pc-gym first_order_system (casadi)"
-    _table("env (first-order plant unless named)", rates, ref_key)
+        rates[f"torchrl-pc `step_and_maybe_reset`, {_plants(n)}"] = n * steps / t
+    linear_ref = name("first_order_system", "casadi")
+    linear = _rate_rows(rates, linear_ref)
+    linear_cols = ["env (first-order plant unless named)", "steps/s", "x pc-gym (CasADi)"]
+    _print(linear_cols, linear)
 
-    nonlinear = {k: v for k, v in rates.items() if k.startswith("pc-gym cstr")}
+    nonlinear_rates = {k: v for k, v in rates.items() if k.startswith("pc-gym `cstr`")}
     reactor = cstr()
     for n in args.batches:
         steps = max(args.steps // 4, 5) if n >= 4096 else args.steps
         u = reactor.u_bounds.low + torch.rand(n, 1) * reactor.u_bounds.range
         t = min(batched_time(reactor, n, steps, u.float(), EPISODE) for _ in range(args.repeats))
-        nonlinear[f"torchrl-pc cstr (RK4) step_and_maybe_reset, {n} plants"] = n * steps / t
-    _table("nonlinear cstr env", nonlinear, "pc-gym cstr (casadi)")
+        nonlinear_rates[f"torchrl-pc `cstr` (RK4), {_plants(n)}"] = n * steps / t
+    nonlinear_ref = name("cstr", "casadi")
+    nonlinear = _rate_rows(nonlinear_rates, nonlinear_ref)
+    nonlinear_cols = ["nonlinear cstr env", "steps/s", "x pc-gym `cstr` (CasADi)"]
+    _print(nonlinear_cols, nonlinear)
 
-    print(
-        "\n| paper machine, N plants | bare loop + resets steps/s | step_and_maybe_reset steps/s "
-        "| ratio |\n|---|---|---|---|"
-    )
     pm = paper_machine()
+    bare, ratios = [], {}
     for n in args.batches:
         steps = args.steps if n < 65536 else max(args.steps // 4, 20)
         u = torch.rand(n, 1) * 100.0
         tb = min(bare_loop(n, steps, u, resets=True) for _ in range(args.repeats))
         te = min(batched_time(pm, n, steps, u, 200) for _ in range(args.repeats))
-        print(f"| {n} | {n * steps / tb:.3g} | {n * steps / te:.3g} | {te / tb:.2f}x |")
+        ratios[n] = te / tb
+        bare.append([f"{n:,}", f"{n * steps / tb:.3g}", f"{n * steps / te:.3g}", f"{te / tb:.2f}x"])
+    bare_cols = ["paper machine, N plants", "bare torch loop with resets, steps/s",
+                 "`step_and_maybe_reset` steps/s", "ratio"]  # fmt: skip
+    _print(bare_cols, bare)
+
+    timing = f"torch threads {threads}, best of {args.repeats} timings"
+    version = importlib.metadata.version("pcgym") if have_pcgym else None
+    pcgym_note = f"pc-gym {version}" if version else "pc-gym not installed: its rows left out"
+    linear_notes, nonlinear_notes, bare_notes = [timing, pcgym_note], [timing, pcgym_note], [timing]
+    most = max(args.batches)
+    if linear_ref in rates:
+        best = rates[f"torchrl-pc `step_and_maybe_reset`, {_plants(most)}"] / rates[linear_ref]
+        linear_notes.append(_verdict(best >= 10_000, f"batched env >= 10,000x pc-gym's "
+                                     f"steps/s ({best:,.0f}x at {most:,} plants)"))  # fmt: skip
+    at = "torchrl-pc `cstr` (RK4), 4,096 plants"
+    if nonlinear_ref in nonlinear_rates and at in nonlinear_rates:
+        x = nonlinear_rates[at] / nonlinear_rates[nonlinear_ref]
+        nonlinear_notes.append(_verdict(x >= 1_000, f"the nonlinear cstr at 4,096 plants >= "
+                                        f"1,000x pc-gym's `cstr` ({x:,.0f}x)"))  # fmt: skip
+    if 4096 in ratios:
+        bare_notes.append(_verdict(ratios[4096] <= 1.5, f"`step_and_maybe_reset` <= 1.5x the "
+                                   f"bare loop at 4,096 plants ({ratios[4096]:.2f}x)"))  # fmt: skip
+    for note in linear_notes[2:] + nonlinear_notes[2:] + bare_notes[1:]:
+        print(note)
+    if args.results is not None:
+        tables = {
+            "nonlinear": {"columns": nonlinear_cols, "rows": nonlinear, "notes": nonlinear_notes},
+            "linear": {"columns": linear_cols, "rows": linear, "notes": linear_notes},
+            "bare": {"columns": bare_cols, "rows": bare, "notes": bare_notes},
+        }
+        data = {"pcgym": {f"{m} ({k})": v for (m, k), v in pcgym.items()}, "ratios": ratios}
+        measures = ["torchrl_pc", "benchmarks/compare_pcgym.py", "benchmarks/env_throughput.py"]
+        write_results(args.results, "compare_pcgym.py", tables, data=data, measures=measures)
+        print(f"results: {args.results}")
 
 
 if __name__ == "__main__":

@@ -85,15 +85,26 @@ def test_update_cost_benchmark_runs(tmp_path):
     assert all(r[2] in out.stdout and r[6].endswith("x") for r in rows)
 
 
-def test_compare_pcgym_benchmark_runs():
-    """Runs with or without pc-gym installed (it says which) and prints both tables."""
+def test_compare_pcgym_benchmark_runs(tmp_path):
+    """Runs with or without pc-gym installed (it says which), prints the three tables and
+    writes them to its results file as printed."""
     out = _bench("compare_pcgym.py", "--batches", "1", "8", "--steps", "5",
-                 "--pcgym-steps", "20", "--repeats", "1")  # fmt: skip
+                 "--pcgym-steps", "20", "--repeats", "1",
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "| torchrl-pc step_and_maybe_reset, 8 plants | " in out.stdout
+    assert "| torchrl-pc `step_and_maybe_reset`, 8 plants | " in out.stdout
     assert "| torchrl-pc gymnasium adapter (1 plant) | " in out.stdout
+    assert "| torchrl-pc `cstr` (RK4), 8 plants | " in out.stdout
     assert "| 8 | " in out.stdout  # the bare-loop comparison
-    assert "pc-gym first_order_system (casadi)" in out.stdout or "not installed" in out.stdout
+    assert "pc-gym `first_order_system` (CasADi)" in out.stdout or "not installed" in out.stdout
+    results = json.loads((tmp_path / "r.json").read_text())
+    tables = results["tables"]
+    assert set(tables) == {"nonlinear", "linear", "bare"}
+    for table in tables.values():
+        for row in table["rows"]:
+            assert "| " + " | ".join(row) + " |" in out.stdout
+    assert [r[0] for r in tables["bare"]["rows"]] == ["1", "8"]
+    assert "benchmarks/env_throughput.py" in results["measures"]  # its bare loop
 
 
 @pytest.mark.slow
