@@ -41,7 +41,7 @@ from torchrl_pc.envs import ProcessControlEnv, ProcessControlGymEnv
 from torchrl_pc.plants import LTIPlant, cstr, paper_machine
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from env_throughput import bare_loop  # noqa: E402  (the bare loop, one definition)
+from env_throughput import bare_loop, step_and_reset_time  # noqa: E402  (one timing loop)
 from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 K, TAU, DT, EPISODE = 1.0, 0.5, 0.1, 100
@@ -103,18 +103,6 @@ def gym_adapter_rate(plant: LTIPlant, steps: int) -> float:
         if term or trunc:
             env.reset()
     return steps / (time.perf_counter() - start)
-
-
-def step_and_reset_time(env: ProcessControlEnv, u: torch.Tensor, steps: int) -> float:
-    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` with action ``u`` (after 3
-    warm-up calls): how TorchRL's collectors step the env."""
-    td = env.reset()
-    for _ in range(3):
-        _, td = env.step_and_maybe_reset(td.set("action", u))
-    start = time.perf_counter()
-    for _ in range(steps):
-        _, td = env.step_and_maybe_reset(td.set("action", u))
-    return time.perf_counter() - start
 
 
 def batched_time(plant: LTIPlant, n: int, steps: int, u: torch.Tensor, max_steps: int) -> float:

@@ -69,6 +69,18 @@ def bare_loop(n: int, steps: int, u: torch.Tensor, resets: bool = False) -> floa
     return time.perf_counter() - start
 
 
+def step_and_reset_time(env: ProcessControlEnv, u: torch.Tensor, steps: int) -> float:
+    """Seconds for ``steps`` calls of ``step_and_maybe_reset`` with action ``u`` (after 3
+    warm-up calls): how TorchRL's collectors step the env."""
+    td = env.reset()
+    for _ in range(3):
+        _, td = env.step_and_maybe_reset(td.set("action", u))
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, td = env.step_and_maybe_reset(td.set("action", u))
+    return time.perf_counter() - start
+
+
 def env_step(n: int, steps: int, u: torch.Tensor) -> float:
     env = ProcessControlEnv(paper_machine(), batch_size=[n], seed=0, settle_steps=5)
     td = env.reset()

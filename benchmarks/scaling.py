@@ -40,7 +40,7 @@ from torchrl_pc.training.builders import make_environment
 from torchrl_pc.training.config import EnvConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_pcgym import step_and_reset_time  # noqa: E402  (one timing loop)
+from env_throughput import step_and_reset_time  # noqa: E402  (one timing loop)
 from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 
@@ -183,7 +183,7 @@ def main() -> None:
                           "wall time when not solved)."],
             },
         }  # fmt: skip
-        measures = ["torchrl_pc", "benchmarks/scaling.py", "benchmarks/compare_pcgym.py"]
+        measures = ["torchrl_pc", "benchmarks/scaling.py", "benchmarks/env_throughput.py"]
         write_results(args.results, "scaling.py", tables, measures=measures)
         print(f"results: {args.results}")
 

@@ -136,7 +136,7 @@ def test_scaling_benchmark_runs(tmp_path):
     assert [r[:2] for r in tables["states"]["rows"]] == [[1, 2], [3, 10]]  # auto: 2(k-1), +2
     assert [r[0] for r in tables["training"]["rows"]] == ["16"]
     assert [r[0] for r in tables["train_states"]["rows"]] == [2]
-    assert "benchmarks/compare_pcgym.py" in results["measures"]  # its timing loop
+    assert "benchmarks/env_throughput.py" in results["measures"]  # its timing loop
 
 
 @pytest.mark.slow

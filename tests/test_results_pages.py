@@ -27,7 +27,12 @@ def test_every_generated_table_is_in_sync_with_its_results_file():
         cwd=ROOT,
     )
     assert out.returncode == 0, out.stdout + out.stderr
-    used = {file for page in results_pages.pages() for file, _, _ in results_pages.blocks(page)}
+    used = {
+        file
+        for page in results_pages.pages()
+        for files, _, _ in results_pages.blocks(page)
+        for file in files.split(",")
+    }
     files = {f"docs/results/{p.name}" for p in _results_files()}
     assert files and used == files  # every results file is on a page, every block has one
 
@@ -75,6 +80,19 @@ def test_a_table_is_flagged_stale_when_the_code_it_measured_changed():
     assert "**Measured on uncommitted changes** of `torchrl_pc`" in dirty
     with pytest.raises(SystemExit, match="no table 'u'"):
         results_pages.render(_fake(head, ["torchrl_pc"]), "f.json", "u")
+
+
+def test_a_block_joins_the_rows_of_several_results_files():
+    a, b = _fake("0" * 40, ["x"]), _fake("0" * 40, ["y"])
+    b["tables"]["t"]["rows"] = [["2", "z"]]
+    b["provenance"]["command"] = "python benchmarks/y.py"
+    text = results_pages.render_joined([("a.json", a), ("b.json", b)], "t")
+    assert "| 1 | x\\|y |\n| 2 | z |" in text  # a's rows, then b's, under one header
+    assert text.count("| a | b |") == 1 and text.count("- n") == 2
+    assert "`python benchmarks/x.py`" in text and "`python benchmarks/y.py`" in text
+    b["tables"]["t"]["columns"] = ["a", "c"]
+    with pytest.raises(SystemExit, match="b.json: table 't' has columns"):
+        results_pages.render_joined([("a.json", a), ("b.json", b)], "t")
 
 
 def test_a_hand_edit_inside_a_block_is_caught(tmp_path, monkeypatch):

@@ -8,6 +8,10 @@ by hand::
     ... the table, its notes and where it came from ...
     <!-- /results -->
 
+A block may name several results files, comma-separated, whose tables share their
+columns: their rows one after another (one summary row per study), each file's notes and
+where it came from.
+
 Run:  python tools/results_pages.py           # rewrite every marked block
       python tools/results_pages.py --check   # exit 1 naming each block out of date
 
@@ -93,18 +97,38 @@ def _cell(v) -> str:
 
 def render(results: dict, file: str, table: str) -> str:
     """The markdown block of ``table`` of a results file (``file`` as the page names it)."""
-    if table not in results["tables"]:
-        raise SystemExit(f"{file}: no table {table!r} (has {sorted(results['tables'])})")
-    t = results["tables"][table]
-    lines = [
-        "| " + " | ".join(_cell(c) for c in t["columns"]) + " |",
-        "|" + "---|" * len(t["columns"]),
-    ]
-    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in t["rows"]]
-    if t.get("notes"):
-        lines += [""] + [f"- {n}" for n in t["notes"]]
+    return render_joined([(file, results)], table)
+
+
+def render_joined(sources: list[tuple[str, dict]], table: str) -> str:
+    """The markdown block of ``table`` from one or more results files ``(file, results)``:
+    their rows one after another under the columns they share (a block naming
+    ``a.json,b.json``: one summary row per study), each file's notes and provenance."""
+    tables = []
+    for file, results in sources:
+        if table not in results["tables"]:
+            raise SystemExit(f"{file}: no table {table!r} (has {sorted(results['tables'])})")
+        tables.append(results["tables"][table])
+    columns = tables[0]["columns"]
+    for (file, _), t in zip(sources, tables, strict=True):
+        if t["columns"] != columns:
+            first = sources[0][0]
+            raise SystemExit(f"{file}: table {table!r} has columns {t['columns']}, "
+                             f"{first} has {columns}: they cannot share a table")  # fmt: skip
+    lines = ["| " + " | ".join(_cell(c) for c in columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for t in tables for row in t["rows"]]
+    notes = [n for t in tables for n in t.get("notes") or []]
+    if notes:
+        lines += [""] + [f"- {n}" for n in notes]
+    for file, results in sources:
+        lines += _provenance(results, file)
+    return "\n".join(lines) + "\n"
+
+
+def _provenance(results: dict, file: str) -> list[str]:
+    """Where ``file``'s numbers came from, and whether the code they measured moved on."""
     p = {k: "not recorded" if v is None else v for k, v in results["provenance"].items()}
-    lines += [
+    lines = [
         "",
         f"*Generated from `{file}` by `python tools/results_pages.py`; measured with "
         f"`{p['command']}` on commit `{p['commit']}`, {p['date']}, {p['cores']} cores "
@@ -119,7 +143,7 @@ def render(results: dict, file: str, table: str) -> str:
             f"**Stale**: {_paths(results)} changed after commit `{p['commit']}`, which "
             "these numbers measured; run the command again.",
         ]
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _paths(results: dict) -> str:
@@ -127,9 +151,20 @@ def _paths(results: dict) -> str:
 
 
 def blocks(page: Path):
-    """``(file, table, body)`` of every generated block of ``page``."""
+    """``(file, table, body)`` of every generated block of ``page`` (``file`` may name
+    several results files, comma-separated)."""
     for m in BLOCK.finditer(page.read_text()):
         yield m.group("file"), m.group("table"), m.group("body")
+
+
+def _load(files: str, where: str) -> list[tuple[str, dict]]:
+    """The results files a block names, read; a missing one stops with its name."""
+    sources = []
+    for file in files.split(","):
+        if not (ROOT / file).is_file():
+            raise SystemExit(f"{where}: no results file {file} (run its command)")
+        sources.append((file, json.loads((ROOT / file).read_text())))
+    return sources
 
 
 def update(page: Path) -> bool:
@@ -137,8 +172,7 @@ def update(page: Path) -> bool:
     text = page.read_text()
 
     def sub(m: re.Match) -> str:
-        results = json.loads((ROOT / m.group("file")).read_text())
-        body = render(results, m.group("file"), m.group("table"))
+        body = render_joined(_load(m.group("file"), page.name), m.group("table"))
         return m.group(1) + body + m.group(5)
 
     new = BLOCK.sub(sub, text)
@@ -158,11 +192,8 @@ def main() -> int:
     stale = []
     for page in pages():
         for file, table, body in blocks(page):
-            if not (ROOT / file).is_file():
-                where = page.relative_to(ROOT)
-                raise SystemExit(f"{where}: no results file {file} (run its command)")
-            results = json.loads((ROOT / file).read_text())
-            if args.check and body != render(results, file, table):
+            sources = _load(file, str(page.relative_to(ROOT)))
+            if args.check and body != render_joined(sources, table):
                 stale.append(f"{page.relative_to(ROOT)}: {file} {table}")
         if not args.check and update(page):
             print(f"rewrote {page.relative_to(ROOT)}")
