@@ -67,6 +67,16 @@ model-error: $(STAMP)
 # most of it the model-error grids, the ablations and the nonlinear NMPC oracle;
 # `results-quick` the cheap ones (a few minutes).
 results: model-error ablations
+	$(PY) benchmarks/model_error.py --plant delay_dominant --seeds 0 \
+		--results docs/results/model_error_delay_dominant.json
+	$(PY) benchmarks/model_error.py --plant integrating --results docs/results/model_error_integrating.json
+	$(PY) benchmarks/model_error.py --plant unstable --kinds nominal \
+		--results docs/results/model_error_unstable.json
+	$(PY) benchmarks/model_error.py --plant quadruple_tank_nmp --seeds 0 --kinds nominal \
+		--results docs/results/model_error_quadruple_tank_nmp.json
+	$(PY) benchmarks/tracking_quality.py --results docs/results/tracking_quality_siso.json
+	$(PY) benchmarks/tracking_quality.py --recipe ddpg_mimo --preset fast --seeds 0 1 2 \
+		--scenarios nominal mimo_output_noise --results docs/results/tracking_quality_mimo.json
 	$(PY) benchmarks/time_to_solve.py --results docs/results/time_to_solve.json
 	$(PY) benchmarks/env_throughput.py --results docs/results/env_throughput.json
 	$(PY) benchmarks/update_cost.py --results docs/results/update_cost.json

@@ -155,6 +155,98 @@ def table(results: dict, seeds: list[int], kinds=DEFAULT_KINDS) -> dict:
     return {"columns": ["variant", *names], "rows": rows, "notes": notes}
 
 
+def _worst(rows: list[dict]) -> float:
+    """The worst IAE over the grid of one run (``rows``: its cells, one per variant)."""
+    return max(r["worst_iae"] for r in rows)
+
+
+def summary(results: dict, plant: str, seeds: list[int], kinds=DEFAULT_KINDS) -> dict:
+    """The study in one row per table, for the page's cross-plant summaries: ``family``
+    (family-trained against nominal-trained, where both ran) and ``memory`` (the GRU
+    against the family-trained MLP, where both ran); each learned figure the median over
+    seeds, limit cycles summed over seeds and variants."""
+    base = results["baselines"]
+    variants = list(base)
+    pi = next(c for c in base["nominal"] if c.startswith("PI"))
+    mpc = next(c for c in base["nominal"] if c.startswith("MPC (N="))
+    worst_base = {c: _worst([base[v][c] for v in variants]) for c in (pi, mpc)}
+
+    def runs(kind: str) -> list[dict]:
+        return [results["runs"][(kind, s)] for s in seeds]
+
+    def worst(kind: str) -> float:
+        return statistics.median(_worst(list(r["grid"].values())) for r in runs(kind))
+
+    def nominal(kind: str) -> float:
+        return statistics.median(r["grid"]["nominal"]["median_iae"] for r in runs(kind))
+
+    def cycles(kind: str) -> int:
+        return sum(r["grid"][v]["limit_cycles"] for r in runs(kind) for v in variants)
+
+    def settled(kind: str) -> str:
+        least = min(r["grid"][v]["frac_settled"] for r in runs(kind) for v in variants)
+        return f"{'**yes**' if least == 1.0 else 'no'} ({least:.2f}; {cycles(kind)})"
+
+    def trained(kind: str, count: bool) -> str:
+        done = [r for r in runs(kind) if r["solved"]]
+        time = statistics.median(r["wall_s"] for r in runs(kind))
+        if count:
+            return f"{len(done)}/{len(seeds)}, {time:.0f} s"
+        return f"{time:.0f} s" + ("" if len(done) == len(seeds) else f" ({len(done)} solved)")
+
+    def price(kind: str) -> str:
+        ours, theirs = nominal(kind), nominal("nominal")
+        return f"{ours:.3g} / {theirs:.3g} ({ours / theirs:.2f}x)"
+
+    name = f"`{plant}`" + (
+        "" if len(seeds) == 3 else f" ({len(seeds)} seed{'s' * (len(seeds) > 1)})"
+    )
+    tables = {}
+    if {"nominal", "robust"} <= set(kinds):
+        tables["family"] = {
+            "columns": [
+                "plant",
+                "limit-cycling episodes over the grid (nominal-trained -> family-trained)",
+                "worst IAE over the grid: family / PI / MPC",
+                "nominal IAE: family / nominal-trained",
+                "time to solved: family / nominal",
+            ],
+            "rows": [
+                [
+                    name,
+                    f"{cycles('nominal')} -> {cycles('robust')}",
+                    f"{worst('robust'):.3g} / {worst_base[pi]:.3g} / {worst_base[mpc]:.3g}",
+                    price("robust"),
+                    f"{trained('robust', False)} / {trained('nominal', False)}",
+                ]
+            ],
+        }
+    if {"nominal", "robust", "memory"} <= set(kinds):
+        four = [worst("memory"), worst("robust"), worst_base[pi], worst_base[mpc]]
+        cells = [f"{w:.3g}" for w in four]
+        if four.count(min(four)) == 1:  # bold the one least worst case
+            cells[four.index(min(four))] = f"**{cells[four.index(min(four))]}**"
+        tables["memory"] = {
+            "columns": [
+                "plant",
+                "settled on every variant (least settled; limit-cycling episodes): GRU / MLP",
+                "worst IAE over the grid: GRU / MLP / PI / MPC",
+                "nominal IAE: GRU / nominal-trained",
+                f"solved ({len(seeds)} seeds), median time: GRU / MLP",
+            ],
+            "rows": [
+                [
+                    name,
+                    f"{settled('memory')} / {settled('robust')}",
+                    " / ".join(cells),
+                    price("memory"),
+                    f"{trained('memory', True)} / {trained('robust', True)}",
+                ]
+            ],
+        }
+    return tables
+
+
 def markdown(t: dict) -> str:
     lines = ["| " + " | ".join(t["columns"]) + " |", "|---" * len(t["columns"]) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in t["rows"]]
@@ -179,9 +271,12 @@ def main() -> None:
           "limit-cycling episodes (the learned: medians over seeds, least, sum)")  # fmt: skip
     grid = table(results, args.seeds, args.kinds)
     print(markdown(grid))
+    for t in summary(results, args.plant, args.seeds, args.kinds).values():
+        print("\n" + markdown({**t, "notes": []}))
     if args.results is not None:
         data = {f"{k} s{seed}": r for (k, seed), r in results["runs"].items()}
-        write_results(args.results, "model_error.py", {"grid": grid},
+        tables = {"grid": grid, **summary(results, args.plant, args.seeds, args.kinds)}
+        write_results(args.results, "model_error.py", tables,
                       data={"runs": data, "baselines": results["baselines"]})  # fmt: skip
         print(f"results: {args.results}")
 

@@ -201,6 +201,25 @@ def test_family_step_benchmark_runs():
 
 
 @pytest.mark.slow
+def test_tracking_quality_benchmark_runs(tmp_path):
+    out = _bench("tracking_quality.py", "--preset", "fast", "--seeds", "0", "--scenarios",
+                 "nominal", "unseen_setpoints", "--set", "collector.total_frames=1024",
+                 "--results", str(tmp_path / "r.json"))  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    tables = json.loads((tmp_path / "r.json").read_text())["tables"]
+    seeds, targets = tables["seeds"], tables["targets"]
+    assert seeds["columns"][4:] == ["nominal", "unseen_setpoints"]
+    assert [r[0] for r in seeds["rows"]][-2:] == ["ddpg", "median"]  # after the baselines
+    assert "deadbeat" in [r[0] for r in seeds["rows"]]
+    goals = [r[0] for r in targets["rows"]]
+    assert goals[0] == "solved" and "`unseen_setpoints` all settled" in goals
+    assert not any("output_noise" in g for g in goals)  # a target it did not measure
+    for row in targets["rows"]:
+        assert "| " + " | ".join(row) + " |" in out.stdout
+        assert row[2] in ("met", "**not met**", "met on the median, not on every seed")
+
+
+@pytest.mark.slow
 def test_model_error_benchmark_runs(tmp_path):
     out = _bench(
         "model_error.py", "--plant", "paper_machine", "--seeds", "0", "--frames", "1024",
@@ -216,6 +235,9 @@ def test_model_error_benchmark_runs(tmp_path):
     assert grid["columns"][:3] == ["variant", "nominal-trained", "family-trained"]
     assert "model_error.py --plant paper_machine" in results["provenance"]["command"]
     assert results["measures"] == ["torchrl_pc", "benchmarks/model_error.py"]
+    (row,) = results["tables"]["family"]["rows"]  # the page's cross-plant summary row
+    assert row[0] == "`paper_machine` (1 seed)" and "| " + " | ".join(row) + " |" in out.stdout
+    assert "memory" not in results["tables"]  # the GRU kind did not run
 
 
 @pytest.mark.skipif(
