@@ -108,6 +108,12 @@ results: model-error ablations
 	$(PY) benchmarks/compare_pcgym.py --results docs/results/compare_pcgym.json
 	rm -rf runs/results/soak
 	$(PY) benchmarks/soak.py --out runs/results/soak --results docs/results/soak.json
+	$(PY) benchmarks/time_to_solve.py --presets fast --seeds 0 1 2 3 4 --stability 0 \
+		--implementations direct torchrl --results docs/results/time_to_solve_implementations.json
+	rm -rf runs/results/catalogue_linear
+	$(PY) benchmarks/catalogue.py --plants fopdt sopdt lag_dominant wood_berry --seeds 0 1 2 \
+		--out runs/results/catalogue_linear --results docs/results/catalogue_linear.json
+	$(PY) benchmarks/ci_time.py --results docs/results/ci_time.json
 	$(PY) tools/results_pages.py
 
 results-quick: $(STAMP)

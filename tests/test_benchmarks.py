@@ -200,6 +200,16 @@ def test_family_step_benchmark_runs():
     assert "x" in out.stdout.splitlines()[-1] and "family us/step" in out.stdout
 
 
+def test_ci_time_reads_the_pytest_summary_of_a_ci_log():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from ci_time import parse_summary  # benchmarks/ci_time.py
+
+    log = "...\n= 25 slowest durations =\n725 passed, 3 skipped, 22 warnings in 808.26s (0:13:28)\n"
+    assert parse_summary(log) == {"passed": 725, "skipped": 3, "seconds": 808.26}
+    assert parse_summary("12 passed in 3.5s") == {"passed": 12, "skipped": 0, "seconds": 3.5}
+    assert parse_summary("make: *** [Makefile:40: test] Error 2") is None
+
+
 @pytest.mark.slow
 def test_tracking_quality_benchmark_runs(tmp_path):
     out = _bench("tracking_quality.py", "--preset", "fast", "--seeds", "0", "--scenarios",

@@ -1,0 +1,92 @@
+"""How long CI takes: `bash .ci/run` on a fresh clone of HEAD, timed, its tests counted.
+
+Run:  python benchmarks/ci_time.py [--results docs/results/ci_time.json]
+
+Clones the checkout's HEAD into a temporary folder (so nothing of this working tree, its
+virtual environment included, is used), runs ``bash .ci/run`` there (``make test``: the
+venv built from the project's files, the tests on every core; the docs site; the wheel
+check), and reports the exit status, the pytest summary (passed, skipped, the minutes of
+the test run) and the minutes of the whole CI. Run it with nothing else on the machine:
+the suite runs on every core. With ``--results`` the run is added to the log of earlier
+runs in that results file (one row per run, each with the commit it cloned), so the page
+shows how the suite's time moved. The architecture issue's target: ``make test`` within 8
+minutes on a fresh 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from provenance import commit, write_results  # noqa: E402  (benchmarks/provenance.py)
+
+SUMMARY = re.compile(r"(?P<passed>\d+) passed(?:, (?P<skipped>\d+) skipped)?.* in (?P<s>[\d.]+)s")
+COLUMNS = ["commit", "date", "exit status", "tests passed", "skipped", "tests min", "CI min"]
+TARGET_MIN = 8.0
+
+
+def parse_summary(log: str) -> dict | None:
+    """The last pytest summary line of ``log``: passed, skipped, seconds (None if none)."""
+    found = None
+    for line in log.splitlines():
+        m = SUMMARY.search(line)
+        if m and "warnings summary" not in line:
+            found = {"passed": int(m["passed"]), "skipped": int(m["skipped"] or 0),
+                     "seconds": float(m["s"])}  # fmt: skip
+    return found
+
+
+def run_ci() -> tuple[int, float, str]:
+    """Exit status, wall seconds and output of ``bash .ci/run`` on a fresh clone of HEAD."""
+    with tempfile.TemporaryDirectory(prefix="ci_time_") as tmp:
+        clone = Path(tmp) / "clone"
+        subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+        start = time.perf_counter()
+        out = subprocess.run(["bash", ".ci/run"], cwd=clone, capture_output=True, text=True)
+        return out.returncode, time.perf_counter() - start, out.stdout + out.stderr
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", type=Path, help="add the run to this results file's log")
+    args = parser.parse_args()
+    rc, seconds, log = run_ci()
+    tests = parse_summary(log)
+    row = [commit(), date.today().isoformat(), rc,
+           *(["-", "-", "-"] if tests is None else
+             [tests["passed"], tests["skipped"], f"{tests['seconds'] / 60:.1f}"]),
+           f"{seconds / 60:.1f}"]  # fmt: skip
+    print("| " + " | ".join(map(str, COLUMNS)) + " |")
+    print("| " + " | ".join(map(str, row)) + " |")
+    if rc != 0:
+        print(log[-5000:])
+    if args.results is not None:
+        rows = []
+        if args.results.is_file():  # the log of earlier runs, each row its own commit
+            rows = json.loads(args.results.read_text())["tables"]["log"]["rows"]
+        rows.append(row)
+        minutes = None if tests is None else tests["seconds"] / 60
+        met = minutes is not None and minutes <= TARGET_MIN
+        verdict = (f"target: `make test` within {TARGET_MIN:g} min on a fresh 2-core machine: "
+                   f"{'met' if met else '**not met**'} in the latest run")  # fmt: skip
+        notes = ["`bash .ci/run` on a fresh clone of the commit: the venv built from the "
+                 "project's files, `make test` on every core, the docs site, the wheel "
+                 "check; one row per run, the latest last", verdict]  # fmt: skip
+        tables = {"log": {"columns": COLUMNS, "rows": rows, "notes": notes}}
+        measures = ["torchrl_pc", "tests", "pyproject.toml", "Makefile", ".ci/run"]
+        write_results(args.results, "ci_time.py", tables, measures=measures)
+        print(f"results: {args.results}")
+    sys.exit(rc)
+
+
+if __name__ == "__main__":
+    main()
