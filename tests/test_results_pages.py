@@ -88,7 +88,7 @@ def test_a_block_joins_the_rows_of_several_results_files():
     b["provenance"]["command"] = "python benchmarks/y.py"
     text = results_pages.render_joined([("a.json", a), ("b.json", b)], "t")
     assert "| 1 | x\\|y |\n| 2 | z |" in text  # a's rows, then b's, under one header
-    assert text.count("| a | b |") == 1 and text.count("- n") == 2
+    assert text.count("| a | b |") == 1 and text.count("- n") == 1  # a shared note once
     assert "`python benchmarks/x.py`" in text and "`python benchmarks/y.py`" in text
     b["tables"]["t"]["columns"] = ["a", "c"]
     with pytest.raises(SystemExit, match="b.json: table 't' has columns"):

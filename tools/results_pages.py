@@ -103,7 +103,8 @@ def render(results: dict, file: str, table: str) -> str:
 def render_joined(sources: list[tuple[str, dict]], table: str) -> str:
     """The markdown block of ``table`` from one or more results files ``(file, results)``:
     their rows one after another under the columns they share (a block naming
-    ``a.json,b.json``: one summary row per study), each file's notes and provenance."""
+    ``a.json,b.json``: one summary row per study), their notes (a note two files share,
+    once) and each file's provenance."""
     tables = []
     for file, results in sources:
         if table not in results["tables"]:
@@ -117,7 +118,7 @@ def render_joined(sources: list[tuple[str, dict]], table: str) -> str:
                              f"{first} has {columns}: they cannot share a table")  # fmt: skip
     lines = ["| " + " | ".join(_cell(c) for c in columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for t in tables for row in t["rows"]]
-    notes = [n for t in tables for n in t.get("notes") or []]
+    notes = list(dict.fromkeys(n for t in tables for n in t.get("notes") or []))  # once each
     if notes:
         lines += [""] + [f"- {n}" for n in notes]
     for file, results in sources:
