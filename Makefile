@@ -63,7 +63,7 @@ model-error: $(STAMP)
 	$(PY) tools/results_pages.py
 
 # Every study with a results file (docs/results/), re-run on this machine, then the pages
-# regenerated from the files (tools/results_pages.py): about 4 hours on a 2-core machine,
+# regenerated from the files (tools/results_pages.py): about 5 hours on a 2-core machine,
 # most of it the model-error grids, the ablations and the nonlinear NMPC oracle;
 # `results-quick` the cheap ones (a few minutes).
 results: model-error ablations
