@@ -110,9 +110,16 @@ results: model-error ablations
 	$(PY) benchmarks/soak.py --out runs/results/soak --results docs/results/soak.json
 	$(PY) benchmarks/time_to_solve.py --presets fast --seeds 0 1 2 3 4 --stability 0 \
 		--implementations direct torchrl --results docs/results/time_to_solve_implementations.json
-	rm -rf runs/results/catalogue_linear
+	rm -rf runs/results/catalogue_linear runs/results/catalogue_dd runs/results/catalogue_inv
 	$(PY) benchmarks/catalogue.py --plants fopdt sopdt lag_dominant wood_berry --seeds 0 1 2 \
 		--out runs/results/catalogue_linear --results docs/results/catalogue_linear.json
+	# the two slow loops (about 35 min), one one-thread process each, side by side
+	OMP_NUM_THREADS=1 $(PY) benchmarks/catalogue.py --plants delay_dominant --seeds 0 1 2 \
+		--out runs/results/catalogue_dd --results docs/results/catalogue_delay_dominant.json & \
+	dd=$$!; OMP_NUM_THREADS=1 $(PY) benchmarks/catalogue.py --plants inverse_response \
+		--seeds 0 1 2 --out runs/results/catalogue_inv \
+		--results docs/results/catalogue_inverse_response.json; inv=$$?; \
+	wait $$dd && test $$inv -eq 0
 	$(PY) benchmarks/ci_time.py --results docs/results/ci_time.json
 	$(PY) tools/results_pages.py
 
