@@ -63,10 +63,10 @@ model-error: $(STAMP)
 	$(PY) tools/results_pages.py
 
 # Every study with a results file (docs/results/), re-run on this machine, then the pages
-# regenerated from the files (tools/results_pages.py): about 5 hours on a 2-core machine,
-# most of it the model-error grids, the ablations and the nonlinear NMPC oracle;
+# regenerated from the files (tools/results_pages.py): about 6 hours on a 2-core machine,
+# most of it the model-error grids, the ablations, the mutation run and the NMPC oracle;
 # `results-quick` the cheap ones (a few minutes).
-results: model-error ablations
+results: model-error ablations mutation
 	$(PY) benchmarks/model_error.py --plant delay_dominant --seeds 0 \
 		--results docs/results/model_error_delay_dominant.json
 	$(PY) benchmarks/model_error.py --plant integrating --results docs/results/model_error_integrating.json
@@ -140,11 +140,14 @@ soak: $(STAMP)
 	$(PY) benchmarks/soak.py $(ARGS)
 
 # Mutation testing (mutmut, configured in pyproject.toml) of the metrics, rewards, criterion,
-# agents and baselines against the fast tests; prints the kill rate per module (target 90 %).
+# agents and baselines against the fast tests; prints the kill rate per module (target 90 %)
+# and writes it, with every mutant not killed, to its results file, then the pages
+# (docs/testing.md, docs/mutation_survivors.md): about 1 h on a 2-core machine.
 mutation: $(STAMP)
 	rm -rf mutants
 	OMP_NUM_THREADS=1 $(PY) -m mutmut run --max-children 2 > /dev/null || true
-	OMP_NUM_THREADS=1 $(PY) tools/mutation.py --recheck $(ARGS)
+	OMP_NUM_THREADS=1 $(PY) tools/mutation.py --recheck --results docs/results/mutation.json $(ARGS)
+	$(PY) tools/results_pages.py
 
 # The wheel a user installs: built, twine-checked, installed (not editable) into a fresh
 # environment, then `torchrl-pc train` and `torchrl-pc evaluate` from outside the checkout.

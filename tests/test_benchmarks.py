@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import runpy
 import subprocess
 import sys
 
@@ -11,17 +12,32 @@ import pytest
 from conftest import ROOT
 
 
-def _bench(script, *args, timeout=600):
-    return subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / script), *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+@pytest.fixture
+def _bench(capfd, monkeypatch):
+    """Run ``benchmarks/<script> args`` in this process as ``python benchmarks/<script>
+    args`` would (``__main__``, its folder on the path, ``sys.argv``), returning its exit
+    status and what it and its child processes wrote: a new process would spend about 7 s
+    of CPU importing torch, torchrl and python-control again, which this worker holds."""
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+
+    def run(script, *args) -> subprocess.CompletedProcess:
+        path = ROOT / "benchmarks" / script
+        argv = [str(path), *map(str, args)]
+        monkeypatch.setattr(sys, "argv", argv)
+        capfd.readouterr()
+        code = 0
+        try:
+            runpy.run_path(str(path), run_name="__main__")
+        except SystemExit as stop:
+            code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+        out, err = capfd.readouterr()
+        return subprocess.CompletedProcess(argv, code, out, err)
+
+    return run
 
 
 @pytest.mark.slow
-def test_catalogue_benchmark_runs(tmp_path):
+def test_catalogue_benchmark_runs(tmp_path, _bench):
     out = _bench(
         "catalogue.py",
         "--plants",
@@ -48,13 +64,13 @@ def test_catalogue_benchmark_runs(tmp_path):
 
 
 @pytest.mark.slow
-def test_soak_benchmark_runs(tmp_path):
+def test_soak_benchmark_runs(tmp_path, _bench):
     out = _bench(
         "soak.py",
         "--minutes",
-        "0.4",
+        "0.25",
         "--every",
-        "6",
+        "4",
         "--replay-size",
         "2048",
         "--out",
@@ -73,7 +89,7 @@ def test_soak_benchmark_runs(tmp_path):
     assert f"final checkpoint: {frames.replace(',', '')} frames" in out.stdout
 
 
-def test_update_cost_benchmark_runs(tmp_path):
+def test_update_cost_benchmark_runs(tmp_path, _bench):
     out = _bench("update_cost.py", "--updates", "3", "--repeats", "1", "--batch", "32",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
@@ -85,7 +101,7 @@ def test_update_cost_benchmark_runs(tmp_path):
     assert all(r[2] in out.stdout and r[6].endswith("x") for r in rows)
 
 
-def test_compare_pcgym_benchmark_runs(tmp_path):
+def test_compare_pcgym_benchmark_runs(tmp_path, _bench):
     """Runs with or without pc-gym installed (it says which), prints the three tables and
     writes them to its results file as printed."""
     out = _bench("compare_pcgym.py", "--batches", "1", "8", "--steps", "5",
@@ -108,7 +124,7 @@ def test_compare_pcgym_benchmark_runs(tmp_path):
 
 
 @pytest.mark.slow
-def test_relearn_benchmark_runs(tmp_path):
+def test_relearn_benchmark_runs(tmp_path, _bench):
     fig = tmp_path / "relearn.png"  # the figure runs the re-learned run's deployed controller
     out = _bench("relearn.py", "--seeds", "0", "--probe-frames", "32", "--figure", str(fig),
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
@@ -121,7 +137,7 @@ def test_relearn_benchmark_runs(tmp_path):
 
 
 @pytest.mark.slow
-def test_scaling_benchmark_runs(tmp_path):
+def test_scaling_benchmark_runs(tmp_path, _bench):
     out = _bench("scaling.py", "--plants", "1", "16", "--states", "1", "3", "--train-plants",
                  "16", "--train-states", "2", "--max-wall", "3", "--steps", "3", "--repeats",
                  "1", "--figure", str(tmp_path / "s.png"),
@@ -140,7 +156,7 @@ def test_scaling_benchmark_runs(tmp_path):
 
 
 @pytest.mark.slow
-def test_compare_sb3_benchmark_runs(tmp_path):
+def test_compare_sb3_benchmark_runs(tmp_path, _bench):
     out = _bench("compare_sb3.py", "--seeds", "0", "--budget", "6", "--jobs", "1",
                  "--algos", "TD3", "--presets", "sample_efficient", "--stability", "0",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
@@ -155,7 +171,7 @@ def test_compare_sb3_benchmark_runs(tmp_path):
         assert "| " + " | ".join(row) + " |" in out.stdout
 
 
-def test_profile_training_benchmark_runs(tmp_path):
+def test_profile_training_benchmark_runs(tmp_path, _bench):
     out = _bench("profile_training.py", "--frames", "1536", "--top", "5",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
@@ -170,7 +186,7 @@ def test_profile_training_benchmark_runs(tmp_path):
     assert len(tables["profile"]["rows"]) == 5
 
 
-def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames(tmp_path):
+def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames(tmp_path, _bench):
     out = _bench("time_to_solve.py", "--seeds", "0", "--presets", "fast", "--stability", "0",
                  "--implementations", "direct", "torchrl",
                  "--set", "collector.total_frames=3072", "eval.every_frames=1024",
@@ -185,7 +201,7 @@ def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames(tmp_pat
     assert [[str(v) for v in r] for r in tables["runs"]["rows"]] == runs
 
 
-def test_env_throughput_benchmark_runs_and_writes_its_results(tmp_path):
+def test_env_throughput_benchmark_runs_and_writes_its_results(tmp_path, _bench):
     out = _bench("env_throughput.py", "--steps", "5", "--batches", "1", "8", "--repeats", "1",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
@@ -194,7 +210,7 @@ def test_env_throughput_benchmark_runs_and_writes_its_results(tmp_path):
     assert any(line.split()[0] == "8" and rows[1][2] in line for line in out.stdout.splitlines())
 
 
-def test_family_step_benchmark_runs():
+def test_family_step_benchmark_runs(_bench):
     out = _bench("family_step.py", "--batches", "8", "--steps", "5", "--repeats", "1")
     assert out.returncode == 0, out.stderr[-3000:]
     assert "x" in out.stdout.splitlines()[-1] and "family us/step" in out.stdout
@@ -211,7 +227,7 @@ def test_ci_time_reads_the_pytest_summary_of_a_ci_log():
 
 
 @pytest.mark.slow
-def test_tracking_quality_benchmark_runs(tmp_path):
+def test_tracking_quality_benchmark_runs(tmp_path, _bench):
     out = _bench("tracking_quality.py", "--preset", "fast", "--seeds", "0", "--scenarios",
                  "nominal", "unseen_setpoints", "--set", "collector.total_frames=1024",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
@@ -230,7 +246,7 @@ def test_tracking_quality_benchmark_runs(tmp_path):
 
 
 @pytest.mark.slow
-def test_model_error_benchmark_runs(tmp_path):
+def test_model_error_benchmark_runs(tmp_path, _bench):
     out = _bench(
         "model_error.py", "--plant", "paper_machine", "--seeds", "0", "--frames", "1024",
         "--variants", "nominal", "delay +2", "--out", str(tmp_path),

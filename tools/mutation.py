@@ -7,7 +7,12 @@ prints, per module docs/testing.md reports (``envs/rewards.py``, ``evaluation/me
 test. "Not covered" counts against the rate. Lists every mutant that was not killed
 (``mutmut show <name>`` prints its diff) and exits 1 when a module is under the target.
 
-Run:  python tools/mutation.py [--target 0.9] [--survivors] [--recheck]
+Run:  python tools/mutation.py [--target 0.9] [--survivors] [--recheck] [--results FILE]
+
+``--results`` writes the kill rates and every mutant not killed (with why) as a results
+file (``benchmarks/provenance.py``) for ``docs/testing.md`` and
+``docs/mutation_survivors.md`` (``tools/results_pages.py``); it measures the mutated
+modules, the tests mutmut selects and its configuration (``pyproject.toml``).
 
 ``--recheck`` first runs every mutant not killed once more, one at a time (``mutmut run
 --max-children 1 <names>``): in the parallel run a few mutants that a selected test
@@ -28,6 +33,9 @@ from pathlib import Path
 from mutmut.stats import status_by_exit_code
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
+
 #: The modules the mutation target applies to, each a file or a package folder.
 MODULES = (
     "torchrl_pc/envs/rewards.py",
@@ -82,11 +90,20 @@ def _classify(name: str) -> tuple[str, str]:
     return line, "left"
 
 
+def _selected_tests() -> list[str]:
+    """mutmut's test selection (``pyproject.toml`` ``[tool.mutmut]``)."""
+    import tomllib
+
+    conf = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mutmut"]
+    return list(conf["pytest_add_cli_args_test_selection"])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--target", type=float, default=0.9)
     ap.add_argument("--survivors", action="store_true", help="list every mutant not killed")
     ap.add_argument("--recheck", action="store_true", help="rerun the survivors one by one")
+    ap.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = ap.parse_args()
     found = verdicts(ROOT / "mutants")
     if args.recheck and found:
@@ -108,7 +125,7 @@ def main() -> int:
         for module in MODULES:
             if path == module or (module.endswith("/") and path.startswith(module)):
                 groups[module].update(per)
-    failed = []
+    failed, rates = [], []
     head = ("mutants", "killed", "survived", "no test", "rate")
     print(f"{'module':40s} " + " ".join(f"{h:>8s}" for h in head))
     listing = [(m, groups[m], True) for m in MODULES]
@@ -123,17 +140,51 @@ def main() -> int:
             f"{statuses.count('no tests'):8d} {rate:8.1%}"
         )
         print(line)
-        if is_module and not rate >= args.target:
-            failed.append(name)
+        if is_module:
+            rates.append([f"`{name.removeprefix('torchrl_pc/')}`", n, killed, n - killed,
+                          f"{rate:.1%}"])  # fmt: skip
+            if not rate >= args.target:
+                failed.append(name)
         if name == MODULES[-1]:
             print("-" * 82)
-    if args.survivors:
-        print("\nnot killed (status, mutant, why, the mutated line):")
+    survivors = []
+    if args.survivors or args.results:
         for per in found.values():
             for k, s in per.items():
                 if s not in KILLED:
                     line, why = _classify(k)
-                    print(f"  {s:9s} {k}\n      {why}: {line}")
+                    survivors.append([s, f"`{k}`", why, f"`{line}`"])
+    if args.survivors:
+        print("\nnot killed (status, mutant, why, the mutated line):")
+        for s, k, why, line in survivors:
+            print(f"  {s:9s} {k.strip('`')}\n      {why}: {line.strip('`')}")
+    if args.results:
+        verdict = "every module meets it" if not failed else "not met: " + ", ".join(failed)
+        equivalent = sum(r[2].startswith("equivalent") for r in survivors)
+        tables = {
+            "rates": {
+                "columns": ["module", "mutants", "killed", "not killed", "kill rate"],
+                "rows": rates,
+                "notes": [
+                    "killed: a selected test failed or the mutant timed out, after a second, "
+                    "sequential pass over the parallel run's survivors; a mutant no test "
+                    "covers counts as not killed",
+                    f"target: {args.target:.0%} per module: {verdict}",
+                ],
+            },
+            "survivors": {
+                "columns": ["status", "mutant", "why", "the mutated line"],
+                "rows": survivors,
+                "notes": [
+                    f"{len(survivors)} not killed, {equivalent} of them equivalent by the "
+                    "shape of their diff (tools/mutation.py EQUIVALENT); "
+                    "`python -m mutmut show <mutant>` prints a diff",
+                ],
+            },
+        }
+        selection = [a for a in _selected_tests() if a.startswith("tests/")]
+        measures = [*MODULES, *selection, "pyproject.toml", "tools/mutation.py"]
+        write_results(args.results, "", tables, command="make mutation", measures=measures)
     if failed:
         print(f"\nunder the {args.target:.0%} target: {', '.join(failed)}")
         return 1
