@@ -82,6 +82,27 @@ def test_a_table_is_flagged_stale_when_the_code_it_measured_changed():
         results_pages.render(_fake(head, ["torchrl_pc"]), "f.json", "u")
 
 
+@pytest.mark.skipif(not GIT, reason="not a git checkout: staleness is not decided")
+def test_the_stale_listing_names_each_stale_file_and_its_command(tmp_path, monkeypatch, capsys):
+    first = subprocess.run(["git", "rev-list", "--max-parents=0", "HEAD"], cwd=ROOT,
+                           capture_output=True, text=True).stdout.split()[0]  # fmt: skip
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
+                          text=True).stdout.strip()  # fmt: skip
+    files = {"a_old.json": _fake(first, ["torchrl_pc"]),
+             "b_fresh.json": _fake(head, ["torchrl_pc"]),
+             "c_dirty.json": _fake(head, ["torchrl_pc"], dirty=True)}  # fmt: skip
+    for name, results in files.items():
+        (tmp_path / name).write_text(json.dumps(results))
+    found = results_pages.stale_files(tmp_path)
+    assert [p.name for p, _ in found] == ["a_old.json", "c_dirty.json"]
+    monkeypatch.setattr(results_pages, "stale_files", lambda: found)
+    monkeypatch.setattr(sys, "argv", ["results_pages.py", "--stale"])
+    assert results_pages.main() == 0
+    out = capsys.readouterr().out
+    assert f"a_old.json: measured on {first}" in out and "b_fresh" not in out
+    assert "python benchmarks/x.py" in out and out.endswith("2 stale results files\n")
+
+
 def test_a_block_joins_the_rows_of_several_results_files():
     a, b = _fake("0" * 40, ["x"]), _fake("0" * 40, ["y"])
     b["tables"]["t"]["rows"] = [["2", "z"]]

@@ -23,6 +23,7 @@ after this second, sequential pass.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import re
 import subprocess
@@ -30,6 +31,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from mutmut.mutation.diff_apply import get_diff_for_mutant
 from mutmut.stats import status_by_exit_code
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,11 +79,12 @@ def verdicts(mutants: Path) -> dict[str, dict[str, str]]:
     return out
 
 
-def _classify(name: str) -> tuple[str, str]:
-    """The mutated line of a mutant (from ``mutmut show``) and why it survives."""
-    diff = subprocess.run(
-        [sys.executable, "-m", "mutmut", "show", name], capture_output=True, text=True, cwd=ROOT
-    ).stdout
+def _classify(name: str, path: str) -> tuple[str, str]:
+    """The mutated line of mutant ``name`` of the file ``path`` (its diff, as ``mutmut show``
+    prints it, read in this process: a ``mutmut show`` each costs a second) and why it
+    survives."""
+    with contextlib.chdir(ROOT):  # mutmut reads mutants/ from the working directory
+        diff = get_diff_for_mutant(name, path=path)
     added = [ln[1:].strip() for ln in diff.splitlines() if ln.startswith("+ ")]
     line = added[0] if added else "(a line removed)"
     for pattern, why in EQUIVALENT:
@@ -149,10 +152,10 @@ def main() -> int:
             print("-" * 82)
     survivors = []
     if args.survivors or args.results:
-        for per in found.values():
+        for path, per in found.items():
             for k, s in per.items():
                 if s not in KILLED:
-                    line, why = _classify(k)
+                    line, why = _classify(k, path)
                     survivors.append([s, f"`{k}`", why, f"`{line}`"])
     if args.survivors:
         print("\nnot killed (status, mutant, why, the mutated line):")

@@ -14,6 +14,7 @@ where it came from.
 
 Run:  python tools/results_pages.py           # rewrite every marked block
       python tools/results_pages.py --check   # exit 1 naming each block out of date
+      python tools/results_pages.py --stale   # the stale results files and their commands
 
 **Stale.** A block says its numbers are stale when the code they measured changed after
 the commit they ran on: ``git diff --quiet <commit> HEAD -- <measures>`` fails, where
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import subprocess
 import sys
@@ -135,16 +137,37 @@ def _provenance(results: dict, file: str) -> list[str]:
         f"`{p['command']}` on commit `{p['commit']}`, {p['date']}, {p['cores']} cores "
         f"({p['machine']}), torch {p['torch']}, torchrl {p.get('torchrl', '?')}.*",
     ]
-    stale = changed_since(p["commit"], results["measures"])
-    if p.get("dirty") is True:
+    why = staleness(results)
+    if why == "dirty":
         lines += ["", "**Measured on uncommitted changes** of " + _paths(results) + "."]
-    elif stale:
+    elif why == "changed":
         lines += [
             "",
             f"**Stale**: {_paths(results)} changed after commit `{p['commit']}`, which "
             "these numbers measured; run the command again.",
         ]
     return lines
+
+
+def staleness(results: dict) -> str | None:
+    """Why a results file's numbers are stale: ``"dirty"`` (measured on uncommitted
+    changes), ``"changed"`` (the code they measured changed after their commit), or None
+    (fresh, or outside a git checkout)."""
+    p = results["provenance"]
+    if p.get("dirty") is True:
+        return "dirty"
+    return "changed" if changed_since(p["commit"], results["measures"]) else None
+
+
+def stale_files(folder: Path | None = None) -> list[tuple[Path, dict]]:
+    """``(path, results)`` of every stale results file in ``folder`` (``docs/results/``),
+    in the order of their names: what to re-run to bring the pages up to date."""
+    out = []
+    for path in sorted((folder or ROOT / "docs" / "results").glob("*.json")):
+        results = json.loads(path.read_text())
+        if staleness(results) is not None:
+            out.append((path, results))
+    return out
 
 
 def _paths(results: dict) -> str:
@@ -189,7 +212,16 @@ def pages() -> list[Path]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="fail on a block out of date")
+    parser.add_argument("--stale", action="store_true", help="list the stale results files")
     args = parser.parse_args()
+    if args.stale:
+        found = stale_files()
+        for path, results in found:
+            p = results["provenance"]
+            print(f"{os.path.relpath(path, ROOT)}: measured on {p['commit']} ({p['date']}): "
+                  f"{p['command']}")  # fmt: skip
+        print(f"{len(found)} stale results files")
+        return 0
     stale = []
     for page in pages():
         for file, table, body in blocks(page):
