@@ -159,13 +159,15 @@ def test_a_notebook_is_stale_when_its_code_changed_not_its_outputs(tmp_path, mon
 
 
 def _make_targets() -> dict[str, str]:
-    """Each Makefile target's recipe text, by target name."""
+    """Each Makefile target's recipe text, by target name, and its prerequisites under
+    ``"<name> prerequisites"``."""
     out, name = {}, None
     for line in (ROOT / "Makefile").read_text().splitlines():
         head = line.split(":")[0]
         if line and not line[0].isspace() and ":" in line and " " not in head:
             name = head
             out[name] = ""
+            out[f"{name} prerequisites"] = line.split(":", 1)[1].split()
         elif name and line.startswith("\t"):
             out[name] += line + "\n"
     return out
@@ -179,7 +181,8 @@ def test_make_results_reruns_the_study_of_each_results_file(path):
     if path.name.endswith("_quick.json"):
         recipe = targets["results-quick"]
     else:
-        recipe = "".join(targets[t] for t in ("results", "model-error", "ablations"))
+        first = [t for t in targets["results prerequisites"] if t in targets]  # not $(STAMP)
+        recipe = "".join(targets[t] for t in ("results", *first))
     loops = ("model_error", "nonlinear")  # written by a loop over plants: <stem>_$$p.json
     assert f"docs/results/{path.name}" in recipe or any(
         f"docs/results/{stem}_$$p.json" in recipe and path.name.startswith(stem + "_")
