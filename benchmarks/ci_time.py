@@ -27,7 +27,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from provenance import commit, write_results  # noqa: E402  (benchmarks/provenance.py)
+from provenance import stamp, write_results  # noqa: E402  (benchmarks/provenance.py)
 
 SUMMARY = re.compile(r"(?P<passed>\d+) passed(?:, (?P<skipped>\d+) skipped)?.* in (?P<s>[\d.]+)s")
 COLUMNS = ["commit", "date", "exit status", "tests passed", "skipped", "tests min", "CI min"]
@@ -45,23 +45,27 @@ def parse_summary(log: str) -> dict | None:
     return found
 
 
-def run_ci() -> tuple[int, float, str]:
-    """Exit status, wall seconds and output of ``bash .ci/run`` on a fresh clone of HEAD."""
+def run_ci() -> tuple[str, int, float, str]:
+    """The commit cloned, and the exit status, wall seconds and output of ``bash .ci/run``
+    on that fresh clone of HEAD."""
     with tempfile.TemporaryDirectory(prefix="ci_time_") as tmp:
         clone = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
+        rev = ["git", "rev-parse", "--short", "HEAD"]
+        head = subprocess.run(rev, cwd=clone, capture_output=True, text=True, check=True)
+        head = head.stdout.strip()
         start = time.perf_counter()
         out = subprocess.run(["bash", ".ci/run"], cwd=clone, capture_output=True, text=True)
-        return out.returncode, time.perf_counter() - start, out.stdout + out.stderr
+        return head, out.returncode, time.perf_counter() - start, out.stdout + out.stderr
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", type=Path, help="add the run to this results file's log")
     args = parser.parse_args()
-    rc, seconds, log = run_ci()
+    cloned, rc, seconds, log = run_ci()
     tests = parse_summary(log)
-    row = [commit(), date.today().isoformat(), rc,
+    row = [cloned, date.today().isoformat(), rc,
            *(["-", "-", "-"] if tests is None else
              [tests["passed"], tests["skipped"], f"{tests['seconds'] / 60:.1f}"]),
            f"{seconds / 60:.1f}"]  # fmt: skip
@@ -83,7 +87,9 @@ def main() -> None:
                  "check; one row per run, the latest last", verdict]  # fmt: skip
         tables = {"log": {"columns": COLUMNS, "rows": rows, "notes": notes}}
         measures = ["torchrl_pc", "tests", "pyproject.toml", "Makefile", ".ci/run"]
-        write_results(args.results, "ci_time.py", tables, measures=measures)
+        # what ran is the clone: its commit, and no uncommitted change of this working tree
+        recorded = {**stamp("ci_time.py"), "commit": cloned, "dirty": False}
+        write_results(args.results, "ci_time.py", tables, measures=measures, recorded=recorded)
         print(f"results: {args.results}")
     sys.exit(rc)
 
