@@ -27,7 +27,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from provenance import stamp, write_results  # noqa: E402  (benchmarks/provenance.py)
+from provenance import commit, stamp, write_results  # noqa: E402  (benchmarks/provenance.py)
 
 SUMMARY = re.compile(r"(?P<passed>\d+) passed(?:, (?P<skipped>\d+) skipped)?.* in (?P<s>[\d.]+)s")
 COLUMNS = ["commit", "date", "exit status", "tests passed", "skipped", "tests min", "CI min"]
@@ -51,9 +51,7 @@ def run_ci() -> tuple[str, int, float, str]:
     with tempfile.TemporaryDirectory(prefix="ci_time_") as tmp:
         clone = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
-        rev = ["git", "rev-parse", "--short", "HEAD"]
-        head = subprocess.run(rev, cwd=clone, capture_output=True, text=True, check=True)
-        head = head.stdout.strip()
+        head = commit(clone)
         start = time.perf_counter()
         out = subprocess.run(["bash", ".ci/run"], cwd=clone, capture_output=True, text=True)
         return head, out.returncode, time.perf_counter() - start, out.stdout + out.stderr

@@ -17,15 +17,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]  # git runs here, whatever the caller's directory
 
 
-def commit() -> str:
-    """The checkout's short commit hash, or ``"unknown"`` outside a git checkout."""
+def commit(checkout=ROOT) -> str:
+    """The short commit hash of ``checkout`` (this one), or ``"unknown"`` outside a git
+    checkout."""
     try:
         out = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"],
             capture_output=True,
             text=True,
             check=True,
-            cwd=ROOT,
+            cwd=checkout,
         )
         return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
