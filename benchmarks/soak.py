@@ -30,11 +30,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
 
-def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+def rss_mb(pid: int) -> float | None:
+    """Resident memory of ``pid`` in MB; ``None`` once it has exited.
+
+    A process that has exited but is not yet reaped (a zombie) has a ``/proc`` entry
+    without a ``VmRSS`` line, so the trainee ending between ``poll()`` and this read
+    is an end, not an error.
+    """
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except FileNotFoundError:
+        return None
+    for line in status.splitlines():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024
-    raise RuntimeError(f"no VmRSS for pid {pid}")
+    return None
 
 
 def main() -> None:
@@ -68,9 +78,9 @@ def main() -> None:
     rows, t0 = [], time.time()
     while proc.poll() is None:
         time.sleep(args.every)
-        if proc.poll() is not None:
-            break
         mem = rss_mb(proc.pid)
+        if mem is None or proc.poll() is not None:
+            break
         frames, loads = None, None
         if (out / "checkpoint.pt").exists():
             try:
@@ -81,6 +91,7 @@ def main() -> None:
         full = frames is not None and frames >= args.replay_size
         rows.append((time.time() - t0, mem, frames, full, loads))
         print(f"{rows[-1][0] / 60:6.1f} {mem:8.1f} {frames or 0:10d} {full!s:>11} {loads!s:>8}")
+    proc.wait()  # reaps it: the loop can end on a read of an exited, unreaped trainee
     log.close()
     if proc.returncode != 0:
         tail = (out / "soak_trainee.log").read_text()[-3000:]

@@ -89,6 +89,27 @@ def test_soak_benchmark_runs(tmp_path, _bench):
     assert f"final checkpoint: {frames.replace(',', '')} frames" in out.stdout
 
 
+def test_soak_reads_an_exited_unreaped_trainee_as_ended(monkeypatch):
+    """The trainee can end between ``poll()`` and the memory read (CI, stop 38): a zombie
+    keeps its ``/proc`` entry without a ``VmRSS`` line, which is an end, not an error."""
+    import os
+    import time
+
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    from soak import rss_mb  # benchmarks/soak.py
+
+    assert rss_mb(os.getpid()) > 1.0
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    status = f"/proc/{child.pid}/status"
+    deadline = time.time() + 30
+    while "State:\tZ" not in open(status).read():  # exited, not reaped: no poll() yet
+        assert time.time() < deadline, "the child did not exit"
+        time.sleep(0.05)
+    assert rss_mb(child.pid) is None
+    child.wait()
+    assert rss_mb(child.pid) is None  # reaped: no /proc entry at all
+
+
 def test_update_cost_benchmark_runs(tmp_path, _bench):
     out = _bench("update_cost.py", "--updates", "3", "--repeats", "1", "--batch", "32",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
