@@ -27,10 +27,12 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture
 def make_cfg():
-    """Compose a recipe config with overrides, as `torchrl-pc train k=v` (name ddpg_siso) would."""
+    """Compose a recipe config with overrides, as `torchrl-pc train k=v` (name ddpg_siso) would,
+    without the ONNX files (``export.onnx=false``: about 2 s a run) unless a test's
+    overrides ask for them (``export.onnx=true``: the last value of a key wins)."""
 
     def _make(*overrides, name="ddpg_siso"):
-        return compose_recipe(name, overrides, config_dir=CONFIG_DIR)
+        return compose_recipe(name, ["export.onnx=false", *overrides], config_dir=CONFIG_DIR)
 
     return _make
 

@@ -132,7 +132,8 @@ def test_evaluate_rejects_a_policy_of_another_plant(tmp_path):
     import shutil
 
     siso = tmp_path / "siso"
-    small = {"logger": {"backend": "none"}, "collector": {"total_frames": 1024}}
+    small = {"logger": {"backend": "none"}, "collector": {"total_frames": 1024},
+             "export": {"onnx": False}}  # fmt: skip
     train(small, siso, progress=False)
     col_env = ProcessControlEnv(distillation_column(), batch_size=[1])
     export_policy(make_agent(col_env).actor_net, tmp_path / "column")

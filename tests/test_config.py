@@ -64,7 +64,7 @@ def test_paper_preset_takes_every_override(make_cfg):
 
 def test_defaults_live_in_the_schema(make_cfg):
     """The recipe with no override is the schema's defaults (plus the recipe's own name)."""
-    composed = make_config(make_cfg()).to_dict()
+    composed = make_config(make_cfg("export.onnx=true")).to_dict()  # make_cfg's one change
     schema = TrainConfig().to_dict()
     schema["logger"]["exp_name"] = "ddpg_siso"
     assert composed == schema
@@ -197,7 +197,11 @@ def _one_per_section():
     return out
 
 
-CLI_BAD = [*_one_per_section(), ("env.num_envs=abc", "env.num_envs")]
+CLI_BAD = [
+    *_one_per_section(),
+    ("env.num_envs=abc", "env.num_envs"),
+    ("export.onnx=maybe", "export.onnx"),  # a bool: no check but its type
+]
 
 
 @pytest.mark.slow

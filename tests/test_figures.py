@@ -156,7 +156,8 @@ def test_every_figure_the_paper_machine_report_writes_is_readable(tmp_path):
     from torchrl_pc.training import train
 
     train({"collector": {"total_frames": 1024, "init_random_frames": 256},
-           "eval": {"every_frames": 256}, "logger": {"backend": "none"}},
+           "eval": {"every_frames": 256}, "logger": {"backend": "none"},
+           "export": {"onnx": False}},
           tmp_path, progress=False)  # fmt: skip
     metrics = _report_figures(tmp_path)
     assert list(metrics) == list(SISO_SCENARIOS)
@@ -187,6 +188,7 @@ def test_every_figure_the_column_report_writes_is_readable(tmp_path):
     from torchrl_pc.training import compose_recipe, train
 
     cfg = compose_recipe("ddpg_mimo", ["logger.backend=none", "collector.total_frames=2048",
+                                       "export.onnx=false",
                                        "collector.init_random_frames=256",
                                        "eval.every_frames=1024"])  # fmt: skip
     train(cfg, tmp_path, progress=False)

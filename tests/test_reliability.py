@@ -12,6 +12,7 @@ import time
 import pytest
 import torch
 
+from torchrl_pc.deploy import Controller
 from torchrl_pc.training import TrainingRun, load_checkpoint, load_policy, make_config, train
 from torchrl_pc.training.history import read_history
 from torchrl_pc.training.run import TrainingDiverged
@@ -19,8 +20,9 @@ from torchrl_pc.training.run_dir import OWNER_FILE, RunDirectoryBusy
 
 from conftest import ROOT
 
-SMALL = {
+SMALL = {  # no ONNX files (about 2 s a run) but where a test asks for them
     "logger": {"backend": "none"},
+    "export": {"onnx": False},
     "collector": {"total_frames": 3072, "init_random_frames": 512},
     "eval": {"every_frames": 1024, "stop_when_solved": False},
 }
@@ -39,10 +41,23 @@ def _numbers(summary):
 
 
 def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path):
-    a = train(_cfg(), tmp_path / "a", progress=False)
+    """The same seed, the same run; and what a run exports (``export.onnx``) is no part of
+    what it learns: ``b`` writes ``policy.pt2`` alone, the same policy as ``a``'s."""
+    a = train(_cfg(export={"onnx": True}), tmp_path / "a", progress=False)
     b = train(_cfg(), tmp_path / "b", progress=False)
     c = train(_cfg(seed=1), tmp_path / "c", progress=False)
+    assert {"onnx": a["policy"].pop("onnx"), "controller": a["policy"].pop("controller")} == {
+        "onnx": "policy.onnx",
+        "controller": "controller.onnx",
+    }
+    assert b["policy"].pop("onnx") is None and b["policy"].pop("controller") is None
     assert _numbers(a) == _numbers(b) and _numbers(a)["last_eval"] != _numbers(c)["last_eval"]
+    assert (tmp_path / "a" / "controller.onnx").is_file()
+    assert not any((tmp_path / "b" / f).exists() for f in ("policy.onnx", "controller.onnx"))
+    obs = torch.rand(64, 2) * 12
+    assert torch.equal(load_policy(tmp_path / "a")(obs), load_policy(tmp_path / "b")(obs))
+    with pytest.raises(ValueError, match=r"controller.onnx: not written.*export.onnx=false"):
+        Controller.load(tmp_path / "b")
     ha, hb, hc = (read_history(tmp_path / r / "history.csv") for r in "abc")
     strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
     assert strip(ha) == strip(hb) and len(ha) == 12
@@ -206,6 +221,7 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
         "eval.stop_when_solved=false",
         "collector.total_frames=12288",
         "checkpoint.every_evals=1",  # a checkpoint at each evaluation: training has begun
+        "export.onnx=false",
     )
     killed = tmp_path / "killed"
     p = _recipe(tmp_path, *args, f"run_dir={killed}")
@@ -213,8 +229,8 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     p.send_signal(signal.SIGTERM)
     t0 = time.time()
     out, err = p.communicate(timeout=60)
-    # it stops at the batch it is in, then checkpoints and exports (ONNX takes seconds):
-    # well before the total, but 10-18 s on a loaded 2-core machine (measured)
+    # it stops at the batch it is in, then checkpoints and exports: well before the total,
+    # but 10-18 s on a loaded 2-core machine with the ONNX files (measured)
     assert time.time() - t0 < 45
     assert p.returncode == 128 + signal.SIGTERM, err[-3000:]
     assert "resume=" in err and str(killed) in err
@@ -336,8 +352,10 @@ def test_a_total_below_one_batch_is_named(tmp_path):
 
 
 def test_no_temporary_file_outlives_a_run_or_its_resume(tmp_path):
-    train(_cfg(collector={"total_frames": 1024}), tmp_path, progress=False)
-    train(_cfg(resume=str(tmp_path), collector={"total_frames": 2048}), tmp_path, progress=False)
+    onnx = {"onnx": True}  # the ONNX files are written atomically too
+    train(_cfg(collector={"total_frames": 1024}, export=onnx), tmp_path, progress=False)
+    train(_cfg(resume=str(tmp_path), collector={"total_frames": 2048}, export=onnx), tmp_path,
+          progress=False)  # fmt: skip
     left = sorted(p.name for p in tmp_path.iterdir())
     assert left == sorted([".lock", "checkpoint.pt", "config.yaml", "controller.onnx",
                            "history.csv", "policy.onnx", "policy.pt2", "response.png",
@@ -413,7 +431,8 @@ def test_two_recipes_at_once_and_a_killed_one_taken_over(tmp_path):
     """Two real recipe processes into one run_dir: the second is refused naming the first's
     pid; SIGKILL the first, and a resume takes its directory over, saying whose it was."""
     d = tmp_path / "run"
-    args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1")
+    args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1",
+            "export.onnx=false")  # fmt: skip
     first = _recipe(tmp_path, *args, "collector.total_frames=400000", f"run_dir={d}")
     _wait_for_checkpoint(first, d)
     second = _recipe(tmp_path, *args, "collector.total_frames=2048", f"run_dir={d}")
@@ -435,7 +454,8 @@ def test_sigint_ends_with_a_checkpoint_and_resumes(tmp_path):
     """Ctrl-C (SIGINT) to a real recipe: it saves, exits 130, says how to resume; the resume
     (the run directory alone) finishes the budget."""
     d = tmp_path / "run"
-    args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1")
+    args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1",
+            "export.onnx=false")  # fmt: skip
     p = _recipe(tmp_path, *args, "collector.total_frames=12288", f"run_dir={d}")
     _wait_for_checkpoint(p, d)
     p.send_signal(signal.SIGINT)

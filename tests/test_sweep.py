@@ -17,7 +17,8 @@ from torchrl_pc.training.sweep import make_arms, make_sweep_config, make_trials
 
 from conftest import CONFIG_DIR, ROOT
 
-TINY = ["logger.backend=none", "collector.total_frames=2048", "eval.every_frames=1024"]
+TINY = ["logger.backend=none", "collector.total_frames=2048", "eval.every_frames=1024",
+        "export.onnx=false"]  # fmt: skip
 
 
 def test_grid_arms_cross_variants_with_params_and_seeds(tmp_path):

@@ -53,7 +53,8 @@ def test_resume_gives_the_same_numbers(make_cfg, tmp_path, extra):
 
 
 def test_run_directory_files_and_policy_export(make_cfg, tmp_path):
-    summary = train(make_cfg(*SMALL, "collector.total_frames=2048"), tmp_path, progress=False)
+    cfg = make_cfg(*SMALL, "collector.total_frames=2048", "export.onnx=true")
+    summary = train(cfg, tmp_path, progress=False)
     for f in ("summary.json", "checkpoint.pt", "policy.pt2", "policy.onnx", "response.png"):
         assert (tmp_path / f).is_file(), f
     on_disk = json.loads((tmp_path / "summary.json").read_text())
@@ -106,6 +107,11 @@ def test_exported_policy_matches_live_actor(tmp_path):
         assert (got >= 0).all() and (got <= 100).all()
     one = load_policy(paths["pt2"])(obs[:1])  # any batch size, one included
     assert torch.allclose(one, expected[:1], atol=1e-5)
+    # export.onnx=false: policy.pt2 alone; the ONNX file of the earlier export is gone
+    (tmp_path / "controller.onnx").write_bytes(b"an older export")
+    assert export_policy(actor, tmp_path, onnx=False) == {"pt2": tmp_path / "policy.pt2"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["policy.pt2"]
+    assert torch.allclose(load_policy(tmp_path)(obs), expected, atol=1e-5)
 
 
 def test_onnx_policy_runs_with_onnxruntime_and_numpy_alone(tmp_path):
@@ -505,7 +511,13 @@ def test_the_nonlinear_cstr_learns_with_the_recipe_defaults(make_cfg, tmp_path):
     solved at 10,240 frames in 27 s), the run directory rebuilds the nonlinear plant, and
     the torch-free controller runs it."""
     s = train(
-        make_cfg("plant=cstr", "logger.backend=none", "seed=0", "collector.total_frames=40000"),
+        make_cfg(
+            "plant=cstr",
+            "logger.backend=none",
+            "seed=0",
+            "collector.total_frames=40000",
+            "export.onnx=true",
+        ),  # fmt: skip
         tmp_path,
         progress=False,
     )

@@ -77,6 +77,15 @@ class Controller:
         """The deployed controller of a run directory (``controller.onnx`` and
         ``summary.json``); raises ``ValueError`` naming a missing file."""
         run_dir = Path(run_dir)
+        summary_file = run_dir / "summary.json"
+        if summary_file.is_file() and not (run_dir / CONTROLLER_FILE).is_file():
+            policy = json.loads(summary_file.read_text()).get("policy") or {}
+            if "controller" in policy and policy["controller"] is None:
+                raise ValidationError(
+                    f"{run_dir / CONTROLLER_FILE}: not written, the run was trained with "
+                    "export.onnx=false; train it again with export.onnx=true and its "
+                    "config.yaml otherwise unchanged (the same seed gives the same policy)"
+                )
         for name in (CONTROLLER_FILE, "summary.json"):
             if not (run_dir / name).is_file():
                 raise ValidationError(

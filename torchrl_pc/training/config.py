@@ -60,6 +60,7 @@ __all__ = [
     "CollectorConfig",
     "EvalConfig",
     "CheckpointConfig",
+    "ExportConfig",
     "LoggerConfig",
     "RelearnConfig",
     "TrainConfig",
@@ -431,6 +432,16 @@ class CheckpointConfig:
 
 
 @dataclass
+class ExportConfig:
+    """The ``export`` section: what a run writes for deployment besides ``policy.pt2``."""
+
+    onnx: bool = True
+    """Also write ``policy.onnx`` and ``controller.onnx`` (the torch-free deployment,
+    :class:`torchrl_pc.deploy.Controller`); false: ``policy.pt2`` alone, for runs nobody
+    deploys (a sweep's trials, tests), about 2 s less per run."""
+
+
+@dataclass
 class LoggerConfig:
     """The ``logger`` section: a ``torchrl.record.loggers`` backend."""
 
@@ -493,6 +504,7 @@ class TrainConfig:
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    export: ExportConfig = field(default_factory=ExportConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     relearn: RelearnConfig = field(default_factory=RelearnConfig)
 
@@ -591,8 +603,8 @@ def _section_type(dotted: str):
 
 
 _SECTIONS = (
-    "plant", "env", "agent", "loss", "optim", "replay", "collector", "eval", "checkpoint", "logger",
-    "relearn",
+    "plant", "env", "agent", "loss", "optim", "replay", "collector", "eval", "checkpoint", "export",
+    "logger", "relearn",
 )  # fmt: skip
 
 

@@ -39,13 +39,15 @@ __all__ = ["export_policy", "export_controller"]
 
 
 def export_policy(
-    actor: ActorNet, directory: str | Path, *, controller: dict | None = None
+    actor: ActorNet, directory: str | Path, *, controller: dict | None = None, onnx: bool = True
 ) -> dict[str, Path]:
     """Write ``policy.pt2`` and ``policy.onnx`` for ``actor`` into ``directory``, and with
     ``controller`` (:func:`export_controller`'s keywords) ``controller.onnx``.
 
-    Returns the paths. Each file is written to a temporary name and renamed, so
-    a reader never sees half a policy.
+    With ``onnx=False``, ``policy.pt2`` alone (the config's ``export.onnx``), and any
+    ONNX file an earlier export left in ``directory`` is removed: it would be another
+    policy. Returns the paths written. Each file is written to a temporary name and
+    renamed, so a reader never sees half a policy.
     """
     if not isinstance(actor, ActorNet | RecurrentActorNet):
         raise TypeError(
@@ -61,8 +63,13 @@ def export_policy(
         inputs, outputs = inputs + [STATE_KEY, "is_init"], outputs + [f"{STATE_KEY}_next"]
     batch = torch.export.Dim("batch", min=1, max=2**31 - 2)
     program = _export(policy, args, tuple({0: batch} for _ in args))
-    paths = {"pt2": directory / POLICY_FILE, "onnx": directory / ONNX_FILE}
+    paths = {"pt2": directory / POLICY_FILE}
     atomic_save(program, paths["pt2"], saver=torch.export.save)
+    if not onnx:
+        for name in (ONNX_FILE, CONTROLLER_FILE):
+            (directory / name).unlink(missing_ok=True)
+        return paths
+    paths["onnx"] = directory / ONNX_FILE
     _save_onnx(program, args, paths["onnx"], inputs=inputs, outputs=outputs)
     if controller is not None:
         paths["controller"] = export_controller(actor, directory, **controller)

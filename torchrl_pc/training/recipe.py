@@ -119,7 +119,8 @@ def run_recipe(cfg) -> dict:
     print(json.dumps({k: summary[k] for k in ("solved", "wall_time_s", "frames", "updates")}))
     print(f"run directory: {run_dir}")
     print(f"summary:       {run_dir / 'summary.json'}")
-    print(f"policy:        {run_dir / POLICY_FILE} (and {ONNX_FILE})")
+    onnx = f" (and {ONNX_FILE})" if (run_dir / ONNX_FILE).is_file() else " (export.onnx=false)"
+    print(f"policy:        {run_dir / POLICY_FILE}{onnx}")
     if (run_dir / CONTROLLER_FILE).is_file():
         print(f"controller:    {run_dir / CONTROLLER_FILE} (torchrl_pc.deploy.Controller)")
     if summary["stop_reason"] == "interrupted":

@@ -125,8 +125,7 @@ def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
         )
         if check["solved"]:
             break
-    for name in (POLICY_FILE, ONNX_FILE):
-        atomic_save(Path(source) / name, run_dir / name, saver=shutil.copyfile)
+    onnx = _copy_policy(Path(source), run_dir)
     last = rounds[-1]
     result = {
         "solved": last["solved"],
@@ -137,7 +136,7 @@ def _relearn(cfg: TrainConfig, plant, run_dir: Path) -> dict:
         "updates": None,
         "rounds": rounds,
         "stop_reason": "solved" if last["solved"] else "max_rounds",
-        "policy": {"path": POLICY_FILE, "onnx": ONNX_FILE, "from": source},
+        "policy": {"path": POLICY_FILE, "onnx": onnx, "from": source},
         "trim": trim,
     }
     atomic_write_text(run_dir / "relearn.json", json.dumps(result, indent=1))
@@ -186,3 +185,15 @@ def _started_from(cfg: TrainConfig, source: str, run_dir: Path) -> dict:
     d["collector"]["init_random_frames"] = 0
     d["relearn"]["model_based"] = False
     return d
+
+
+def _copy_policy(source: Path, run_dir: Path) -> str | None:
+    """Copy the last round's ``policy.pt2`` and, where it wrote one (``export.onnx``), its
+    ``policy.onnx`` into ``run_dir``; the ONNX file's name, or None (then an older
+    ``policy.onnx`` in ``run_dir`` is removed: it would be another policy)."""
+    onnx = (source / ONNX_FILE).is_file()
+    for name in (POLICY_FILE, ONNX_FILE) if onnx else (POLICY_FILE,):
+        atomic_save(source / name, run_dir / name, saver=shutil.copyfile)
+    if not onnx:
+        (run_dir / ONNX_FILE).unlink(missing_ok=True)
+    return ONNX_FILE if onnx else None

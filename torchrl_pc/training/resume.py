@@ -4,8 +4,9 @@
 where it now is) with the config saved in its checkpoint. Only the keys of
 :data:`RESUMABLE` may change, the ones that say how long or how a run is watched, never
 what it learns: the frame and wall-time budgets, when to stop after solving, checkpoint
-cadence and the logger. Any other change is refused naming the key, the two values and
-the ``init_from`` command that starts a new run from this one's networks instead.
+cadence, what it exports and the logger. Any other change is refused naming the key, the
+two values and the ``init_from`` command that starts a new run from this one's networks
+instead.
 
 Examples
 --------
@@ -43,6 +44,7 @@ RESUMABLE = (
     "eval.stop_when_solved",
     "eval.evals_after_solve",
     "checkpoint.",
+    "export.",
     "logger.",
 )
 

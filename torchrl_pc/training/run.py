@@ -268,13 +268,7 @@ class TrainingRun:
             "policy": None,
         }
         if self.solve.kept_actor is not None:  # finite: checked when kept
-            export_policy(self._kept_actor(), self.run_dir, controller=self.judge.controller_spec())
-            summary["policy"] = {
-                "path": POLICY_FILE,
-                "onnx": ONNX_FILE,
-                "controller": CONTROLLER_FILE,
-                **self.solve.tracker.kept,
-            }
+            summary["policy"] = self._export(self._kept_actor()) | self.solve.tracker.kept
         write_summary(self.run_dir, summary)
         return summary
 
@@ -293,8 +287,7 @@ class TrainingRun:
             }
             self.solve.keep(self)
         actor = self._kept_actor()
-        # policy.pt2, policy.onnx and controller.onnx (the deployed controller)
-        export_policy(actor, self.run_dir, controller=self.judge.controller_spec())
+        files = self._export(actor)
         policy_eval = self.judge.evaluate(actor.controller())
         fig = plot_responses(
             {"ddpg": policy_eval["traj"]},
@@ -302,7 +295,7 @@ class TrainingRun:
             title=f"{POLICY_FILE} on the {self.judge.name} criterion",
         )
         fig.savefig(self.run_dir / "response.png", dpi=110)
-        summary = self._summary(stop_reason, policy_eval["summary"])
+        summary = self._summary(stop_reason, policy_eval["summary"], files)
         if signal is not None:
             summary["signal"] = signal
         write_summary(self.run_dir, summary)
@@ -411,7 +404,19 @@ class TrainingRun:
         actor.load_state_dict(self.solve.kept_actor)
         return actor.eval()
 
-    def _summary(self, stop_reason: str, policy_metrics: dict) -> dict:
+    def _export(self, actor: ActorNet) -> dict:
+        """Write ``policy.pt2`` and, with ``export.onnx``, ``policy.onnx`` and
+        ``controller.onnx`` (the deployed controller); the files as ``summary.json``'s
+        ``policy`` entry names them (None: not written)."""
+        onnx = self.cfg.export.onnx
+        export_policy(actor, self.run_dir, controller=self.judge.controller_spec(), onnx=onnx)
+        return {
+            "path": POLICY_FILE,
+            "onnx": ONNX_FILE if onnx else None,
+            "controller": CONTROLLER_FILE if onnx else None,
+        }
+
+    def _summary(self, stop_reason: str, policy_metrics: dict, files: dict) -> dict:
         s, env = self.solve.tracker, self.env
         return {
             "solved": s.solved,
@@ -427,9 +432,7 @@ class TrainingRun:
             "stability": s.stability,
             "last_eval": self.last_metrics,
             "policy": {
-                "path": POLICY_FILE,
-                "onnx": ONNX_FILE,
-                "controller": CONTROLLER_FILE,
+                **files,
                 **(s.kept or {}),
                 "metrics": policy_metrics,
             },
