@@ -119,6 +119,7 @@ def test_memory_options_are_checked_by_name():
                          eval={"trim_gain": 0.1}))  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_run_with_memory_repeats_and_resumes_exactly(tmp_path):
     """A checkpoint (the collector's carried state and the replayed states in it) resumes
     to the uninterrupted run's end, so the same seed gives the same numbers with it too."""
