@@ -5,8 +5,8 @@ Run:  python benchmarks/ci_time.py [--results docs/results/ci_time.json]
 Clones the checkout's HEAD into a temporary folder (so nothing of this working tree, its
 virtual environment included, is used), runs ``bash .ci/run`` there (``make test``: the
 venv built from the project's files, the tests on every core; the docs site; the wheel
-check), and reports the exit status, the pytest summary (passed, skipped, the minutes of
-the test run) and the minutes of the whole CI. Run it with nothing else on the machine:
+check), and reports the exit status, the pytest summary (passed, failed, skipped, the
+minutes of the test run) and the minutes of the whole CI. Run it with nothing else on the machine:
 the suite runs on every core. With ``--results`` the run is added to the log of earlier
 runs in that results file (one row per run, each with the commit it cloned), so the page
 shows how the suite's time moved. The architecture issue's target: ``make test`` within 8
@@ -30,19 +30,31 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from provenance import commit, stamp, write_results  # noqa: E402  (benchmarks/provenance.py)
 
 SUMMARY = re.compile(r"(?P<passed>\d+) passed(?:, (?P<skipped>\d+) skipped)?.* in (?P<s>[\d.]+)s")
-COLUMNS = ["commit", "date", "exit status", "tests passed", "skipped", "tests min", "CI min"]
+FAILED = re.compile(r"(?P<failed>\d+) failed")
+COLUMNS = ["commit", "date", "exit status", "tests passed", "failed", "skipped", "tests min",
+           "CI min"]  # fmt: skip
 TARGET_MIN = 8.0
 
 
 def parse_summary(log: str) -> dict | None:
-    """The last pytest summary line of ``log``: passed, skipped, seconds (None if none)."""
+    """The last pytest summary line of ``log``: passed, failed, skipped, seconds (None if
+    none)."""
     found = None
     for line in log.splitlines():
         m = SUMMARY.search(line)
         if m and "warnings summary" not in line:
-            found = {"passed": int(m["passed"]), "skipped": int(m["skipped"] or 0),
-                     "seconds": float(m["s"])}  # fmt: skip
+            f = FAILED.search(line)
+            found = {"passed": int(m["passed"]), "failed": int(f["failed"]) if f else 0,
+                     "skipped": int(m["skipped"] or 0), "seconds": float(m["s"])}  # fmt: skip
     return found
+
+
+def _with_failed(row: list) -> list:
+    """A log row from before the ``failed`` column with it: 0 for a run that passed, ``-``
+    (not recorded) for one that did not."""
+    if len(row) == len(COLUMNS):
+        return row
+    return [*row[:4], 0 if row[2] == 0 else "-", *row[4:]]
 
 
 def run_ci() -> tuple[str, int, float, str]:
@@ -64,8 +76,9 @@ def main() -> None:
     cloned, rc, seconds, log = run_ci()
     tests = parse_summary(log)
     row = [cloned, date.today().isoformat(), rc,
-           *(["-", "-", "-"] if tests is None else
-             [tests["passed"], tests["skipped"], f"{tests['seconds'] / 60:.1f}"]),
+           *(["-", "-", "-", "-"] if tests is None else
+             [tests["passed"], tests["failed"], tests["skipped"],
+              f"{tests['seconds'] / 60:.1f}"]),
            f"{seconds / 60:.1f}"]  # fmt: skip
     print("| " + " | ".join(map(str, COLUMNS)) + " |")
     print("| " + " | ".join(map(str, row)) + " |")
@@ -75,6 +88,7 @@ def main() -> None:
         rows = []
         if args.results.is_file():  # the log of earlier runs, each row its own commit
             rows = json.loads(args.results.read_text())["tables"]["log"]["rows"]
+            rows = [_with_failed(r) for r in rows]
         rows.append(row)
         minutes = None if tests is None else tests["seconds"] / 60
         met = minutes is not None and minutes <= TARGET_MIN
@@ -82,7 +96,8 @@ def main() -> None:
                    f"{'met' if met else '**not met**'} in the latest run")  # fmt: skip
         notes = ["`bash .ci/run` on a fresh clone of the commit: the venv built from the "
                  "project's files, `make test` on every core, the docs site, the wheel "
-                 "check; one row per run, the latest last", verdict]  # fmt: skip
+                 "check; one row per run, the latest last; failed `-`: not recorded (the "
+                 "runs before the column)", verdict]  # fmt: skip
         tables = {"log": {"columns": COLUMNS, "rows": rows, "notes": notes}}
         measures = ["torchrl_pc", "tests", "pyproject.toml", "Makefile", ".ci/run"]
         # what ran is the clone: its commit, and no uncommitted change of this working tree

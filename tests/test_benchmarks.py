@@ -242,8 +242,11 @@ def test_ci_time_reads_the_pytest_summary_of_a_ci_log():
     from ci_time import parse_summary  # benchmarks/ci_time.py
 
     log = "...\n= 25 slowest durations =\n725 passed, 3 skipped, 22 warnings in 808.26s (0:13:28)\n"
-    assert parse_summary(log) == {"passed": 725, "skipped": 3, "seconds": 808.26}
-    assert parse_summary("12 passed in 3.5s") == {"passed": 12, "skipped": 0, "seconds": 3.5}
+    assert parse_summary(log) == {"passed": 725, "failed": 0, "skipped": 3, "seconds": 808.26}
+    one = "12 passed in 3.5s"
+    assert parse_summary(one) == {"passed": 12, "failed": 0, "skipped": 0, "seconds": 3.5}
+    failed = "1 failed, 756 passed, 3 skipped, 24 warnings in 908.06s (0:15:08)"  # stop 38
+    assert parse_summary(failed) == {"passed": 756, "failed": 1, "skipped": 3, "seconds": 908.06}
     assert parse_summary("make: *** [Makefile:40: test] Error 2") is None
 
 
