@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 from pathlib import Path
@@ -132,6 +133,11 @@ def _med(xs):
     return statistics.median(xs) if xs else float("nan")
 
 
+def _solved_median(x: float) -> str:
+    """A median over the solved seeds, ``-`` where none solved."""
+    return "-" if math.isnan(x) else f"{x:.0f}"
+
+
 def _row(name, per_seed) -> dict:
     s = [r["summary"] for r in per_seed]
     iae = [r["iae"] for r in per_seed]
@@ -173,7 +179,7 @@ def _tables(rows) -> dict:
     for name, per_seed in rows:
         r = _row(name, per_seed)
         plants.append([
-            name, r["solved"], f"{r['wall']:.0f}", f"{r['frames']:.0f}",
+            name, r["solved"], _solved_median(r["wall"]), _solved_median(r["frames"]),
             f"{r['nominal']:.2f} ({r['nominal'] / r['nominal_mpc']:.2f}x)",
             f"{r['noise']:.2f} ({r['noise'] / r['noise_mpc']:.2f}x)",
             f"{r['d_in']:.2f} ({r['d_in'] / r['d_in_pi']:.2f}x)",
