@@ -14,6 +14,7 @@ from torchrl_pc.agents.integral_trim import trim_settings
 from torchrl_pc.agents.memory import ExportedRecurrentPolicy, RecurrentActorNet
 from torchrl_pc.agents.networks import ExportedPolicy
 from torchrl_pc.envs import ProcessControlEnv
+from torchrl_pc.evaluation.metrics import tracking_error
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import distillation_column, fopdt
 
@@ -52,15 +53,16 @@ def _closed_loop(step, names, scenario, plant, options, memory_size):
         "start": torch.ones(b, 1, dtype=torch.bool),
     }
     state = [start[n] for n in names]
-    iae, inputs = torch.zeros(b), []
+    ys, sps, inputs = [td["y"]], [td["y_set"]], []
     with torch.no_grad():
         for _ in range(scenario.steps):
             u, *nxt = step(td["y_measured"].float(), td["y_set"].float(), *state)
             state = nxt + ([torch.zeros(b, 1, dtype=torch.bool)] if "start" in names else [])
             inputs.append(u)
             td = env.step(td.empty().set("action", u))["next"]
-            iae += (td["y"] - td["y_set"]).abs().sum(-1)
-    return iae, torch.stack(inputs, 1)
+            ys.append(td["y"]), sps.append(td["y_set"])
+    e = tracking_error(torch.stack(ys, 1), torch.stack(sps, 1)).abs()
+    return e[:, 1:].sum((1, 2)), torch.stack(inputs, 1)
 
 
 @pytest.mark.parametrize("case", list(CASES))
