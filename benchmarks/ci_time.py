@@ -49,14 +49,6 @@ def parse_summary(log: str) -> dict | None:
     return found
 
 
-def _with_failed(row: list) -> list:
-    """A log row from before the ``failed`` column with it: 0 for a run that passed, ``-``
-    (not recorded) for one that did not."""
-    if len(row) == len(COLUMNS):
-        return row
-    return [*row[:4], 0 if row[2] == 0 else "-", *row[4:]]
-
-
 def run_ci() -> tuple[str, int, float, str]:
     """The commit cloned, and the exit status, wall seconds and output of ``bash .ci/run``
     on that fresh clone of HEAD."""
@@ -88,7 +80,6 @@ def main() -> None:
         rows = []
         if args.results.is_file():  # the log of earlier runs, each row its own commit
             rows = json.loads(args.results.read_text())["tables"]["log"]["rows"]
-            rows = [_with_failed(r) for r in rows]
         rows.append(row)
         minutes = None if tests is None else tests["seconds"] / 60
         met = minutes is not None and minutes <= TARGET_MIN
