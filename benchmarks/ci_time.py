@@ -6,17 +6,19 @@ Clones the checkout's HEAD into a temporary folder (so nothing of this working t
 virtual environment included, is used), runs ``bash .ci/run`` there (``make test``: the
 venv built from the project's files, the tests on every core; the docs site; the wheel
 check), and reports the exit status, the pytest summary (passed, failed, skipped, the
-minutes of the test run) and the minutes of the whole CI. Run it with nothing else on the machine:
-the suite runs on every core. With ``--results`` the run is added to the log of earlier
-runs in that results file (one row per run, each with the commit it cloned), so the page
-shows how the suite's time moved. The architecture issue's target: ``make test`` within 8
-minutes on a fresh 2-core machine.
+minutes of the test run) and the minutes of the whole CI; where CI passed, it then times
+``make test-fast`` in the same clone (the venv is built by then). Run it with nothing else
+on the machine: the suite runs on every core. With ``--results`` the run is added to the
+log of earlier runs in that results file (one row per run, each with the commit it
+cloned), so the page shows how the suite's time moved. The architecture issue's targets:
+``make test`` within 8 minutes on a fresh 2-core machine, ``make test-fast`` under 2.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import subprocess
 import sys
@@ -32,8 +34,8 @@ from provenance import commit, stamp, write_results  # noqa: E402  (benchmarks/p
 SUMMARY = re.compile(r"(?P<passed>\d+) passed(?:, (?P<skipped>\d+) skipped)?.* in (?P<s>[\d.]+)s")
 FAILED = re.compile(r"(?P<failed>\d+) failed")
 COLUMNS = ["commit", "date", "exit status", "tests passed", "failed", "skipped", "tests min",
-           "CI min"]  # fmt: skip
-TARGET_MIN = 8.0
+           "CI min", "test-fast min"]  # fmt: skip
+TARGET_MIN, FAST_TARGET_MIN = 8.0, 2.0
 
 
 def parse_summary(log: str) -> dict | None:
@@ -49,29 +51,38 @@ def parse_summary(log: str) -> dict | None:
     return found
 
 
-def run_ci() -> tuple[str, int, float, str]:
+def run_ci() -> tuple[str, int, float, str, dict | None]:
     """The commit cloned, and the exit status, wall seconds and output of ``bash .ci/run``
-    on that fresh clone of HEAD."""
+    on that fresh clone of HEAD; then, where it passed, the pytest summary of ``make
+    test-fast`` in the same clone (None where CI failed or test-fast printed none)."""
     with tempfile.TemporaryDirectory(prefix="ci_time_") as tmp:
         clone = Path(tmp) / "clone"
         subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
         head = commit(clone)
         start = time.perf_counter()
         out = subprocess.run(["bash", ".ci/run"], cwd=clone, capture_output=True, text=True)
-        return head, out.returncode, time.perf_counter() - start, out.stdout + out.stderr
+        seconds, log = time.perf_counter() - start, out.stdout + out.stderr
+        fast = None
+        if out.returncode == 0:
+            env = {**os.environ, "WANDB_MODE": "offline"}
+            run = subprocess.run(["make", "test-fast"], cwd=clone, capture_output=True,
+                                 text=True, env=env)  # fmt: skip
+            fast = parse_summary(run.stdout + run.stderr) if run.returncode == 0 else None
+        return head, out.returncode, seconds, log, fast
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", type=Path, help="add the run to this results file's log")
     args = parser.parse_args()
-    cloned, rc, seconds, log = run_ci()
+    cloned, rc, seconds, log, fast = run_ci()
     tests = parse_summary(log)
     row = [cloned, date.today().isoformat(), rc,
            *(["-", "-", "-", "-"] if tests is None else
              [tests["passed"], tests["failed"], tests["skipped"],
               f"{tests['seconds'] / 60:.1f}"]),
-           f"{seconds / 60:.1f}"]  # fmt: skip
+           f"{seconds / 60:.1f}",
+           "-" if fast is None else f"{fast['seconds'] / 60:.1f}"]  # fmt: skip
     print("| " + " | ".join(map(str, COLUMNS)) + " |")
     print("| " + " | ".join(map(str, row)) + " |")
     if rc != 0:
@@ -83,12 +94,15 @@ def main() -> None:
         rows.append(row)
         minutes = None if tests is None else tests["seconds"] / 60
         met = minutes is not None and minutes <= TARGET_MIN
-        verdict = (f"target: `make test` within {TARGET_MIN:g} min on a fresh 2-core machine: "
-                   f"{'met' if met else '**not met**'} in the latest run")  # fmt: skip
+        fast_met = fast is not None and fast["seconds"] / 60 < FAST_TARGET_MIN
+        verdict = (f"targets: `make test` within {TARGET_MIN:g} min on a fresh 2-core "
+                   f"machine: {'met' if met else '**not met**'} in the latest run; `make "
+                   f"test-fast` under {FAST_TARGET_MIN:g} min: "
+                   f"{'met' if fast_met else '**not met**'}")  # fmt: skip
         notes = ["`bash .ci/run` on a fresh clone of the commit: the venv built from the "
                  "project's files, `make test` on every core, the docs site, the wheel "
-                 "check; one row per run, the latest last; failed `-`: not recorded (the "
-                 "runs before the column)", verdict]  # fmt: skip
+                 "check; then `make test-fast` in the same clone; one row per run, the latest "
+                 "last; `-`: not recorded (the runs before the column)", verdict]  # fmt: skip
         tables = {"log": {"columns": COLUMNS, "rows": rows, "notes": notes}}
         measures = ["torchrl_pc", "tests", "pyproject.toml", "Makefile", ".ci/run"]
         # what ran is the clone: its commit, and no uncommitted change of this working tree

@@ -110,6 +110,7 @@ def test_soak_reads_an_exited_unreaped_trainee_as_ended(monkeypatch):
     assert rss_mb(child.pid) is None  # reaped: no /proc entry at all
 
 
+@pytest.mark.slow
 def test_update_cost_benchmark_runs(tmp_path, _bench):
     out = _bench("update_cost.py", "--updates", "3", "--repeats", "1", "--batch", "32",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
@@ -122,6 +123,7 @@ def test_update_cost_benchmark_runs(tmp_path, _bench):
     assert all(r[2] in out.stdout and r[6].endswith("x") for r in rows)
 
 
+@pytest.mark.slow
 def test_compare_pcgym_benchmark_runs(tmp_path, _bench):
     """Runs with or without pc-gym installed (it says which), prints the three tables and
     writes them to its results file as printed."""
@@ -192,6 +194,7 @@ def test_compare_sb3_benchmark_runs(tmp_path, _bench):
         assert "| " + " | ".join(row) + " |" in out.stdout
 
 
+@pytest.mark.slow
 def test_profile_training_benchmark_runs(tmp_path, _bench):
     out = _bench("profile_training.py", "--frames", "1536", "--top", "5",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
@@ -207,6 +210,7 @@ def test_profile_training_benchmark_runs(tmp_path, _bench):
     assert len(tables["profile"]["rows"]) == 5
 
 
+@pytest.mark.slow
 def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames(tmp_path, _bench):
     out = _bench("time_to_solve.py", "--seeds", "0", "--presets", "fast", "--stability", "0",
                  "--implementations", "direct", "torchrl",

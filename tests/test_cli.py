@@ -68,6 +68,7 @@ def test_keys_give_the_schema_default_and_what_the_check_allows():
     assert rows["sweep.scheduler"].allowed == "none | asha"
 
 
+@pytest.mark.slow
 def test_keys_load_neither_torchrl_nor_tensordict():
     """The config reference reads the schema only: `torchrl-pc keys` imports none of the
     agent's libraries (torchrl, tensordict, ray), the slow part of a start."""
@@ -110,6 +111,7 @@ def test_catalogue_lists_every_plant(capsys):
     assert "3 samples" in next(line for line in out if line.startswith("fopdt"))
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_status_2():
     proc = subprocess.run(
         [sys.executable, "-m", "torchrl_pc.cli", "keys", "nope"],

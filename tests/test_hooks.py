@@ -61,6 +61,7 @@ def test_the_checkpoint_is_the_union_of_the_parts_state(tmp_path):
     assert set(state["hooks"]) == {"solve", "wall_clock", "metrics", "checkpointer"}
 
 
+@pytest.mark.slow
 def test_a_hook_from_outside_stops_the_run_and_resumes_with_its_state(tmp_path):
     hook = StopAfterEvals(2)
     s = train(_cfg(), tmp_path, progress=False, hooks=[hook])
@@ -88,6 +89,7 @@ def test_two_hooks_of_one_name_are_refused():
         Hooks([StopAfterEvals(1), StopAfterEvals(2)])
 
 
+@pytest.mark.slow
 def test_a_checkpoint_of_the_previous_layout_resumes_to_the_same_numbers(tmp_path):
     """Before the run had parts, the solve history, the kept actor, the history's rows and
     the exploration cap were top-level entries and a counter: such a checkpoint resumes

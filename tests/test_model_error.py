@@ -343,6 +343,7 @@ def test_a_family_run_trims_every_plant_for_its_worst_member():
     assert resolve_trim(auto, fopdt(), band_from=60, family=fam)["hold"] == 15
 
 
+@pytest.mark.slow
 def test_evaluate_refuses_a_model_error_value_that_is_not_a_boolean(tmp_path):
     import subprocess
     import sys

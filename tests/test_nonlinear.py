@@ -175,6 +175,7 @@ def test_the_env_starts_a_nonlinear_plant_off_rest_at_a_given_state():
         ProcessControlEnv(fopdt(), batch_size=[1]).reset_to(x0=[1.0])
 
 
+@pytest.mark.slow
 def test_the_nmpc_told_the_start_state_tracks_a_start_off_rest_better():
     """Started off rest, the oracle told the state (``reset(x0=...)``) predicts the plant
     exactly and tracks with a lower squared error than one that assumes rest at the first
@@ -311,6 +312,7 @@ def test_families_of_a_nonlinear_plant_are_refused_naming_the_key():
         ProcessControlEnv(cstr(), batch_size=[2], family=fam)
 
 
+@pytest.mark.slow
 def test_linear_baselines_at_the_operating_point_settle_the_wide_range_steps():
     """SIMC PI and MPC + Kalman filter designed on the linearisation at Tc = 298.5 K, run
     on the nonlinear CSTR over the whole reachable range (the engineer's deployment)."""
@@ -377,6 +379,7 @@ def test_the_cstr_agrees_with_pcgym_on_the_same_inputs():
     np.testing.assert_allclose(y[1:, 0].numpy(), np.array(ca_pcgym), rtol=1e-4)
 
 
+@pytest.mark.slow
 def test_nmpc_with_the_true_model_beats_the_linearised_mpc_across_the_range():
     """The oracle: on wide steps across the cstr's range (where the local gain differs
     severalfold from the operating point's) the NMPC on the true model tracks with a lower

@@ -34,6 +34,7 @@ def test_every_docs_page_is_linked_from_the_readme_or_another_page():
     [p for p in PAGES if any("<" not in b for b in blocks(p))],
     ids=lambda p: str(p.relative_to(ROOT)),
 )
+@pytest.mark.slow
 def test_page_examples_run(page, tmp_path, monkeypatch):
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # an example's mkdtemp lands here
     namespace: dict = {}

@@ -40,6 +40,7 @@ def _numbers(summary):
     return {k: v for k, v in summary.items() if k not in drop}
 
 
+@pytest.mark.slow
 def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path):
     """The same seed, the same run; and what a run exports (``export.onnx``) is no part of
     what it learns: ``b`` writes ``policy.pt2`` alone, the same policy as ``a``'s."""
@@ -67,6 +68,7 @@ def test_same_seed_same_numbers_other_seed_other_numbers(tmp_path):
     assert not all(torch.equal(wa[k], wc[k]) for k in wa)
 
 
+@pytest.mark.slow
 def test_periodic_checkpoints_resume_bit_exactly(tmp_path):
     """A checkpoint written mid-run (every evaluation here) resumes to the same end."""
     full = train(_cfg(checkpoint={"every_evals": 1}), tmp_path / "full", progress=False)
@@ -167,6 +169,7 @@ def test_truncated_checkpoint_and_other_layout_are_named(tmp_path):
     assert not (tmp_path / "y").exists()  # a failed start leaves no directory behind
 
 
+@pytest.mark.slow
 def test_a_checkpoint_pins_its_observation_and_an_older_one_resumes(tmp_path):
     """The checkpoint's config records the histories its env was built with
     (``env.observation=manual``), so a resume rebuilds that env whatever ``auto`` gives in
@@ -219,7 +222,7 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     args = (
         "logger.backend=none",
         "eval.stop_when_solved=false",
-        "collector.total_frames=12288",
+        "collector.total_frames=6144",
         "checkpoint.every_evals=1",  # a checkpoint at each evaluation: training has begun
         "export.onnx=false",
     )
@@ -236,7 +239,7 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     assert "resume=" in err and str(killed) in err
     s = json.loads((killed / "summary.json").read_text())
     assert s["stop_reason"] == "interrupted" and s["signal"] == "SIGTERM"
-    assert s["total_frames"] < 12288, "the signal came too late to test an interruption"
+    assert s["total_frames"] < 6144, "the signal came too late to test an interruption"
     assert load_checkpoint(killed)["counters"]["frames"] == s["total_frames"]
 
     resumed = _recipe(tmp_path, f"resume={killed}")
@@ -276,6 +279,7 @@ def test_a_run_directory_belongs_to_one_run(tmp_path):
     assert _files(tmp_path / "d") == before
 
 
+@pytest.mark.slow
 def test_a_copied_run_resumes_where_it_now_is(tmp_path):
     """``resume=<copy>`` continues the copy, in the copy (the recipe's run directory is the
     resumed one, whatever run_dir its checkpoint recorded); the original is untouched."""
@@ -351,6 +355,7 @@ def test_a_total_below_one_batch_is_named(tmp_path):
     assert s["total_frames"] == 256
 
 
+@pytest.mark.slow
 def test_no_temporary_file_outlives_a_run_or_its_resume(tmp_path):
     onnx = {"onnx": True}  # the ONNX files are written atomically too
     train(_cfg(collector={"total_frames": 1024}, export=onnx), tmp_path, progress=False)
@@ -408,6 +413,7 @@ atomic_save(state, path, saver=slow)
 """
 
 
+@pytest.mark.slow
 def test_sigkill_mid_checkpoint_loses_nothing(tmp_path):
     """A process killed (SIGKILL) while writing checkpoint.pt leaves the last checkpoint
     whole; the resume takes the directory over and removes the unfinished write."""
@@ -456,21 +462,22 @@ def test_sigint_ends_with_a_checkpoint_and_resumes(tmp_path):
     d = tmp_path / "run"
     args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1",
             "export.onnx=false")  # fmt: skip
-    p = _recipe(tmp_path, *args, "collector.total_frames=12288", f"run_dir={d}")
+    p = _recipe(tmp_path, *args, "collector.total_frames=6144", f"run_dir={d}")
     _wait_for_checkpoint(p, d)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 128 + signal.SIGINT, err[-3000:]
     s = json.loads((d / "summary.json").read_text())
     assert s["stop_reason"] == "interrupted" and s["signal"] == "SIGINT"
-    assert f"resume={d}" in err and s["total_frames"] < 12288
+    assert f"resume={d}" in err and s["total_frames"] < 6144
     resumed = _recipe(tmp_path, f"resume={d}")
     _, err = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, err[-3000:]
-    assert json.loads((d / "summary.json").read_text())["total_frames"] == 12288
+    assert json.loads((d / "summary.json").read_text())["total_frames"] == 6144
     assert not list(tmp_path.glob("outputs")), "hydra writes nothing of its own"
 
 
+@pytest.mark.slow
 def test_evaluate_names_a_bad_run_and_takes_one_scenario(tmp_path):
     from torchrl_pc.evaluation.report import evaluate_run
 

@@ -111,6 +111,7 @@ def test_no_private_torchrl_state_outside_the_guarded_helper():
     assert not offenders, offenders
 
 
+@pytest.mark.slow
 def test_plots_choose_no_backend():
     import subprocess
     import sys

@@ -31,6 +31,7 @@ SMALL = (
         ("replay.size=1024",),  # 3,072 frames: the buffer has wrapped before the resume
     ],
 )
+@pytest.mark.slow
 def test_resume_gives_the_same_numbers(make_cfg, tmp_path, extra):
     full = train(make_cfg(*SMALL, *extra), tmp_path / "full", progress=False)
     half_cfg = make_cfg(*SMALL[:1], *SMALL[2:], *extra, "collector.total_frames=1536")
@@ -52,6 +53,7 @@ def test_resume_gives_the_same_numbers(make_cfg, tmp_path, extra):
     assert full["total_updates"] == resumed["total_updates"]
 
 
+@pytest.mark.slow
 def test_run_directory_files_and_policy_export(make_cfg, tmp_path):
     cfg = make_cfg(*SMALL, "collector.total_frames=2048", "export.onnx=true")
     summary = train(cfg, tmp_path, progress=False)
