@@ -6,11 +6,11 @@ if os.environ.get("PYTEST_XDIST_WORKER"):  # `make test`: the workers share the 
         os.environ.setdefault(var, "1")  # recipes they start), set before torch loads
 
 import pytest
-import torch
 from torchrl_pc.recipes import CONFIG_DIR  # the recipes' configs (tests import it from here)
-from torchrl_pc.training import compose_recipe
 
-if os.environ.get("PYTEST_XDIST_WORKER"):
+if os.environ.get("PYTEST_XDIST_WORKER"):  # (torch is imported here and by the tests, not
+    import torch  # by xdist's controller process, which runs no test)
+
     torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,6 +30,8 @@ def make_cfg():
     """Compose a recipe config with overrides, as `torchrl-pc train k=v` (name ddpg_siso) would,
     without the ONNX files (``export.onnx=false``: about 2 s a run) unless a test's
     overrides ask for them (``export.onnx=true``: the last value of a key wins)."""
+
+    from torchrl_pc.training import compose_recipe
 
     def _make(*overrides, name="ddpg_siso"):
         return compose_recipe(name, ["export.onnx=false", *overrides], config_dir=CONFIG_DIR)
@@ -53,3 +55,27 @@ def exploration_samples(agent, td, mean, steps):
                 if k in out.keys():
                     td[k] = out[k]
     return torch.stack(samples)
+
+
+def closed_loop(step, scenario, plant, env_kwargs, *, start=None):
+    """Close ``step(y_measured, y_set) -> u`` (tensors ``[B, n]``) around the plant on
+    ``scenario``'s env, step by step as a plant PC would: the per-episode IAE (the project's
+    ``tracking_error``, as the env evaluation sums it) and the inputs ``[B, T, n_u]``.
+    ``start(td)``, if given, sees the reset tensordict first (to start a controller's state
+    at the plant's rest)."""
+    import torch
+    from torchrl_pc.evaluation.metrics import tracking_error
+
+    env = scenario.make_env(plant, scenario.noise_seeds[0], **env_kwargs)
+    td = env.reset_to(scenario.y0, scenario.y_set)
+    if start is not None:
+        start(td)
+    ys, sps, inputs = [td["y"]], [td["y_set"]], []
+    with torch.no_grad():
+        for _ in range(scenario.steps):
+            u = step(td["y_measured"], td["y_set"])
+            inputs.append(u)
+            td = env.step(td.empty().set("action", u))["next"]
+            ys.append(td["y"]), sps.append(td["y_set"])
+    e = tracking_error(torch.stack(ys, 1), torch.stack(sps, 1)).abs()
+    return e[:, 1:].sum((1, 2)), torch.stack(inputs, 1)

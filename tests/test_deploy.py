@@ -12,13 +12,12 @@ import torch
 from torchrl_pc.agents import IntegralTrim
 from torchrl_pc.agents.integral_trim import trim_settings
 from torchrl_pc.deploy import Controller
-from torchrl_pc.evaluation.metrics import tracking_error
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.training import train
 from torchrl_pc.run_record import ONNX_FILE, RunRecord, StatefulPolicy, load_policy
 from torchrl_pc.training.run_dir import LOCK_FILE
 
-from conftest import ROOT
+from conftest import ROOT, closed_loop
 
 # the tests share the module's two trained runs (`runs`): one worker trains them once
 pytestmark = pytest.mark.xdist_group("deploy_runs")
@@ -64,17 +63,19 @@ def runs(tmp_path_factory):
 
 def _deployed_iae(ctrl: Controller, scenario, plant, env_kwargs):
     """Per-episode IAE of the numpy controller closing the loop on the scenario's env."""
-    env = scenario.make_env(plant, scenario.noise_seeds[0], **env_kwargs)
-    td = env.reset_to(scenario.y0, scenario.y_set)
-    ctrl.reset(td["y_measured"].numpy(), u0=td["u"].numpy())
-    ys, sps = [td["y"]], [td["y_set"]]
-    for _ in range(scenario.steps):
-        u = ctrl.step(td["y_measured"].numpy(), td["y_set"].numpy())
-        assert (u >= env.u_box.low.numpy()).all() and (u <= env.u_box.high.numpy()).all()
-        td = env.step(td.empty().set("action", torch.from_numpy(u).float()))["next"]
-        ys.append(td["y"]), sps.append(td["y_set"])
-    e = tracking_error(torch.stack(ys, 1), torch.stack(sps, 1)).abs()
-    return e[:, 1:].sum((1, 2))
+
+    def step(y, y_set):
+        return torch.from_numpy(ctrl.step(y.numpy(), y_set.numpy())).float()
+
+    def start(td):
+        ctrl.reset(td["y_measured"].numpy(), u0=td["u"].numpy())
+
+    iae, inputs = closed_loop(step, scenario, plant, env_kwargs, start=start)
+    # inside the env's input box (the plant's: eval_env holds no bounds), compared in
+    # float64, so a float32 input rounded past a bound fails
+    box, u = plant.u_bounds, inputs.double()
+    assert ((u >= box.low) & (u <= box.high)).all()
+    return iae
 
 
 @pytest.mark.slow

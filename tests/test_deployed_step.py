@@ -14,9 +14,10 @@ from torchrl_pc.agents.integral_trim import trim_settings
 from torchrl_pc.agents.memory import ExportedRecurrentPolicy, RecurrentActorNet
 from torchrl_pc.agents.networks import ExportedPolicy
 from torchrl_pc.envs import ProcessControlEnv
-from torchrl_pc.evaluation.metrics import tracking_error
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.plants import distillation_column, fopdt
+
+from conftest import closed_loop
 
 TRIM = {"gain": 0.2, "window": 0.5, "hold": 3}
 
@@ -39,30 +40,29 @@ def _actor(plant, options, agent):
 def _closed_loop(step, names, scenario, plant, options, memory_size):
     """Per-episode IAE and inputs of ``step`` (a DeployedController) on ``scenario``'s env,
     its state started as ``torchrl_pc.deploy.Controller.reset`` starts it."""
-    env = scenario.make_env(plant, scenario.noise_seeds[0], **options)
-    td = env.reset_to(scenario.y0, scenario.y_set)
-    b = td["y"].shape[0]
-    y0, u0 = td["y_measured"].float(), td["u"].float()
-    start = {
-        "y_hist": y0[:, None].repeat(1, options.get("history_y", 0), 1),
-        "u_hist": u0[:, None].repeat(1, options.get("history_u", 0), 1),
-        "recurrent_state": torch.zeros(b, 1, memory_size),
-        "z": torch.zeros(b, plant.n_y),
-        "prev": torch.zeros(b, plant.n_y),
-        "age": torch.zeros(b, 1),
-        "start": torch.ones(b, 1, dtype=torch.bool),
-    }
-    state = [start[n] for n in names]
-    ys, sps, inputs = [td["y"]], [td["y_set"]], []
-    with torch.no_grad():
-        for _ in range(scenario.steps):
-            u, *nxt = step(td["y_measured"].float(), td["y_set"].float(), *state)
-            state = nxt + ([torch.zeros(b, 1, dtype=torch.bool)] if "start" in names else [])
-            inputs.append(u)
-            td = env.step(td.empty().set("action", u))["next"]
-            ys.append(td["y"]), sps.append(td["y_set"])
-    e = tracking_error(torch.stack(ys, 1), torch.stack(sps, 1)).abs()
-    return e[:, 1:].sum((1, 2)), torch.stack(inputs, 1)
+    state = []
+
+    def start(td):
+        b = td["y"].shape[0]
+        y0, u0 = td["y_measured"].float(), td["u"].float()
+        first = {
+            "y_hist": y0[:, None].repeat(1, options.get("history_y", 0), 1),
+            "u_hist": u0[:, None].repeat(1, options.get("history_u", 0), 1),
+            "recurrent_state": torch.zeros(b, 1, memory_size),
+            "z": torch.zeros(b, plant.n_y),
+            "prev": torch.zeros(b, plant.n_y),
+            "age": torch.zeros(b, 1),
+            "start": torch.ones(b, 1, dtype=torch.bool),
+        }
+        state[:] = [first[n] for n in names]
+
+    def deployed(y, y_set):
+        u, *nxt = step(y.float(), y_set.float(), *state)
+        not_start = [torch.zeros(y.shape[0], 1, dtype=torch.bool)] if "start" in names else []
+        state[:] = nxt + not_start
+        return u
+
+    return closed_loop(deployed, scenario, plant, options, start=start)
 
 
 @pytest.mark.parametrize("case", list(CASES))
