@@ -188,3 +188,42 @@ def test_make_results_reruns_the_study_of_each_results_file(path):
         f"docs/results/{stem}_$$p.json" in recipe and path.name.startswith(stem + "_")
         for stem in loops
     ), f"no make target writes {path.name}"
+
+
+#: Pages whose tables describe (keys, plants, scenarios, where an idea lives) and measure
+#: nothing: every other page's tables are generated from results files.
+DESCRIPTIVE = {
+    "README.md",  # the pieces and the study pages: links
+    "docs/config.md",  # generated from the config schema (torchrl-pc keys)
+    "docs/evaluation.md",
+    "docs/integrating_unstable.md",
+    "docs/learning.md",
+    "docs/nonlinear.md",
+    "docs/plants.md",
+    "docs/recipes.md",
+}
+
+
+def _tables_outside_blocks(text: str) -> list[str]:
+    """The header line of each markdown table of ``text`` outside the results blocks."""
+    lines = results_pages.BLOCK.sub("", text).splitlines()
+    return [
+        line
+        for line, below in zip(lines, lines[1:], strict=False)
+        if line.startswith("|") and set(below) <= set("|-: ") and below.startswith("|-")
+    ]
+
+
+def test_every_measured_table_comes_from_a_results_file():
+    """No table is copied by hand: outside the descriptive pages, a table on a docs page
+    or the README sits in a results block (dated records of earlier code are prose)."""
+    assert _tables_outside_blocks("| a | b |\n|---|---|\n| 1 | 2 |\n") == ["| a | b |"]
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    found = {
+        str(p.relative_to(ROOT)): tables
+        for p in pages
+        if str(p.relative_to(ROOT)) not in DESCRIPTIVE
+        and (tables := _tables_outside_blocks(p.read_text()))
+    }
+    assert found == {}
+    assert all((ROOT / page).is_file() for page in DESCRIPTIVE)
