@@ -56,7 +56,8 @@ catalogue: $(STAMP)
 
 # Nominal-trained, family-trained and family-trained GRU controllers on the model-error
 # grid, 3 seeds per plant (docs/model_error.md; about 10-25 min a plant, reusing the runs of
-# runs/model_error that finished), each written to its results file, then the pages.
+# runs/model_error that this commit finished), each written to its results file, then the
+# pages.
 model-error: $(STAMP)
 	for p in fopdt sopdt paper_machine; do $(PY) benchmarks/model_error.py --plant $$p \
 		--kinds nominal robust memory --results docs/results/model_error_$$p.json $(ARGS) || exit 1; done

@@ -4,10 +4,11 @@ and the true-plant MPC oracle on the model-error grid, over seeds.
 Run:  python benchmarks/model_error.py --plant fopdt --seeds 0 1 2 [--out runs/model_error]
       [--kinds nominal robust memory] [--results docs/results/model_error_fopdt.json]
 
-For each seed it trains (or reuses, where ``<out>/<plant>_<kind>_s<seed>/summary.json``
-exists) a run of each kind: on the nominal plant (``nominal``: ``plant=<plant>``), on its
-family (``robust``: ``preset=robust``) and on its family with a policy with memory
-(``memory``: ``preset=robust agent.memory=gru``), then runs every deployed controller, and once the
+For each seed it trains (or reuses, where ``<out>/<plant>_<kind>_s<seed>`` holds a
+finished run trained on this commit: ``provenance.reusable``) a run of each kind: on the
+nominal plant (``nominal``: ``plant=<plant>``), on its family (``robust``:
+``preset=robust``) and on its family with a policy with memory (``memory``:
+``preset=robust agent.memory=gru``), then runs every deployed controller, and once the
 model-based baselines designed on the model, on the true plants of
 ``torchrl_pc.evaluation.model_error.model_error_grid`` (the nominal episodes). It prints,
 per variant, the median over seeds of each controller's median IAE, its worst IAE, the
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -27,7 +29,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
+from provenance import mark_trained, reusable, write_results  # noqa: E402  (benchmarks/provenance.py)
 
 #: Each kind of run: its overrides and its column in the table.
 KINDS = {
@@ -39,35 +41,43 @@ DEFAULT_KINDS = ("nominal", "robust")
 
 
 def train_missing(plant: str, seeds, out: Path, jobs: int, frames=None, kinds=DEFAULT_KINDS):
-    """Train every run of the study that has no ``summary.json`` yet, ``jobs`` at a time
-    (``frames``: a smaller budget than the recipe's, for a smoke run)."""
+    """Train every run of the study that this commit has not finished yet, ``jobs`` at a
+    time (``frames``: a smaller budget than the recipe's, for a smoke run); a run of
+    another commit is trained again (``provenance.reusable``)."""
     budget = [] if frames is None else [f"collector.total_frames={frames}"]
     todo = []
     for seed in seeds:
         for kind in kinds:
             extra = KINDS[kind][0]
             run = out / f"{plant}_{kind}_s{seed}"
-            if not (run / "summary.json").is_file():
+            if not reusable(run):
+                if run.exists():
+                    print(f"training {run} again: not a finished run of this commit")
+                    shutil.rmtree(run)
                 todo.append(
-                    [
-                        sys.executable,
-                        str(ROOT / "recipes" / "ddpg_siso.py"),
-                        f"plant={plant}",
-                        *extra,
-                        f"seed={seed}",
-                        "logger.backend=none",
-                        f"run_dir={run}",
-                        *budget,
-                    ]
+                    (
+                        run,
+                        [
+                            sys.executable,
+                            str(ROOT / "recipes" / "ddpg_siso.py"),
+                            f"plant={plant}",
+                            *extra,
+                            f"seed={seed}",
+                            "logger.backend=none",
+                            f"run_dir={run}",
+                            *budget,
+                        ],
+                    )
                 )
     env = {**os.environ, "OMP_NUM_THREADS": "1", "WANDB_MODE": "offline"}
     while todo:
         batch, todo = todo[:jobs], todo[jobs:]
         quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-        procs = [subprocess.Popen(c, env=env, **quiet) for c in batch]
-        for p, c in zip(procs, batch, strict=True):
+        procs = [subprocess.Popen(c, env=env, **quiet) for _, c in batch]
+        for p, (run, c) in zip(procs, batch, strict=True):
             if p.wait() != 0:
                 raise SystemExit(f"training failed (run it alone to see why): {' '.join(c)}")
+            mark_trained(run)
 
 
 def evaluate(plant_name: str, seeds, out: Path, names=None, kinds=DEFAULT_KINDS) -> dict:

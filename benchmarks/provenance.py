@@ -48,6 +48,29 @@ def dirty(paths) -> bool:
         return False
 
 
+#: The file of a study's finished run that names the commit which trained it.
+TRAINED_ON = "trained_on.txt"
+
+
+def mark_trained(run_dir) -> None:
+    """Record in ``run_dir`` (a run a study just trained) the commit that trained it."""
+    (Path(run_dir) / TRAINED_ON).write_text(commit() + "\n")
+
+
+def reusable(run_dir) -> bool:
+    """Whether a study may reuse the finished run in ``run_dir`` instead of training it
+    again: its ``summary.json`` is there and it was trained on this checkout's commit
+    (:func:`mark_trained`). A run of another commit, or of no recorded one, measured other
+    code; reused, its numbers would go out under this commit's name."""
+    run_dir = Path(run_dir)
+    marker = run_dir / TRAINED_ON
+    return (
+        (run_dir / "summary.json").is_file()
+        and marker.is_file()
+        and marker.read_text().strip() == commit()
+    )
+
+
 #: The entries of a results file's ``provenance``.
 KEYS = ("command", "commit", "date", "cores", "machine", "torch", "torchrl", "dirty")
 

@@ -241,6 +241,25 @@ def test_family_step_benchmark_runs(_bench):
     assert "x" in out.stdout.splitlines()[-1] and "family us/step" in out.stdout
 
 
+def test_a_study_reuses_only_a_run_its_own_commit_trained(tmp_path, monkeypatch):
+    """``benchmarks/model_error.py`` picks up the runs a killed study finished, never a run
+    of another commit: that run measured other code, and its numbers would go out under
+    this commit's name."""
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    from provenance import TRAINED_ON, commit, mark_trained, reusable
+
+    run = tmp_path / "run"
+    run.mkdir()
+    assert not reusable(run)  # not finished
+    (run / "summary.json").write_text("{}")
+    assert not reusable(run)  # finished, by code no commit names
+    mark_trained(run)
+    assert (run / TRAINED_ON).read_text() == commit() + "\n" and reusable(run)
+    (run / TRAINED_ON).write_text("0000000\n")
+    assert not reusable(run)  # another commit's
+    assert not reusable(tmp_path / "missing")
+
+
 def test_ci_time_reads_the_pytest_summary_of_a_ci_log():
     sys.path.insert(0, str(ROOT / "benchmarks"))
     from ci_time import parse_summary  # benchmarks/ci_time.py
@@ -283,6 +302,7 @@ def test_model_error_benchmark_runs(tmp_path, _bench):
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| delay +2 | " in out.stdout and "family-trained: worst IAE" in out.stdout
     assert (tmp_path / "paper_machine_robust_s0" / "controller.onnx").is_file()
+    assert (tmp_path / "paper_machine_robust_s0" / "trained_on.txt").is_file()  # reusable
     results = json.loads((tmp_path / "results.json").read_text())  # what a page renders
     grid = results["tables"]["grid"]
     assert [r[0] for r in grid["rows"]] == ["nominal", "delay +2"]
