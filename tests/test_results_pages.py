@@ -158,6 +158,51 @@ def test_a_notebook_is_stale_when_its_code_changed_not_its_outputs(tmp_path, mon
     assert results_pages.changed_since("0" * 40, ["n.ipynb"]) is None  # not in this history
 
 
+def test_a_change_of_comments_docstrings_or_layout_alone_stales_nothing(tmp_path, monkeypatch):
+    """A Python file is read as its syntax tree without docstrings, a YAML file as what it
+    loads to: a number measured on the code stays fresh through a docstring moved, a
+    comment added or a line re-wrapped, and goes stale when the code or a value does."""
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True,
+                              text=True).stdout.strip()  # fmt: skip
+
+    def commit(**files: str) -> str:
+        for name, text in files.items():
+            (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+            (tmp_path / name).write_text(text)
+        git("add", "-A")
+        git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "c")
+        return git("rev-parse", "HEAD")
+
+    git("init", "-q")
+    monkeypatch.setattr(results_pages, "ROOT", tmp_path)
+    code = 'def f(x):\n    """Double."""\n    return 2 * x\n'
+    measured = commit(**{"pkg/m.py": code, "pkg/c.yaml": "a: 1  # one\n", "pkg/d.txt": "x"})
+    rewrapped = (
+        '"""A module."""\n\n\ndef f(x):  # doubles\n'
+        '    """Twice x,\n    the docstring re-wrapped."""\n    return 2 * (\n        x\n    )\n'
+    )
+    commit(**{"pkg/m.py": rewrapped})
+    commit(**{"pkg/c.yaml": "# the config\na: 1\n"})
+    assert results_pages.changed_since(measured, ["pkg"]) is False
+    assert results_pages.changed_since(measured, ["pkg/m.py", "other"]) is False
+    base = git("rev-parse", "HEAD")
+    commit(**{"pkg/m.py": code.replace("2 * x", "3 * x")})  # the code
+    assert results_pages.changed_since(measured, ["pkg"]) is True
+    assert results_pages.changed_since(measured, ["pkg/c.yaml"]) is False
+    commit(**{"pkg/c.yaml": "a: 2\n"})  # a value
+    assert results_pages.changed_since(base, ["pkg/c.yaml"]) is True
+    commit(**{"pkg/d.txt": "x "})  # any other file: its text
+    assert results_pages.changed_since(base, ["pkg/d.txt"]) is True
+    commit(**{"pkg/n.py": "x = 1\n"})  # an added file
+    assert results_pages.changed_since(base, ["pkg/n.py"]) is True
+    commit(**{"pkg/m.py": "def f(x:\n"})  # one that does not parse
+    assert results_pages.changed_since(base, ["pkg/m.py"]) is True
+    # a string that is not the first statement is code (dataclass field docs, values)
+    assert results_pages._python_code('x = 1\n"a"\n') != results_pages._python_code('x = 1\n"b"\n')
+
+
 def _make_targets() -> dict[str, str]:
     """Each Makefile target's recipe text, by target name, and its prerequisites under
     ``"<name> prerequisites"``."""

@@ -17,17 +17,23 @@ Run:  python tools/results_pages.py           # rewrite every marked block
       python tools/results_pages.py --stale   # the stale results files and their commands
 
 **Stale.** A block says its numbers are stale when the code they measured changed after
-the commit they ran on: ``git diff --quiet <commit> HEAD -- <measures>`` fails, where
-``measures`` are the results file's paths (the package and the benchmark script by
-default), or when they ran on uncommitted changes of those paths (``dirty``). The
-numbers then stay on the page, flagged, until the command is run again. A notebook among
-the ``measures`` counts as changed when its code cells did (executing it in place rewrites
-its outputs, not its code). Outside a git checkout nothing is flagged.
+the commit they ran on, where ``measures`` are the results file's paths (the package and
+the benchmark script by default), or when they ran on uncommitted changes of those paths
+(``dirty``). The numbers then stay on the page, flagged, until the command is run again.
+"Changed" is decided file by file among ``git diff --name-only <commit> HEAD --
+<measures>``, on what a file means rather than its text: a Python file counts as changed
+when its syntax tree does, with the docstrings (the first string of a module, class or
+function) left out, so a change of comments, docstrings or layout alone stales nothing; a
+YAML file when what it loads to does (its comments left out); a notebook when its code
+cells do (executing it in place rewrites its outputs, not its code); any other file, an
+added or a deleted one, or one that does not parse, whenever it differs. Outside a git
+checkout nothing is flagged.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import os
 import re
@@ -55,30 +61,68 @@ def _has_commit(commit: str) -> bool:
     return known is not None and known.returncode == 0
 
 
-def _code_cells(rev: str, notebook: str) -> list[str] | None:
-    """The code cells' sources of ``notebook`` at ``rev`` (None where it does not exist)."""
-    shown = _git("show", f"{rev}:{notebook}")
-    if shown is None or shown.returncode != 0:
-        return None
-    cells = json.loads(shown.stdout)["cells"]
-    return ["".join(c["source"]) for c in cells if c["cell_type"] == "code"]
+def _show(rev: str, path: str) -> str | None:
+    """The text of ``path`` at ``rev`` (None where it does not exist)."""
+    shown = _git("show", f"{rev}:{path}")
+    return None if shown is None or shown.returncode != 0 else shown.stdout
+
+
+def _code_cells(text: str) -> list[str]:
+    """The code cells' sources of a notebook's ``text``."""
+    return ["".join(c["source"]) for c in json.loads(text)["cells"] if c["cell_type"] == "code"]
+
+
+def _python_code(text: str) -> str:
+    """A Python file's syntax tree without its docstrings, as text: equal for two versions
+    that differ in comments, docstrings or layout only."""
+    tree = ast.parse(text)
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            body = node.body
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                if isinstance(body[0].value.value, str):
+                    node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
+
+
+def _yaml_data(text: str):
+    import yaml  # PyYAML, with hydra's omegaconf
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ValueError(str(e)) from e
+
+
+#: How a file's meaning is read, by suffix: two versions with the same meaning measure the
+#: same code.
+MEANING = {".py": _python_code, ".ipynb": _code_cells, ".yaml": _yaml_data, ".yml": _yaml_data}
+
+
+def file_changed(commit: str, path: str) -> bool:
+    """Whether ``path`` means something else at HEAD than at ``commit`` (its text differs
+    and, for a file of :data:`MEANING`, what it reads to does too)."""
+    before, after = _show(commit, path), _show("HEAD", path)
+    if before == after:
+        return False
+    meaning = MEANING.get(Path(path).suffix)
+    if before is None or after is None or meaning is None:
+        return True
+    try:
+        return meaning(before) != meaning(after)
+    except (SyntaxError, ValueError, KeyError, TypeError):  # a version that does not parse
+        return True
 
 
 def changed_since(commit: str, paths: list[str]) -> bool | None:
-    """Whether ``paths`` changed between ``commit`` and HEAD (None: not a git checkout or
-    an unknown commit). A notebook counts as changed when its code cells did: executing
-    it rewrites only its outputs."""
+    """Whether ``paths`` (files or folders) changed between ``commit`` and HEAD in what
+    they mean (:func:`file_changed`; None: not a git checkout or an unknown commit)."""
     if not _has_commit(commit):
         return None
-    files = [p for p in paths if not p.endswith(".ipynb")]
-    if files:
-        diff = _git("diff", "--quiet", commit, "HEAD", "--", *files)
-        if diff is None:
-            return None
-        if diff.returncode != 0:
-            return True
-    notebooks = [p for p in paths if p.endswith(".ipynb")]
-    return any(_code_cells(commit, n) != _code_cells("HEAD", n) for n in notebooks)
+    names = _git("diff", "--name-only", commit, "HEAD", "--", *paths)
+    if names is None or names.returncode != 0:
+        return None
+    return any(file_changed(commit, name) for name in names.stdout.splitlines())
 
 
 def is_ancestor(commit: str) -> bool | None:
