@@ -33,6 +33,7 @@ from provenance import commit, stamp, write_results  # noqa: E402  (benchmarks/p
 
 SUMMARY = re.compile(r"(?P<passed>\d+) passed(?:, (?P<skipped>\d+) skipped)?.* in (?P<s>[\d.]+)s")
 FAILED = re.compile(r"(?P<failed>\d+) failed")
+DURATION = re.compile(r"^(?P<s>[\d.]+)s (?P<phase>setup|call|teardown) +(?P<test>\S.*)$")
 COLUMNS = ["commit", "date", "exit status", "tests passed", "failed", "skipped", "tests min",
            "CI min", "test-fast min"]  # fmt: skip
 TARGET_MIN, FAST_TARGET_MIN = 8.0, 2.0
@@ -48,6 +49,18 @@ def parse_summary(log: str) -> dict | None:
             f = FAILED.search(line)
             found = {"passed": int(m["passed"]), "failed": int(f["failed"]) if f else 0,
                      "skipped": int(m["skipped"] or 0), "seconds": float(m["s"])}  # fmt: skip
+    return found
+
+
+def parse_durations(log: str) -> list[tuple[float, str, str]]:
+    """``(seconds, phase, test)`` of each line of the last ``--durations`` report of
+    ``log`` (pytest's slowest test phases, slowest first; empty if none)."""
+    found: list[tuple[float, str, str]] = []
+    for line in log.splitlines():
+        if "slowest" in line and "durations" in line:
+            found = []  # a later report replaces an earlier one
+        elif m := DURATION.match(line.strip()):
+            found.append((float(m["s"]), m["phase"], m["test"]))
     return found
 
 
@@ -103,7 +116,12 @@ def main() -> None:
                  "project's files, `make test` on every core, the docs site, the wheel "
                  "check; then `make test-fast` in the same clone; one row per run, the latest "
                  "last; `-`: not recorded (the runs before the column)", verdict]  # fmt: skip
-        tables = {"log": {"columns": COLUMNS, "rows": rows, "notes": notes}}
+        slowest = [[f"{s:.1f}", phase, test] for s, phase, test in parse_durations(log)]
+        where = ["the slowest test phases of the latest run (`make test`'s `--durations`), "
+                 "seconds in their worker: what to make cheaper first"]  # fmt: skip
+        tables = {"log": {"columns": COLUMNS, "rows": rows, "notes": notes},
+                  "slowest": {"columns": ["s", "phase", "test"], "rows": slowest,
+                              "notes": where}}  # fmt: skip
         measures = ["torchrl_pc", "tests", "pyproject.toml", "Makefile", ".ci/run"]
         # what ran is the clone: its commit, and no uncommitted change of this working tree
         recorded = {**stamp("ci_time.py"), "commit": cloned, "dirty": False}

@@ -273,6 +273,26 @@ def test_ci_time_reads_the_pytest_summary_of_a_ci_log():
     assert parse_summary("make: *** [Makefile:40: test] Error 2") is None
 
 
+def test_ci_time_reads_the_slowest_tests_of_a_ci_log():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from ci_time import parse_durations  # benchmarks/ci_time.py
+
+    log = (
+        "= slowest 3 durations =\n"
+        "61.23s call     tests/test_deploy.py::test_a[fopdt]\n"
+        "12.00s setup    tests/test_deploy.py::test_b\n"
+        "0.50s teardown tests/test_x.py::test_c\n"
+        "(2 durations < 0.005s hidden.)\n"
+        "725 passed, 3 skipped in 808.26s (0:13:28)\n"
+    )
+    assert parse_durations(log) == [
+        (61.23, "call", "tests/test_deploy.py::test_a[fopdt]"),
+        (12.0, "setup", "tests/test_deploy.py::test_b"),
+        (0.5, "teardown", "tests/test_x.py::test_c"),
+    ]
+    assert parse_durations("12 passed in 3.5s") == []
+
+
 @pytest.mark.slow
 def test_tracking_quality_benchmark_runs(tmp_path, _bench):
     out = _bench("tracking_quality.py", "--preset", "fast", "--seeds", "0", "--scenarios",
