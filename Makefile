@@ -40,7 +40,7 @@ report-mimo: $(STAMP)
 # in one worker (`xdist_group`), the slow ones start first (tests/conftest.py); the 25
 # slowest are printed at the end, so a CI log says where the time goes.
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadgroup --durations=25 $(ARGS)
+	$(PY) -m pytest -q -n auto --dist loadgroup --durations=0 --durations-min=0.5 $(ARGS)
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow" $(ARGS)

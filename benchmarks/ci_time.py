@@ -37,6 +37,7 @@ DURATION = re.compile(r"^(?P<s>[\d.]+)s (?P<phase>setup|call|teardown) +(?P<test
 COLUMNS = ["commit", "date", "exit status", "tests passed", "failed", "skipped", "tests min",
            "CI min", "test-fast min"]  # fmt: skip
 TARGET_MIN, FAST_TARGET_MIN = 8.0, 2.0
+SLOWEST = 25  # the test phases the page lists one by one
 
 
 def parse_summary(log: str) -> dict | None:
@@ -62,6 +63,17 @@ def parse_durations(log: str) -> list[tuple[float, str, str]]:
         elif m := DURATION.match(line.strip()):
             found.append((float(m["s"]), m["phase"], m["test"]))
     return found
+
+
+def by_file(durations: list[tuple[float, str, str]]) -> list[tuple[str, float, int]]:
+    """``(test file, seconds, phases)`` of ``durations`` (:func:`parse_durations`) summed
+    per test file, the most seconds first: where the suite's worker-seconds go."""
+    totals: dict[str, list] = {}
+    for s, _, test in durations:
+        t = totals.setdefault(test.split("::")[0], [0.0, 0])
+        t[0] += s
+        t[1] += 1
+    return sorted(((f, s, k) for f, (s, k) in totals.items()), key=lambda r: (-r[1], r[0]))
 
 
 def run_ci() -> tuple[str, int, float, str, dict | None]:
@@ -116,12 +128,24 @@ def main() -> None:
                  "project's files, `make test` on every core, the docs site, the wheel "
                  "check; then `make test-fast` in the same clone; one row per run, the latest "
                  "last; `-`: not recorded (the runs before the column)", verdict]  # fmt: skip
-        slowest = [[f"{s:.1f}", phase, test] for s, phase, test in parse_durations(log)]
+        durations = parse_durations(log)
+        slowest = [[f"{s:.1f}", phase, test] for s, phase, test in durations[:SLOWEST]]
         where = ["the slowest test phases of the latest run (`make test`'s `--durations`), "
                  "seconds in their worker: what to make cheaper first"]  # fmt: skip
+        files = by_file(durations)
+        total = sum(s for _, s, _ in files)
+        cores = os.cpu_count() or 1
+        share = ["every test phase of 0.5 s or more in the latest run (`make test`'s "
+                 "`--durations-min`), summed per test file: "
+                 f"{total:.0f} worker-seconds in all, {total / 60 / cores:.1f} min if spread "
+                 f"evenly over this machine's {cores} cores (the log's tests minutes hold "
+                 "that, the workers' start and the end where one worker runs alone)"]  # fmt: skip
         tables = {"log": {"columns": COLUMNS, "rows": rows, "notes": notes},
                   "slowest": {"columns": ["s", "phase", "test"], "rows": slowest,
-                              "notes": where}}  # fmt: skip
+                              "notes": where},
+                  "by_file": {"columns": ["s", "phases", "test file"],
+                              "rows": [[f"{s:.1f}", k, f] for f, s, k in files],
+                              "notes": share}}  # fmt: skip
         measures = ["torchrl_pc", "tests", "pyproject.toml", "Makefile", ".ci/run"]
         # what ran is the clone: its commit, and no uncommitted change of this working tree
         recorded = {**stamp("ci_time.py"), "commit": cloned, "dirty": False}

@@ -275,7 +275,7 @@ def test_ci_time_reads_the_pytest_summary_of_a_ci_log():
 
 def test_ci_time_reads_the_slowest_tests_of_a_ci_log():
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from ci_time import parse_durations  # benchmarks/ci_time.py
+    from ci_time import by_file, parse_durations  # benchmarks/ci_time.py
 
     log = (
         "= slowest 3 durations =\n"
@@ -291,6 +291,13 @@ def test_ci_time_reads_the_slowest_tests_of_a_ci_log():
         (0.5, "teardown", "tests/test_x.py::test_c"),
     ]
     assert parse_durations("12 passed in 3.5s") == []
+    # summed per test file, the most seconds first
+    files = by_file(parse_durations(log))
+    assert [(f, round(s, 2), k) for f, s, k in files] == [
+        ("tests/test_deploy.py", 73.23, 2),
+        ("tests/test_x.py", 0.5, 1),
+    ]
+    assert by_file([]) == []
 
 
 @pytest.mark.slow
