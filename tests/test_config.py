@@ -247,6 +247,7 @@ def cli_runs(tmp_path_factory):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("cli_runs")  # one worker, so the module's fixture runs once
 @pytest.mark.parametrize("override,named", CLI_BAD, ids=[c[0] for c in CLI_BAD])
 def test_recipe_command_line_names_the_bad_key(cli_runs, override, named):
     out = cli_runs[override]

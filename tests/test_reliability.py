@@ -13,7 +13,14 @@ import pytest
 import torch
 
 from torchrl_pc.deploy import Controller
-from torchrl_pc.training import TrainingRun, load_checkpoint, load_policy, make_config, train
+from torchrl_pc.training import (
+    TrainingRun,
+    compose_recipe,
+    load_checkpoint,
+    load_policy,
+    make_config,
+    train,
+)
 from torchrl_pc.training.history import read_history
 from torchrl_pc.training.run import TrainingDiverged
 from torchrl_pc.training.run_dir import OWNER_FILE, RunDirectoryBusy
@@ -245,9 +252,9 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     resumed = _recipe(tmp_path, f"resume={killed}")
     r_out, r_err = resumed.communicate(timeout=300)
     assert resumed.returncode == 0, r_err[-3000:]
-    full = _recipe(tmp_path, *args, f"run_dir={tmp_path / 'full'}")
-    f_out, f_err = full.communicate(timeout=300)
-    assert full.returncode == 0, f_err[-3000:]
+    # the run never stopped, from the same command line's config (in this process: the
+    # recipe trains the config it composes, and a new process costs 7 s of imports)
+    train(compose_recipe("ddpg_siso", args), tmp_path / "full", progress=False)
     a = json.loads((killed / "summary.json").read_text())
     b = json.loads((tmp_path / "full" / "summary.json").read_text())
     assert a["stop_reason"] == b["stop_reason"] == "total_frames"
