@@ -37,8 +37,9 @@ report-mimo: $(STAMP)
 	$(PY) recipes/evaluate.py run=runs/mimo
 
 # On every core (pytest-xdist): tests that share a Ray instance or a trained fixture run
-# in one worker (`xdist_group`), the slow ones start first (tests/conftest.py); the 25
-# slowest are printed at the end, so a CI log says where the time goes.
+# in one worker (`xdist_group`), the slow ones start first (tests/conftest.py); every
+# phase of 0.5 s or more is printed at the end, so a CI log says where the time goes
+# (benchmarks/ci_time.py tables it).
 test: $(STAMP)
 	$(PY) -m pytest -q -n auto --dist loadgroup --durations=0 --durations-min=0.5 $(ARGS)
 

@@ -132,9 +132,11 @@ def main() -> None:
         slowest = [[f"{s:.1f}", phase, test] for s, phase, test in durations[:SLOWEST]]
         where = ["the slowest test phases of the latest run (`make test`'s `--durations`), "
                  "seconds in their worker: what to make cheaper first"]  # fmt: skip
+        # what ran is the clone: its commit, and no uncommitted change of this working tree
+        recorded = {**stamp("ci_time.py"), "commit": cloned, "dirty": False}
         files = by_file(durations)
         total = sum(s for _, s, _ in files)
-        cores = os.cpu_count() or 1
+        cores = recorded["cores"] or 1
         share = ["every test phase of 0.5 s or more in the latest run (`make test`'s "
                  "`--durations-min`), summed per test file: "
                  f"{total:.0f} worker-seconds in all, {total / 60 / cores:.1f} min if spread "
@@ -147,8 +149,6 @@ def main() -> None:
                               "rows": [[f"{s:.1f}", k, f] for f, s, k in files],
                               "notes": share}}  # fmt: skip
         measures = ["torchrl_pc", "tests", "pyproject.toml", "Makefile", ".ci/run"]
-        # what ran is the clone: its commit, and no uncommitted change of this working tree
-        recorded = {**stamp("ci_time.py"), "commit": cloned, "dirty": False}
         write_results(args.results, "ci_time.py", tables, measures=measures, recorded=recorded)
         print(f"results: {args.results}")
     sys.exit(rc)
