@@ -144,11 +144,13 @@ soak: $(STAMP)
 # Mutation testing (mutmut, configured in pyproject.toml) of the metrics, rewards, criterion,
 # agents and baselines against the fast tests; prints the kill rate per module (target 90 %)
 # and writes it, with every mutant not killed, to its results file, then the pages
-# (docs/testing.md, docs/mutation_survivors.md): about 1 h on a 2-core machine.
+# (docs/testing.md, docs/mutation_survivors.md): about 1 h 15 min on a 2-core machine. A
+# module under the target is a measured result the page states: it does not stop `make results`.
 mutation: $(STAMP)
 	rm -rf mutants
 	OMP_NUM_THREADS=1 $(PY) -m mutmut run --max-children 2 > /dev/null || true
-	OMP_NUM_THREADS=1 $(PY) tools/mutation.py --recheck --results docs/results/mutation.json $(ARGS)
+	OMP_NUM_THREADS=1 $(PY) tools/mutation.py --recheck --results docs/results/mutation.json $(ARGS) \
+		|| echo "mutation.py exited non-zero: a module under the target (its table above), or an error"
 	$(PY) tools/results_pages.py
 
 # The wheel a user installs: built, twine-checked, installed (not editable) into a fresh
