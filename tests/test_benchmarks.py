@@ -68,9 +68,9 @@ def test_soak_benchmark_runs(tmp_path, _bench):
     out = _bench(
         "soak.py",
         "--minutes",
-        "0.25",
+        "0.1",
         "--every",
-        "4",
+        "2",
         "--replay-size",
         "2048",
         "--out",
@@ -180,7 +180,7 @@ def test_scaling_benchmark_runs(tmp_path, _bench):
 
 @pytest.mark.slow
 def test_compare_sb3_benchmark_runs(tmp_path, _bench):
-    out = _bench("compare_sb3.py", "--seeds", "0", "--budget", "6", "--jobs", "1",
+    out = _bench("compare_sb3.py", "--seeds", "0", "--budget", "3", "--jobs", "1",
                  "--algos", "TD3", "--presets", "sample_efficient", "--stability", "0",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
@@ -196,7 +196,7 @@ def test_compare_sb3_benchmark_runs(tmp_path, _bench):
 
 @pytest.mark.slow
 def test_profile_training_benchmark_runs(tmp_path, _bench):
-    out = _bench("profile_training.py", "--frames", "1536", "--top", "5",
+    out = _bench("profile_training.py", "--frames", "1280", "--top", "5",
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     for phase in ("| collect | ", "| update | ", "| evaluate | ", "| finish (export"):

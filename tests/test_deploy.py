@@ -120,20 +120,22 @@ def test_controller_bad_input_names_what_is_wrong(runs, tmp_path):
 
 
 @pytest.mark.slow
-def test_evaluate_recipe_adds_the_model_error_section(runs):
+def test_evaluate_recipe_adds_the_model_error_section(runs, capsys):
     """`recipes/evaluate.py run=<dir> model_error=true`: the table of every variant and
-    controller in report.md, its figure, and the results in metrics.json."""
+    controller in report.md, its figure, and the results in metrics.json (the recipe's
+    config as hydra composes it from that command line, evaluated in this process: a new
+    one would spend 7 s importing what this worker holds; the recipe as a process:
+    tests/test_training.py)."""
+    from torchrl_pc.recipes.evaluate import evaluate
+    from torchrl_pc.training import compose_recipe
+
     run = runs["siso"]
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={run}",
-         "scenarios=[nominal]", "model_error=true"],
-        capture_output=True, text=True, cwd=ROOT, timeout=900,
-    )  # fmt: skip
-    assert out.returncode == 0, out.stderr[-3000:]
+    evaluate(compose_recipe("evaluate", [f"run={run}", "scenarios=[nominal]", "model_error=true"]))
+    out, err = capsys.readouterr()
     # the progress bar (stderr) names each item as it starts and ends full
-    assert "model error, gain x1.4, delay +2: MPC, true plant (oracle)" in out.stderr
-    assert "100%" in out.stderr and "done" in out.stderr
-    assert "model error, ddpg + trim: worst IAE" in out.stdout
+    assert "model error, gain x1.4, delay +2: MPC, true plant (oracle)" in err
+    assert "100%" in err and "done" in err
+    assert "model error, ddpg + trim: worst IAE" in out
     report = (run / "report" / "report.md").read_text()
     assert "## Model error" in report and "| gain x0.7, delay -1 |" in report
     assert (run / "report" / "model_error.png").is_file()

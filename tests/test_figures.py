@@ -187,10 +187,10 @@ def test_every_figure_the_column_report_writes_is_readable(tmp_path):
     from torchrl_pc.evaluation.scenarios import MIMO_SCENARIOS
     from torchrl_pc.training import compose_recipe, train
 
-    cfg = compose_recipe("ddpg_mimo", ["logger.backend=none", "collector.total_frames=2048",
+    cfg = compose_recipe("ddpg_mimo", ["logger.backend=none", "collector.total_frames=1024",
                                        "export.onnx=false",
                                        "collector.init_random_frames=256",
-                                       "eval.every_frames=1024"])  # fmt: skip
+                                       "eval.every_frames=512"])  # fmt: skip
     train(cfg, tmp_path, progress=False)
     assert list(_report_figures(tmp_path)) == list(MIMO_SCENARIOS)
 

@@ -343,16 +343,15 @@ def test_a_family_run_trims_every_plant_for_its_worst_member():
     assert resolve_trim(auto, fopdt(), band_from=60, family=fam)["hold"] == 15
 
 
-@pytest.mark.slow
 def test_evaluate_refuses_a_model_error_value_that_is_not_a_boolean(tmp_path):
-    import subprocess
-    import sys
+    """`evaluate run=<dir> model_error=yes`: the value named, before any work (the recipe's
+    config as hydra composes it from the command line; in this process: a new one would
+    spend 7 s importing what this worker holds; one line and status 2: tests/test_cli.py)."""
+    from torchrl_pc.recipes.evaluate import evaluate
+    from torchrl_pc.training import compose_recipe
+    from torchrl_pc.validation import ValidationError
 
-    from conftest import ROOT
-
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={tmp_path}",
-         "model_error=yes"],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
-    )  # fmt: skip
-    assert out.returncode != 0 and "model_error='yes': must be true or false" in out.stderr
+    cfg = compose_recipe("evaluate", [f"run={tmp_path}", "model_error=yes"])
+    with pytest.raises(ValidationError, match="model_error='yes': must be true or false"):
+        evaluate(cfg)
+    assert list(tmp_path.iterdir()) == []

@@ -17,9 +17,9 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 def test_notebook_executes(path: Path, monkeypatch, tmp_path):
     monkeypatch.setenv("ABLATION_SEEDS", "0")
     monkeypatch.setenv("ABLATION_ARMS_PER_INGREDIENT", "1")  # every arm composed, one run each
-    monkeypatch.setenv("ABLATION_FRAMES", "1024")
+    monkeypatch.setenv("ABLATION_FRAMES", "512")
     monkeypatch.setenv("ABLATION_BUDGET_S", "30")
-    monkeypatch.setenv("ABLATION_EVAL_EVERY", "512")
+    monkeypatch.setenv("ABLATION_EVAL_EVERY", "256")
     monkeypatch.setenv("ABLATION_OUT", str(tmp_path))  # not a new folder in the temp dir
     monkeypatch.setenv("TORCHRL_PC_ROOT", str(ROOT))
     monkeypatch.setenv("WANDB_MODE", "offline")

@@ -24,6 +24,7 @@ from torchrl_pc.training import (
 from torchrl_pc.training.history import read_history
 from torchrl_pc.training.run import TrainingDiverged
 from torchrl_pc.training.run_dir import OWNER_FILE, RunDirectoryBusy
+from torchrl_pc.training.resume import resumed_config
 
 from conftest import ROOT
 
@@ -292,8 +293,6 @@ def test_a_copied_run_resumes_where_it_now_is(tmp_path):
     resumed one, whatever run_dir its checkpoint recorded); the original is untouched."""
     import shutil
 
-    from torchrl_pc.training.resume import resumed_config
-
     train(_cfg(collector={"total_frames": 1024}), tmp_path / "a", progress=False)
     shutil.copytree(tmp_path / "a", tmp_path / "b")
     original = _files(tmp_path / "a")
@@ -330,7 +329,6 @@ def test_the_recipe_resumes_with_only_the_keys_it_states(make_cfg, tmp_path):
     """The recipe's command line on a resume: group choices and other keys are refused by
     name; the frame budget and the logger may change; the run stays in its directory."""
     from torchrl_pc.training.recipe import resume_changes
-    from torchrl_pc.training.resume import resumed_config
 
     train(_cfg(collector={"total_frames": 1024}), tmp_path / "r", progress=False)
     r = f"resume={tmp_path / 'r'}"
@@ -454,10 +452,11 @@ def test_two_recipes_at_once_and_a_killed_one_taken_over(tmp_path):
     first.send_signal(signal.SIGKILL)
     first.communicate(timeout=30)
     done = load_checkpoint(d)["counters"]["frames"]
-    third = _recipe(tmp_path, f"resume={d}", f"collector.total_frames={done + 1024}")
-    _, err = third.communicate(timeout=300)
-    assert third.returncode == 0, err[-3000:]
-    assert f"taking over from a run that ended without releasing it (pid {first.pid}" in err
+    # the resume, in this process (a recipe's `resume=` after a signal: the SIGTERM test; a
+    # new process would spend 7 s importing what this one holds)
+    taking_over = f"taking over from a run that ended without releasing it \\(pid {first.pid}"
+    with pytest.warns(UserWarning, match=taking_over):
+        train(resumed_config(d, {"collector": {"total_frames": done + 1024}}), d, progress=False)
     assert json.loads((d / "summary.json").read_text())["total_frames"] == done + 1024
     assert not (d / OWNER_FILE).exists()
 
@@ -477,9 +476,9 @@ def test_sigint_ends_with_a_checkpoint_and_resumes(tmp_path):
     s = json.loads((d / "summary.json").read_text())
     assert s["stop_reason"] == "interrupted" and s["signal"] == "SIGINT"
     assert f"resume={d}" in err and s["total_frames"] < 6144
-    resumed = _recipe(tmp_path, f"resume={d}")
-    _, err = resumed.communicate(timeout=300)
-    assert resumed.returncode == 0, err[-3000:]
+    # the resume the message names, in this process (a recipe's `resume=` after a signal:
+    # the SIGTERM test above; a new process would spend 7 s importing what this one holds)
+    train(resumed_config(d), d, progress=False)
     assert json.loads((d / "summary.json").read_text())["total_frames"] == 6144
     assert not list(tmp_path.glob("outputs")), "hydra writes nothing of its own"
 

@@ -181,6 +181,7 @@ def test_the_same_sweep_runs_on_an_existing_ray_cluster(tmp_path):
             "sweep.params={agent.exploration: [ou, gaussian]}", "sweep.seeds=[0]",
             "sweep.overrides=[" + ",".join(f'"{o}"' for o in TINY) + "]",
             f"sweep.address=127.0.0.1:{port}", "sweep.verbose=0", f"sweep.out_dir={out}",
+            "sweep.max_concurrent=1",  # one worker's imports, not two competing for the cores
         ]  # fmt: skip
         proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]

@@ -241,27 +241,48 @@ def _recipe(script, cwd, *overrides, timeout=300):
     )
 
 
+@pytest.fixture(scope="module")
+def recipe_runs(tmp_path_factory):
+    """``recipe_runs(backend)``: the run directory and the finished process of
+    ``recipes/ddpg_siso.py`` logging to ``backend``, trained once for the module (the
+    evaluate recipe's test evaluates the csv run: a second training process would spend
+    15 s on what this one already wrote)."""
+    done = {}
+
+    def run(backend):
+        if backend not in done:
+            d = tmp_path_factory.mktemp(f"recipe_{backend}")
+            done[backend] = (
+                d,
+                _recipe(
+                    "ddpg_siso.py",
+                    d,
+                    f"logger.backend={backend}",
+                    f"run_dir={d}",
+                    "collector.total_frames=2048",
+                    "eval.every_frames=1024",
+                    "collector.init_random_frames=512",
+                ),
+            )
+        return done[backend]
+
+    return run
+
+
 @pytest.mark.slow
+@pytest.mark.xdist_group("recipe_runs")  # one worker, so the module's runs are made once
 @pytest.mark.parametrize("backend", ["csv", "wandb"])
-def test_recipe_end_to_end(backend, tmp_path):
-    out = _recipe(
-        "ddpg_siso.py",
-        tmp_path,
-        f"logger.backend={backend}",
-        f"run_dir={tmp_path}",
-        "collector.total_frames=2048",
-        "eval.every_frames=1024",
-        "collector.init_random_frames=512",
-    )
+def test_recipe_end_to_end(backend, recipe_runs):
+    run_dir, out = recipe_runs(backend)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "policy:" in out.stdout and str(tmp_path / "policy.pt2") in out.stdout
+    assert "policy:" in out.stdout and str(run_dir / "policy.pt2") in out.stdout
     for f in ("summary.json", "checkpoint.pt", "policy.pt2", "policy.onnx", "response.png"):
-        assert (tmp_path / f).is_file(), f
+        assert (run_dir / f).is_file(), f
     if backend == "csv":
-        assert list((tmp_path / "logs").rglob("*.csv")), "csv scalars"
-        assert list((tmp_path / "figures").glob("*.png")), "response figures"
+        assert list((run_dir / "logs").rglob("*.csv")), "csv scalars"
+        assert list((run_dir / "figures").glob("*.png")), "response figures"
     else:
-        assert list((tmp_path / "wandb").glob("offline-run-*")), "wandb offline run"
+        assert list((run_dir / "wandb").glob("offline-run-*")), "wandb offline run"
 
 
 @pytest.mark.slow
@@ -337,22 +358,16 @@ def test_mimo_learns_within_a_ci_budget(make_cfg, tmp_path):
 
 
 @pytest.mark.slow
-def test_evaluate_recipe_writes_the_report(tmp_path):
+@pytest.mark.xdist_group("recipe_runs")
+def test_evaluate_recipe_writes_the_report(recipe_runs):
     """The two recipes end to end: train, then `recipes/evaluate.py` writes report/ (what a
     report over every scenario holds: tests/test_figures.py)."""
-    run = _recipe(
-        "ddpg_siso.py",
-        tmp_path,
-        "logger.backend=none",
-        f"run_dir={tmp_path}",
-        "collector.total_frames=2048",
-        "eval.every_frames=1024",
-    )
+    run_dir, run = recipe_runs("csv")
     assert run.returncode == 0, run.stderr[-3000:]
-    ev = _recipe("evaluate.py", tmp_path, f"run={tmp_path}", "scenarios=[nominal,unseen_setpoints]",
+    ev = _recipe("evaluate.py", run_dir, f"run={run_dir}", "scenarios=[nominal,unseen_setpoints]",
                  timeout=600)  # fmt: skip
     assert ev.returncode == 0, ev.stderr[-3000:]
-    rep = tmp_path / "report"
+    rep = run_dir / "report"
     for f in ("metrics.json", "report.md", "learning_curve.png", "nominal.png",
               "unseen_setpoints.png"):  # fmt: skip
         assert (rep / f).is_file(), f
