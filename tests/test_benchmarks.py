@@ -197,6 +197,7 @@ def test_compare_sb3_benchmark_runs(tmp_path, _bench):
 @pytest.mark.slow
 def test_profile_training_benchmark_runs(tmp_path, _bench):
     out = _bench("profile_training.py", "--frames", "1280", "--top", "5",
+                 "--set", "export.onnx=false",  # the finish phase is there without it
                  "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     for phase in ("| collect | ", "| update | ", "| evaluate | ", "| finish (export"):
@@ -215,7 +216,7 @@ def test_time_to_solve_runs_both_loss_implementations_to_the_same_frames(tmp_pat
     out = _bench("time_to_solve.py", "--seeds", "0", "--presets", "fast", "--stability", "0",
                  "--implementations", "direct", "torchrl",
                  "--set", "collector.total_frames=3072", "eval.every_frames=1024",
-                 "--results", str(tmp_path / "r.json"))  # fmt: skip
+                 "export.onnx=false", "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     printed = [line.split() for line in out.stdout.splitlines() if line.startswith("fast/")]
     runs = [r for r in printed if r[1] == "0"]  # one row per run (then one per preset)
@@ -304,7 +305,7 @@ def test_ci_time_reads_the_slowest_tests_of_a_ci_log():
 def test_tracking_quality_benchmark_runs(tmp_path, _bench):
     out = _bench("tracking_quality.py", "--preset", "fast", "--seeds", "0", "--scenarios",
                  "nominal", "unseen_setpoints", "--set", "collector.total_frames=1024",
-                 "--results", str(tmp_path / "r.json"))  # fmt: skip
+                 "export.onnx=false", "--results", str(tmp_path / "r.json"))  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
     tables = json.loads((tmp_path / "r.json").read_text())["tables"]
     seeds, targets = tables["seeds"], tables["targets"]
