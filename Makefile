@@ -39,12 +39,17 @@ report-mimo: $(STAMP)
 # On every core (pytest-xdist): tests that share a Ray instance or a trained fixture run
 # in one worker (`xdist_group`), the slow ones start first (tests/conftest.py); every
 # phase of 0.5 s or more is printed at the end, so a CI log says where the time goes
-# (benchmarks/ci_time.py tables it).
+# (benchmarks/ci_time.py tables it). The suite starts some forty Python processes (recipes,
+# a notebook kernel, Ray workers): bytecode is written even where the environment says not
+# to (PYTHONDONTWRITEBYTECODE), so each process after the first reads the package's compiled
+# modules and pytest's rewritten tests instead of compiling them again (about 1 s a process).
+WRITE_BYTECODE := env -u PYTHONDONTWRITEBYTECODE
+
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadgroup --durations=0 --durations-min=0.5 $(ARGS)
+	$(WRITE_BYTECODE) $(PY) -m pytest -q -n auto --dist loadgroup --durations=0 --durations-min=0.5 $(ARGS)
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -n auto --dist loadgroup -m "not slow" $(ARGS)
+	$(WRITE_BYTECODE) $(PY) -m pytest -q -n auto --dist loadgroup -m "not slow" $(ARGS)
 
 bench: $(STAMP)
 	$(PY) benchmarks/env_throughput.py
