@@ -19,10 +19,13 @@ def test_notebook_executes(path: Path, monkeypatch, tmp_path):
     monkeypatch.setenv("ABLATION_ARMS_PER_INGREDIENT", "1")  # every arm composed, one run each
     monkeypatch.setenv("ABLATION_FRAMES", "512")
     monkeypatch.setenv("ABLATION_BUDGET_S", "30")
-    monkeypatch.setenv("ABLATION_EVAL_EVERY", "256")
+    monkeypatch.setenv("ABLATION_EVAL_EVERY", "512")  # one evaluation a trial, at its end
     monkeypatch.setenv("ABLATION_OUT", str(tmp_path))  # not a new folder in the temp dir
     monkeypatch.setenv("TORCHRL_PC_ROOT", str(ROOT))
     monkeypatch.setenv("WANDB_MODE", "offline")
+    # a sweep without `sweep.address` starts a Ray of its own, though RAY_ADDRESS names a
+    # cluster (as it does where a head node runs) that `ray.init` would otherwise join
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")
     nb = nbformat.read(path, as_version=4)
     NotebookClient(
         nb,

@@ -4,7 +4,6 @@ import csv
 import shutil
 import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -98,25 +97,51 @@ def test_a_bad_recipe_key_fails_before_ray_starts(tmp_path):
         make_trials(cfg, config_dir=CONFIG_DIR, out_dir=tmp_path)
 
 
+def test_wandb_runs_join_the_group_the_sweep_names(tmp_path, monkeypatch):
+    """A trial's logger (wandb, offline) belongs to the sweep's group."""
+    pytest.importorskip("wandb")
+    from torchrl_pc.training.config import LoggerConfig
+    from torchrl_pc.training.logging import make_logger
+
+    monkeypatch.chdir(tmp_path)
+    logger = make_logger(LoggerConfig(group="ablations", exp_name="trial-0"), tmp_path)
+    try:
+        assert logger.experiment.group == "ablations"
+    finally:
+        logger.experiment.finish()
+
+
 @pytest.mark.slow
-@pytest.mark.xdist_group("ray")  # one Ray at a time: the cluster test stops every Ray process
-def test_two_trial_sweep_runs_on_ray_and_writes_its_tables(tmp_path):
+@pytest.mark.xdist_group("ray")  # one Ray at a time: this test stops every Ray process
+def test_a_two_trial_sweep_runs_on_an_existing_ray_cluster_and_writes_its_tables(tmp_path):
+    """`sweep.address=...`: a head node started apart (`ray start --head`), the recipe's
+    sweep on it with ASHA, its tables and best config written, a trial in a reused worker
+    giving the numbers of the same run alone. (A sweep without an address starts a Ray of
+    its own even where RAY_ADDRESS names a cluster: the ablation notebook's test.)"""
     pytest.importorskip("ray.tune")
-    out = tmp_path / "sweep"
-    cmd = [
-        sys.executable, str(ROOT / "recipes" / "sweep.py"),
-        "sweep.params={agent.exploration: [ou, gaussian]}", "sweep.seeds=[0]",
-        "sweep.overrides=[" + ",".join(f'"{o}"' for o in TINY) + "]",
-        "sweep.scheduler=asha", "sweep.grace_frames=1024", "sweep.verbose=0",
-        "sweep.name=test-sweep", f"sweep.out_dir={out}",
-        "sweep.max_concurrent=1",  # one after the other: the second reuses the first's worker
-    ]  # fmt: skip
-    # no sweep.address: a Ray of its own, though RAY_ADDRESS names a cluster (as it does
-    # where a head node runs), and `ray.init` would otherwise join it
-    env = {**os.environ, "RAY_ADDRESS": "127.0.0.1:1"}
-    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
-                          env=env)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    ray_bin = str(ROOT / ".venv" / "bin" / "ray")
+    ray_bin = ray_bin if Path(ray_bin).exists() else shutil.which("ray")
+    port = "6399"
+    start = subprocess.run(
+        [ray_bin, "start", "--head", f"--port={port}", "--num-cpus=2",
+         "--include-dashboard=false", "--disable-usage-stats"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert start.returncode == 0, start.stderr[-2000:]
+    try:
+        out = tmp_path / "sweep"
+        cmd = [
+            sys.executable, str(ROOT / "recipes" / "sweep.py"),
+            "sweep.params={agent.exploration: [ou, gaussian]}", "sweep.seeds=[0]",
+            "sweep.overrides=[" + ",".join(f'"{o}"' for o in TINY) + "]",
+            "sweep.scheduler=asha", "sweep.grace_frames=1024", "sweep.verbose=0",
+            "sweep.name=test-sweep", f"sweep.address=127.0.0.1:{port}", f"sweep.out_dir={out}",
+            "sweep.max_concurrent=1",  # one after the other: the second reuses the first's worker
+        ]  # fmt: skip
+        proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    finally:
+        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, timeout=120)
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert [r["arm"] for r in rows] == ["agent.exploration=ou", "agent.exploration=gaussian"]
     assert all(r["error"] == "" for r in rows)
@@ -143,50 +168,3 @@ def test_two_trial_sweep_runs_on_ray_and_writes_its_tables(tmp_path):
     assert best["arm"] in {r["arm"] for r in rows}
     assert make_config(best["config"]).agent.exploration == best["arm"].split("=")[1]
     assert best["config"]["logger"]["group"] == "test-sweep"
-
-
-def test_wandb_runs_join_the_group_the_sweep_names(tmp_path, monkeypatch):
-    """A trial's logger (wandb, offline) belongs to the sweep's group."""
-    pytest.importorskip("wandb")
-    from torchrl_pc.training.config import LoggerConfig
-    from torchrl_pc.training.logging import make_logger
-
-    monkeypatch.chdir(tmp_path)
-    logger = make_logger(LoggerConfig(group="ablations", exp_name="trial-0"), tmp_path)
-    try:
-        assert logger.experiment.group == "ablations"
-    finally:
-        logger.experiment.finish()
-
-
-@pytest.mark.slow
-@pytest.mark.xdist_group("ray")
-def test_the_same_sweep_runs_on_an_existing_ray_cluster(tmp_path):
-    """`sweep.address=...`: a head node started apart (`ray start --head`), the sweep
-    unchanged but for the address."""
-    pytest.importorskip("ray.tune")
-    ray_bin = str(ROOT / ".venv" / "bin" / "ray")
-    ray_bin = ray_bin if Path(ray_bin).exists() else shutil.which("ray")
-    port = "6399"
-    start = subprocess.run(
-        [ray_bin, "start", "--head", f"--port={port}", "--num-cpus=2",
-         "--include-dashboard=false", "--disable-usage-stats"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert start.returncode == 0, start.stderr[-2000:]
-    try:
-        out = tmp_path / "sweep"
-        cmd = [
-            sys.executable, str(ROOT / "recipes" / "sweep.py"),
-            "sweep.params={agent.exploration: [ou, gaussian]}", "sweep.seeds=[0]",
-            "sweep.overrides=[" + ",".join(f'"{o}"' for o in TINY) + "]",
-            f"sweep.address=127.0.0.1:{port}", "sweep.verbose=0", f"sweep.out_dir={out}",
-            "sweep.max_concurrent=1",  # one worker's imports, not two competing for the cores
-        ]  # fmt: skip
-        proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
-        assert proc.returncode == 0, proc.stderr[-3000:]
-        rows = list(csv.DictReader(open(out / "results.csv")))
-        assert len(rows) == 2 and all(r["error"] == "" and r["total_frames"] == "2048"
-                                      for r in rows)  # fmt: skip
-    finally:
-        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, timeout=120)
