@@ -213,20 +213,33 @@ def _recipe(cwd, *overrides):
     )
 
 
+def _checkpoint_file(run_dir):
+    """What tells one ``run_dir/checkpoint.pt`` from the next (each replaces the last by a
+    rename: a new inode), None while there is none."""
+    try:
+        st = os.stat(run_dir / "checkpoint.pt")
+    except FileNotFoundError:
+        return None
+    return st.st_ino, st.st_mtime_ns
+
+
 def _wait_for_checkpoint(proc, run_dir, timeout=120):
-    """Until the recipe process ``proc`` has written ``run_dir/checkpoint.pt`` (it must keep
-    running meanwhile)."""
+    """Until the recipe process ``proc`` has written a ``run_dir/checkpoint.pt`` of its own
+    (a new one where the directory held one; it must keep running meanwhile)."""
+    before = _checkpoint_file(run_dir)
     deadline = time.time() + timeout
-    while not (run_dir / "checkpoint.pt").exists():
+    while _checkpoint_file(run_dir) in (None, before):
         assert proc.poll() is None and time.time() < deadline, proc.communicate()[1][-3000:]
         time.sleep(0.05)
 
 
 @pytest.mark.slow
-def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
+def test_sigterm_then_sigint_to_its_resume_gives_the_uninterrupted_run(tmp_path):
     """A real SIGTERM to a real recipe process mid-training: it finishes the batch, writes
-    its checkpoint, summary and policy, exits non-zero and says how to resume; resuming
-    with the run directory alone ends where a run that was never stopped ends."""
+    its checkpoint, summary and policy, exits non-zero and says how to resume. The resume
+    (the recipe with the run directory alone) gets Ctrl-C (SIGINT) mid-training: it saves,
+    exits 130 and says how to resume again. Resumed once more, the run ends where a run
+    that was never stopped ends."""
     args = (
         "logger.backend=none",
         "eval.stop_when_solved=false",
@@ -249,12 +262,23 @@ def test_sigterm_then_resume_gives_the_uninterrupted_run(tmp_path):
     assert s["stop_reason"] == "interrupted" and s["signal"] == "SIGTERM"
     assert s["total_frames"] < 6144, "the signal came too late to test an interruption"
     assert load_checkpoint(killed)["counters"]["frames"] == s["total_frames"]
+    stopped = s["total_frames"]
 
     resumed = _recipe(tmp_path, f"resume={killed}")
-    r_out, r_err = resumed.communicate(timeout=300)
-    assert resumed.returncode == 0, r_err[-3000:]
+    _wait_for_checkpoint(resumed, killed)  # the resume's own first checkpoint
+    resumed.send_signal(signal.SIGINT)
+    _, r_err = resumed.communicate(timeout=60)
+    assert resumed.returncode == 128 + signal.SIGINT, r_err[-3000:]
+    s = json.loads((killed / "summary.json").read_text())
+    assert s["stop_reason"] == "interrupted" and s["signal"] == "SIGINT"
+    assert f"resume={killed}" in r_err
+    assert stopped < s["total_frames"] < 6144, "the signal came too late to test an interruption"
+    # the resume the message names, in this process (the recipe's `resume=` ran above; a
+    # new process would spend 7 s importing what this one holds)
+    train(resumed_config(killed), killed, progress=False)
+    assert not list(tmp_path.glob("outputs")), "hydra writes nothing of its own"
     # the run never stopped, from the same command line's config (in this process: the
-    # recipe trains the config it composes, and a new process costs 7 s of imports)
+    # recipe trains the config it composes)
     train(compose_recipe("ddpg_siso", args), tmp_path / "full", progress=False)
     a = json.loads((killed / "summary.json").read_text())
     b = json.loads((tmp_path / "full" / "summary.json").read_text())
@@ -459,28 +483,6 @@ def test_two_recipes_at_once_and_a_killed_one_taken_over(tmp_path):
         train(resumed_config(d, {"collector": {"total_frames": done + 1024}}), d, progress=False)
     assert json.loads((d / "summary.json").read_text())["total_frames"] == done + 1024
     assert not (d / OWNER_FILE).exists()
-
-
-@pytest.mark.slow
-def test_sigint_ends_with_a_checkpoint_and_resumes(tmp_path):
-    """Ctrl-C (SIGINT) to a real recipe: it saves, exits 130, says how to resume; the resume
-    (the run directory alone) finishes the budget."""
-    d = tmp_path / "run"
-    args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1",
-            "export.onnx=false")  # fmt: skip
-    p = _recipe(tmp_path, *args, "collector.total_frames=6144", f"run_dir={d}")
-    _wait_for_checkpoint(p, d)
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=60)
-    assert p.returncode == 128 + signal.SIGINT, err[-3000:]
-    s = json.loads((d / "summary.json").read_text())
-    assert s["stop_reason"] == "interrupted" and s["signal"] == "SIGINT"
-    assert f"resume={d}" in err and s["total_frames"] < 6144
-    # the resume the message names, in this process (a recipe's `resume=` after a signal:
-    # the SIGTERM test above; a new process would spend 7 s importing what this one holds)
-    train(resumed_config(d), d, progress=False)
-    assert json.loads((d / "summary.json").read_text())["total_frames"] == 6144
-    assert not list(tmp_path.glob("outputs")), "hydra writes nothing of its own"
 
 
 @pytest.mark.slow
