@@ -132,17 +132,17 @@ def test_help_names_every_command(capsys):
         assert command in out
 
 
-@pytest.mark.slow
-def test_train_composes_the_packaged_config_from_any_folder(tmp_path):
+def test_train_composes_the_packaged_config_from_any_folder(tmp_path, monkeypatch, capsys):
     """`torchrl-pc train --cfg job` from a folder outside the checkout: hydra finds the
-    recipe's config inside the package (pkg://torchrl_pc.recipes.config)."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "torchrl_pc.cli", "train", "--cfg", "job", "plant=fopdt"],
-        capture_output=True, text=True, timeout=300, cwd=tmp_path,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    cfg = OmegaConf.create(proc.stdout)
+    recipe's config inside the package (pkg://torchrl_pc.recipes.config). (The command in
+    this process: a new one would spend 7 s importing what this worker holds; the command
+    as a process: ``test_bad_input_is_one_line_and_status_2``.)"""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", list(sys.argv))  # main hands hydra its own sys.argv
+    assert main(["train", "--cfg", "job", "plant=fopdt"]) == 0
+    cfg = OmegaConf.create(capsys.readouterr().out)
     assert cfg.plant.name == "fopdt" and cfg.logger.exp_name == "ddpg_siso"
+    assert list(tmp_path.iterdir()) == [], "hydra writes nothing of its own"
 
 
 @pytest.mark.slow

@@ -246,24 +246,32 @@ def recipe_runs(tmp_path_factory):
     """``recipe_runs(backend)``: the run directory and the finished process of
     ``recipes/ddpg_siso.py`` logging to ``backend``, trained once for the module (the
     evaluate recipe's test evaluates the csv run: a second training process would spend
-    15 s on what this one already wrote)."""
+    15 s on what this one already wrote). The csv run is the recipe as a user starts it;
+    the wandb run is the same command line's config composed and trained in this process
+    (its process is None): a second recipe process would spend 7 s importing what this
+    worker holds to change one logger."""
+    from contextlib import chdir
+
+    from torchrl_pc.training import compose_recipe
+
     done = {}
 
     def run(backend):
         if backend not in done:
             d = tmp_path_factory.mktemp(f"recipe_{backend}")
-            done[backend] = (
-                d,
-                _recipe(
-                    "ddpg_siso.py",
-                    d,
-                    f"logger.backend={backend}",
-                    f"run_dir={d}",
-                    "collector.total_frames=2048",
-                    "eval.every_frames=1024",
-                    "collector.init_random_frames=512",
-                ),
-            )
+            overrides = [
+                f"logger.backend={backend}",
+                f"run_dir={d}",
+                "collector.total_frames=2048",
+                "eval.every_frames=1024",
+                "collector.init_random_frames=512",
+            ]
+            if backend == "csv":
+                done[backend] = d, _recipe("ddpg_siso.py", d, *overrides)
+            else:
+                with chdir(d):  # where the recipe's process runs
+                    train(compose_recipe("ddpg_siso", overrides), d, progress=False)
+                done[backend] = d, None
         return done[backend]
 
     return run
@@ -274,8 +282,9 @@ def recipe_runs(tmp_path_factory):
 @pytest.mark.parametrize("backend", ["csv", "wandb"])
 def test_recipe_end_to_end(backend, recipe_runs):
     run_dir, out = recipe_runs(backend)
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert "policy:" in out.stdout and str(run_dir / "policy.pt2") in out.stdout
+    if out is not None:  # the recipe's own process
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert "policy:" in out.stdout and str(run_dir / "policy.pt2") in out.stdout
     for f in ("summary.json", "checkpoint.pt", "policy.pt2", "policy.onnx", "response.png"):
         assert (run_dir / f).is_file(), f
     if backend == "csv":
