@@ -462,17 +462,21 @@ def test_sigkill_mid_checkpoint_loses_nothing(tmp_path):
 
 
 @pytest.mark.slow
-def test_two_recipes_at_once_and_a_killed_one_taken_over(tmp_path):
-    """Two real recipe processes into one run_dir: the second is refused naming the first's
-    pid; SIGKILL the first, and a resume takes its directory over, saying whose it was."""
+def test_a_recipe_s_run_dir_refuses_a_second_run_and_a_killed_holder_is_taken_over(tmp_path):
+    """A real recipe process holds its run_dir: a second run into it (this process, the
+    same command line's config) is refused naming the first's pid; SIGKILL the first, and
+    a resume takes its directory over, saying whose it was. (The second run in this
+    process: the lock is between processes either way, and a second recipe process would
+    spend 7 s importing what this one holds.)"""
     d = tmp_path / "run"
     args = ("logger.backend=none", "eval.stop_when_solved=false", "checkpoint.every_evals=1",
             "export.onnx=false")  # fmt: skip
     first = _recipe(tmp_path, *args, "collector.total_frames=400000", f"run_dir={d}")
     _wait_for_checkpoint(first, d)
-    second = _recipe(tmp_path, *args, "collector.total_frames=2048", f"run_dir={d}")
-    _, err = second.communicate(timeout=120)
-    assert second.returncode != 0 and f"another run holds it (pid {first.pid}" in err, err[-2000:]
+    second = compose_recipe("ddpg_siso", [*args, "collector.total_frames=2048", f"run_dir={d}"])
+    with pytest.raises(RunDirectoryBusy, match=rf"another run holds it \(pid {first.pid}"):
+        train(second, d, progress=False)
+    assert first.poll() is None, "the refused run must leave the holder running"
     first.send_signal(signal.SIGKILL)
     first.communicate(timeout=30)
     done = load_checkpoint(d)["counters"]["frames"]
