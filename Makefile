@@ -39,10 +39,11 @@ report-mimo: $(STAMP)
 # On every core (pytest-xdist): tests that share a Ray instance or a trained fixture run
 # in one worker (`xdist_group`), the slow ones start first (tests/conftest.py); every
 # phase of 0.5 s or more is printed at the end, so a CI log says where the time goes
-# (benchmarks/ci_time.py tables it). The suite starts some forty Python processes (recipes,
-# a notebook kernel, Ray workers): bytecode is written even where the environment says not
-# to (PYTHONDONTWRITEBYTECODE), so each process after the first reads the package's compiled
-# modules and pytest's rewritten tests instead of compiling them again (about 1 s a process).
+# (benchmarks/ci_time.py tables it). Bytecode is written even where the environment says not
+# to (PYTHONDONTWRITEBYTECODE): the suite's forty-odd Python processes (recipes, a notebook
+# kernel, Ray workers) then read the package's compiled modules instead of compiling them
+# each (0.15 s a process), and a second run reads pytest's rewritten test modules (about
+# 5 s of CPU a worker in a run that writes them).
 WRITE_BYTECODE := env -u PYTHONDONTWRITEBYTECODE
 
 test: $(STAMP)
