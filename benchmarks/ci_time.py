@@ -118,7 +118,7 @@ def main() -> None:
             rows = json.loads(args.results.read_text())["tables"]["log"]["rows"]
         rows.append(row)
         minutes = None if tests is None else tests["seconds"] / 60
-        met = minutes is not None and minutes <= TARGET_MIN
+        met = rc == 0 and minutes is not None and minutes <= TARGET_MIN  # a failed CI meets none
         fast_met = fast is not None and fast["seconds"] / 60 < FAST_TARGET_MIN
         verdict = (f"targets: `make test` within {TARGET_MIN:g} min on a fresh 2-core "
                    f"machine: {'met' if met else '**not met**'} in the latest run; `make "
