@@ -2,7 +2,6 @@
 type with a message naming the offending key or value and what is allowed. (The config
 keys of every section are in test_config.py, run paths in test_reliability.py.)"""
 
-import subprocess
 import sys
 
 import control
@@ -126,10 +125,22 @@ def test_default_setpoints_keep_only_the_reachable_integers():
 
 
 @pytest.mark.slow
-def test_evaluate_rejects_a_policy_of_another_plant(tmp_path):
+def test_evaluate_rejects_a_policy_of_another_plant(tmp_path, monkeypatch, capsys):
     """A policy copied from a column run into a paper-machine run: named, not a torch
-    shape error from inside a scenario."""
+    shape error from inside a scenario. The evaluate recipe's command line runs in this
+    worker (``torchrl-pc evaluate``: its hydra app, its exit status and stderr; the recipe
+    as a process: tests/test_training.py): two more processes would spend 15 s importing
+    what this one holds."""
     import shutil
+    from contextlib import chdir
+
+    from torchrl_pc.cli import main
+
+    def evaluate(run):
+        monkeypatch.setattr(sys, "argv", list(sys.argv))  # hydra's argv, restored after
+        with pytest.raises(SystemExit) as exit_:
+            main(["evaluate", f"run={run}"])
+        return exit_.value.code, capsys.readouterr().err
 
     siso = tmp_path / "siso"
     small = {"logger": {"backend": "none"}, "collector": {"total_frames": 1024},
@@ -138,24 +149,15 @@ def test_evaluate_rejects_a_policy_of_another_plant(tmp_path):
     col_env = ProcessControlEnv(distillation_column(), batch_size=[1])
     export_policy(make_agent(col_env).actor_net, tmp_path / "column")
     shutil.copy(tmp_path / "column" / "policy.pt2", siso / "policy.pt2")
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={siso}"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode != 0
-    assert "exported for another plant" in out.stderr, out.stderr[-2000:]
+    capsys.readouterr()
+    code, err = evaluate(siso)
+    assert code == 2, err[-2000:]
+    assert "exported for another plant" in err and "Traceback" not in err, err[-2000:]
     np.testing.assert_equal((siso / "report" / "metrics.json").exists(), False)
     missing = tmp_path / "missing"  # named, and nothing created on the way
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "evaluate.py"), f"run={missing}"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=tmp_path,
-    )
-    assert out.returncode != 0 and f"run={missing}: no such directory" in out.stderr
+    with chdir(tmp_path):  # where a user's shell would be
+        code, err = evaluate(missing)
+    assert code == 2 and f"run={missing}: no such directory" in err, err[-2000:]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["column", "siso"]
 
 

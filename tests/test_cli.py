@@ -111,14 +111,16 @@ def test_catalogue_lists_every_plant(capsys):
     assert "3 samples" in next(line for line in out if line.startswith("fopdt"))
 
 
-@pytest.mark.slow
-def test_bad_input_is_one_line_and_status_2():
-    proc = subprocess.run(
-        [sys.executable, "-m", "torchrl_pc.cli", "keys", "nope"],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == [
+def test_bad_input_is_one_line_and_status_2(monkeypatch, capsys):
+    """``torchrl-pc keys nope`` (the console script and ``python -m torchrl_pc.cli`` both
+    call :func:`entry_point`): one line on stderr and status 2, no traceback."""
+    from torchrl_pc.cli import entry_point
+
+    monkeypatch.setattr(sys, "argv", ["torchrl-pc", "keys", "nope"])
+    with pytest.raises(SystemExit) as exit_:
+        entry_point()
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
         f"error: unknown section 'nope'; the schema has {sections()}"
     ]
 

@@ -1,8 +1,6 @@
 """The typed config: every preset composes the whole schema; bad values fail by name."""
 
 import dataclasses
-import os
-import subprocess
 import sys
 
 import pytest
@@ -214,36 +212,31 @@ def test_every_section_has_a_command_line_case():
     }
 
 
-# One process runs the recipe's command line once per case (its hydra main with that
-# argv, stderr and the exit status captured), instead of one Python start per case.
-_CLI_DRIVER = """
-import contextlib, io, json, runpy, sys
-recipe = runpy.run_path(sys.argv[1])["main"]
-out = {}
-for override in json.loads(sys.argv[2]):
-    sys.argv = ["ddpg_siso.py", "logger.backend=none", override]
-    err, code = io.StringIO(), 0
-    with contextlib.redirect_stderr(err):
-        try:
-            recipe()
-        except SystemExit as e:
-            code = e.code
-    out[override] = {"stderr": err.getvalue(), "returncode": code}
-print(json.dumps(out))
-"""
-
-
 @pytest.fixture(scope="module")
 def cli_runs(tmp_path_factory):
-    import json
+    """The recipe's command line once per case, in this worker: its hydra main with that
+    argv, its stderr and exit status captured (a process of its own would spend 8 s
+    importing what this worker holds; the recipe as a process: test_training.py)."""
+    import contextlib
+    import io
+    import runpy
 
-    proc = subprocess.run(
-        [sys.executable, "-c", _CLI_DRIVER, str(ROOT / "recipes" / "ddpg_siso.py"),
-         json.dumps([o for o, _ in CLI_BAD])],
-        capture_output=True, text=True, cwd=tmp_path_factory.mktemp("cli"), timeout=300,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    recipe = runpy.run_path(str(ROOT / "recipes" / "ddpg_siso.py"))["main"]
+    argv, out = sys.argv, {}
+    try:
+        with contextlib.chdir(tmp_path_factory.mktemp("cli")):
+            for override, _ in CLI_BAD:
+                sys.argv = ["ddpg_siso.py", "logger.backend=none", override]
+                err, code = io.StringIO(), 0
+                with contextlib.redirect_stderr(err):
+                    try:
+                        recipe()
+                    except SystemExit as e:
+                        code = e.code
+                out[override] = {"stderr": err.getvalue(), "returncode": code}
+    finally:
+        sys.argv = argv
+    return out
 
 
 @pytest.mark.slow
@@ -260,13 +253,18 @@ def test_recipe_command_line_names_the_bad_key(cli_runs, override, named):
         assert out["returncode"] == 1, stderr[-2000:]
 
 
-@pytest.mark.slow
-def test_hydra_full_error_shows_the_traceback_of_bad_input(tmp_path):
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "recipes" / "ddpg_siso.py"), "logger.backend=none",
-         "loss.gamma=1.0"],
-        capture_output=True, text=True, cwd=tmp_path, timeout=120,
-        env={**os.environ, "HYDRA_FULL_ERROR": "1"},
-    )  # fmt: skip
-    assert out.returncode == 1 and "Traceback" in out.stderr, out.stderr[-2000:]
-    assert "ValidationError: loss.gamma=1.0: must be in [0.0, 1.0)" in out.stderr
+def test_hydra_full_error_shows_the_traceback_of_bad_input(tmp_path, monkeypatch):
+    """With ``HYDRA_FULL_ERROR=1`` the recipe's hydra main lets the error out as it is
+    (a process prints its traceback and exits 1), not the one line and status 2. In this
+    worker: a process of its own would spend 8 s importing what this one holds."""
+    import runpy
+    from contextlib import chdir
+
+    from torchrl_pc.validation import ValidationError
+
+    recipe = runpy.run_path(str(ROOT / "recipes" / "ddpg_siso.py"))["main"]
+    monkeypatch.setenv("HYDRA_FULL_ERROR", "1")
+    monkeypatch.setattr(sys, "argv", ["ddpg_siso.py", "logger.backend=none", "loss.gamma=1.0"])
+    with chdir(tmp_path), pytest.raises(ValidationError) as raised:
+        recipe()
+    assert str(raised.value) == "loss.gamma=1.0: must be in [0.0, 1.0)"
