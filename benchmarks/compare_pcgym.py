@@ -14,8 +14,10 @@ In one process, with random actions and episode resets included everywhere:
   and the batched `ProcessControlEnv` through `step_and_maybe_reset` at every batch
   size, which is how TorchRL's collectors step it;
 - this project's nonlinear `cstr` (the same balances, parameters and sample time as
-  pc-gym's `cstr`; fixed-step RK4, 10 substeps a sample) through `step_and_maybe_reset`
-  at every batch size, against pc-gym's `cstr` (CasADi);
+  pc-gym's `cstr`; fixed-step RK4 at the fewest substeps its step-halving check passes,
+  3 a sample) through `step_and_maybe_reset` at every batch size, the same compiled
+  (`compile=True`) at 64 and 4,096 plants and with 10 substeps (the count before
+  `substeps="auto"`) at 4,096, against pc-gym's `cstr` (CasADi);
 - a bare torch loop doing the same arithmetic with resets (the paper machine, as
   `benchmarks/env_throughput.py`), beside `step_and_maybe_reset` on the paper machine.
 
@@ -151,7 +153,9 @@ def main() -> None:
         for model in ("first_order_system", "cstr"):
             for method in METHODS:
                 try:
-                    pcgym[model, method] = pcgym_rate(model, method, args.pcgym_steps)
+                    pcgym[model, method] = max(  # best of the repeats, as ours
+                        pcgym_rate(model, method, args.pcgym_steps) for _ in range(args.repeats)
+                    )
                 except Exception as err:  # one integrator failing leaves the others
                     print(f"pc-gym {model} ({method}) failed: {type(err).__name__}: {err}")
     else:
@@ -173,12 +177,18 @@ def main() -> None:
     _print(linear_cols, linear)
 
     nonlinear_rates = {k: v for k, v in rates.items() if k.startswith("pc-gym `cstr`")}
-    reactor = cstr()
-    for n in args.batches:
-        steps = max(args.steps // 4, 5) if n >= 4096 else args.steps
-        u = reactor.u_bounds.low + torch.rand(n, 1) * reactor.u_bounds.range
-        t = min(batched_time(reactor, n, steps, u.float(), EPISODE) for _ in range(args.repeats))
-        nonlinear_rates[f"torchrl-pc `cstr` (RK4), {_plants(n)}"] = n * steps / t
+    reactor = cstr()  # RK4 at the fewest substeps its step-halving check passes
+    k = reactor.substeps
+    kinds = [(reactor, f"RK4, {k} substeps", args.batches)]
+    kinds.append((reactor.replace(compile=True), f"RK4, {k} substeps, compiled",
+                  [n for n in args.batches if n in (64, 4096)]))  # fmt: skip
+    kinds.append((cstr(substeps=10), "RK4, 10 substeps", [n for n in args.batches if n == 4096]))
+    for plant, label, batches in kinds:
+        for n in batches:
+            steps = max(args.steps // 4, 5) if n >= 4096 else args.steps
+            u = reactor.u_bounds.low + torch.rand(n, 1) * reactor.u_bounds.range
+            t = min(batched_time(plant, n, steps, u.float(), EPISODE) for _ in range(args.repeats))
+            nonlinear_rates[f"torchrl-pc `cstr` ({label}), {_plants(n)}"] = n * steps / t
     nonlinear_ref = name("cstr", "casadi")
     nonlinear = _rate_rows(nonlinear_rates, nonlinear_ref)
     nonlinear_cols = ["nonlinear cstr env", "steps/s", "x pc-gym `cstr` (CasADi)"]
@@ -206,11 +216,12 @@ def main() -> None:
         best = rates[f"torchrl-pc `step_and_maybe_reset`, {_plants(most)}"] / rates[linear_ref]
         linear_notes.append(_verdict(best >= 10_000, f"batched env >= 10,000x pc-gym's "
                                      f"steps/s ({best:,.0f}x at {most:,} plants)"))  # fmt: skip
-    at = "torchrl-pc `cstr` (RK4), 4,096 plants"
-    if nonlinear_ref in nonlinear_rates and at in nonlinear_rates:
-        x = nonlinear_rates[at] / nonlinear_rates[nonlinear_ref]
-        nonlinear_notes.append(_verdict(x >= 1_000, f"the nonlinear cstr at 4,096 plants >= "
-                                        f"1,000x pc-gym's `cstr` ({x:,.0f}x)"))  # fmt: skip
+    for label in (f"RK4, {k} substeps", f"RK4, {k} substeps, compiled"):
+        at = f"torchrl-pc `cstr` ({label}), 4,096 plants"
+        if nonlinear_ref in nonlinear_rates and at in nonlinear_rates:
+            x = nonlinear_rates[at] / nonlinear_rates[nonlinear_ref]
+            what = f"the nonlinear cstr ({label}) at 4,096 plants >= 1,000x pc-gym's `cstr`"
+            nonlinear_notes.append(_verdict(x >= 1_000, f"{what} ({x:,.0f}x)"))
     if 4096 in ratios:
         bare_notes.append(_verdict(ratios[4096] <= 1.5, f"`step_and_maybe_reset` <= 1.5x the "
                                    f"bare loop at 4,096 plants ({ratios[4096]:.2f}x)"))  # fmt: skip

@@ -133,7 +133,7 @@ def test_compare_pcgym_benchmark_runs(tmp_path, _bench):
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| torchrl-pc `step_and_maybe_reset`, 8 plants | " in out.stdout
     assert "| torchrl-pc gymnasium adapter (1 plant) | " in out.stdout
-    assert "| torchrl-pc `cstr` (RK4), 8 plants | " in out.stdout
+    assert "| torchrl-pc `cstr` (RK4, 3 substeps), 8 plants | " in out.stdout
     assert "| 8 | " in out.stdout  # the bare-loop comparison
     assert "pc-gym `first_order_system` (CasADi)" in out.stdout or "not installed" in out.stdout
     results = json.loads((tmp_path / "r.json").read_text())

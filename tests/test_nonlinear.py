@@ -26,6 +26,7 @@ from torchrl_pc.plants import (
     four_tank_nmp,
     van_de_vusse,
 )
+from torchrl_pc.plants.integration import AUTO_SUBSTEPS
 from torchrl_pc.validation import ValidationError
 
 F64 = torch.float64
@@ -77,6 +78,56 @@ def test_simulation_matches_an_independent_integrator_on_the_cstr():
     np.testing.assert_allclose(ys[:, 0].numpy(), ref[:, 0], rtol=1e-6)
 
 
+def test_auto_substeps_are_the_fewest_that_pass_the_step_halving_check():
+    """substeps="auto" (the default): the first of AUTO_SUBSTEPS the check passes, so one
+    fewer is refused; a plant no listed count integrates is refused naming the key."""
+    reactor = cstr()
+    assert reactor.substeps == 3  # halving moves the states by 4.9e-7 of their scale
+    fewer = AUTO_SUBSTEPS[AUTO_SUBSTEPS.index(reactor.substeps) - 1]
+    with pytest.raises(ValidationError, match=rf"plant.substeps={fewer} is too coarse"):
+        cstr(substeps=fewer)
+    assert reactor.check_substeps() <= 1e-6
+    # against a converged integration (40 substeps), over 60 random coolant samples
+    u = 295.0 + 7.0 * torch.rand(60, 1, generator=torch.Generator().manual_seed(0), dtype=F64)
+    y, ref = reactor.simulate(u)[1], cstr(substeps=40).simulate(u)[1]
+    assert float(((y - ref).abs() / ref).max()) < 1e-6
+    with pytest.raises(ValidationError, match=r"substeps='auto' found no RK4 step"):
+        NonlinearPlant(lambda x, v: -1e5 * x + v, [0], x_op=[0.0], u_op=[0.0], dt=1.0,
+                       u_bounds=(0.0, 1.0), y_bounds=(0.0, 1.0))  # fmt: skip
+
+
+@pytest.mark.slow
+def test_a_compiled_step_is_the_eager_step_to_rounding():
+    """compile=True: the RK4 step through torch.compile gives the eager step's states to
+    rounding, in the env too; a copy of the plant compiles its own step again."""
+    import copy
+
+    eager = cstr()
+    fast = eager.replace(compile=True)
+    x = eager.operating_point.x.expand(64, 2).clone()
+    u = 295.0 + 7.0 * torch.rand(64, 1, generator=torch.Generator().manual_seed(1), dtype=F64)
+    for _ in range(5):
+        x_e, x_c = eager.step(x, u)[0], fast.step(x, u)[0]
+        np.testing.assert_allclose(x_c.numpy(), x_e.numpy(), rtol=1e-12)
+        x = x_e
+    seen = []
+    for plant in (eager, fast):
+        env = ProcessControlEnv(plant, batch_size=[8], seed=3, settle_steps=0)
+        td, ys = env.reset(), []
+        for k in range(20):
+            td["action"] = torch.full((8, 1), 296.0 + 0.3 * k)
+            td = env.step(td)["next"]
+            ys.append(td["observation"][:, 0].clone())
+        seen.append(torch.stack(ys))
+    torch.testing.assert_close(seen[1], seen[0])
+    again = copy.deepcopy(fast)
+    assert again._compiled is None
+    np.testing.assert_allclose(again.step(x, u)[0].numpy(), eager.step(x, u)[0].numpy(),
+                               rtol=1e-12)  # fmt: skip
+    with pytest.raises(ValidationError, match="compile=1: must be true or false"):
+        eager.replace(compile=1)
+
+
 def test_linearisation_matches_finite_differences_and_the_zero_order_hold():
     plant = cstr()
     op = plant.operating_point
@@ -115,9 +166,13 @@ def test_linearising_a_linear_ode_gives_its_lti_model():
     lin = plant.linear
     for m in "ABC":
         np.testing.assert_allclose(getattr(lin, m).numpy(), getattr(ref, m).numpy(), atol=1e-12)
-    # and its simulation is the LTI model's, to the integrator's accuracy
+    # and its simulation is the LTI model's, to the integrator's accuracy: substeps="auto"
+    # took the fewest whose halving moves the states by under 1e-6 (of a scale of 1 here)
     u = torch.linspace(-1, 1, 30, dtype=F64).unsqueeze(-1)
-    np.testing.assert_allclose(plant.simulate(u)[1], ref.simulate(u)[1], atol=1e-8)
+    assert plant.substeps < 10
+    np.testing.assert_allclose(plant.simulate(u)[1], ref.simulate(u)[1], atol=1e-5)
+    finer = plant.replace(substeps=20)
+    np.testing.assert_allclose(finer.simulate(u)[1], ref.simulate(u)[1], atol=1e-9)
 
 
 def test_rest_points_and_steady_states_agree():

@@ -2,8 +2,9 @@
 
 A :class:`NonlinearPlant` holds a batched torch function of the process's balances
 (float64, ``x [N, n_x]``, ``u [N, n_u]`` -> ``[N, n_x]``), integrated over each sample
-time by the classic fourth-order Runge-Kutta method with a fixed number of substeps, the
-input held constant over the sample (zero-order hold). It offers what an environment and
+time by the classic fourth-order Runge-Kutta method with a fixed number of substeps (by
+default the fewest that pass a step-halving check), the input held constant over the
+sample (zero-order hold). It offers what an environment and
 the baselines use of an :class:`~torchrl_pc.plants.lti.LTIPlant`: ``step``, ``simulate``,
 rest points for a wanted output, steady states for a constant input, bounds and labels;
 and :meth:`NonlinearPlant.linearize`, the discrete LTI model at an operating point that
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from torchrl_pc.plants.integration import compiled_rk4, fewest_substeps, halving_error, rk4
 from torchrl_pc.plants.lti import Box, LTIPlant, _labels, rollout
 from torchrl_pc.plants.realization import zoh
 from torchrl_pc.plants.rest_points import RestPoints, jacobians, newton
@@ -81,8 +83,17 @@ class NonlinearPlant:
         episodes are centred and the linear baselines are designed.
     dt : float
         Sample time, in the plant's time unit.
-    substeps : int
-        RK4 steps per sample (default 10); checked at build time by step halving.
+    substeps : int or "auto"
+        RK4 steps per sample, checked at build time by step halving
+        (:meth:`check_substeps`); ``"auto"`` (default): the fewest of
+        :data:`~torchrl_pc.plants.integration.AUTO_SUBSTEPS` that pass that check, so a
+        step costs no more ``f`` calls than the stated accuracy needs.
+    compile : bool
+        Integrate :meth:`step` through ``torch.compile`` (default False): one fused kernel
+        per sample instead of ``4 x substeps`` calls of ``f``, the same states to rounding
+        (the RK4 step about 3x as fast at 4,096 copies, 6x at 64; the env's whole step:
+        ``benchmarks/compare_pcgym.py``). The first step compiles (seconds; a C++ compiler
+        is needed), a new batch size may compile again.
     u_bounds, y_bounds : (low, high)
         Input and output boxes (required: the controller's range and the setpoints').
     x_scale : array_like, optional
@@ -123,7 +134,8 @@ class NonlinearPlant:
         x_op,
         u_op,
         dt: float,
-        substeps: int = 10,
+        substeps: int | str = "auto",
+        compile: bool = False,
         u_bounds,
         y_bounds,
         x_scale=None,
@@ -134,8 +146,9 @@ class NonlinearPlant:
     ):
         self._args = {
             "f": f, "h": h, "x_op": x_op, "u_op": u_op, "dt": dt, "substeps": substeps,
-            "u_bounds": u_bounds, "y_bounds": y_bounds, "x_scale": x_scale, "name": name,
-            "time_unit": time_unit, "u_labels": u_labels, "y_labels": y_labels,
+            "compile": compile, "u_bounds": u_bounds, "y_bounds": y_bounds,
+            "x_scale": x_scale, "name": name, "time_unit": time_unit, "u_labels": u_labels,
+            "y_labels": y_labels,
         }  # fmt: skip
         #: Where the plant came from, for a run directory to rebuild it (``{"factory",
         #: "kwargs"}``, set by :func:`~torchrl_pc.plants.registry.build_plant`), or None.
@@ -155,7 +168,11 @@ class NonlinearPlant:
         if isinstance(h, _Measured) and (bad := [i for i in h.idx if not 0 <= i < self.n_x]):
             raise ValidationError(f"h: state indices {bad} outside 0..{self.n_x - 1}")
         check_range("dt", dt, low=0.0, low_open=True)  # the sample time
-        check_int("substeps", substeps, low=1)
+        if substeps != "auto":
+            check_int("substeps", substeps, low=1)
+        if not isinstance(compile, bool):
+            raise ValidationError(f"compile={compile!r}: must be true or false")
+        self.compile, self._compiled = compile, None
         self.dt, self.substeps = float(dt), substeps
         self.name, self.time_unit = name, time_unit
         dx, y0 = _checked_model(f, h, x0.unsqueeze(0), u0.unsqueeze(0), name)
@@ -178,7 +195,10 @@ class NonlinearPlant:
         #: Input dead time in samples, per input (none: the balances carry their own lags).
         self.input_delay = [0] * self.n_u
         self.n_integrators = 0
-        self.check_substeps()
+        if substeps == "auto":
+            self.substeps = fewest_substeps(self)
+        else:
+            self.check_substeps()
         self._linear = None
         #: The rest-point solver (its table of rest points is built at the first rest()).
         self.rest_points = RestPoints(self)
@@ -216,9 +236,9 @@ class NonlinearPlant:
     def replace(self, **changes) -> "NonlinearPlant":
         """A copy with some constructor arguments changed (validated like a new plant):
         ``u_bounds``, ``y_bounds``, ``name``, ``u_labels``, ``y_labels``, ``substeps``,
-        ``time_unit``, ``x_scale``; :attr:`source` is kept."""
+        ``compile``, ``time_unit``, ``x_scale``; :attr:`source` is kept."""
         allowed = {"u_bounds", "y_bounds", "name", "u_labels", "y_labels", "substeps",
-                   "time_unit", "x_scale"}  # fmt: skip
+                   "compile", "time_unit", "x_scale"}  # fmt: skip
         unknown = set(changes) - allowed
         if unknown:
             raise ValidationError(
@@ -233,15 +253,7 @@ class NonlinearPlant:
 
     # ------------------------------------------------------------------ integration
     def _advance(self, x: torch.Tensor, u: torch.Tensor, substeps: int) -> torch.Tensor:
-        h = self.dt / substeps
-        f = self.f
-        for _ in range(substeps):
-            k1 = f(x, u)
-            k2 = f(x + (0.5 * h) * k1, u)
-            k3 = f(x + (0.5 * h) * k2, u)
-            k4 = f(x + h * k3, u)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return x
+        return rk4(self.f, x, u, self.dt, substeps)
 
     def step(self, x: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """One sample for a batch: ``(x[t+1], y[t])``, ``y[t] = h(x[t])``, ``u[t]`` held
@@ -252,7 +264,16 @@ class NonlinearPlant:
         x : tensor ``[N, n_x]``
         u : tensor ``[N, n_u]``
         """
-        return self._advance(x, u, self.substeps), self.h(x)
+        if not self.compile:
+            return self._advance(x, u, self.substeps), self.h(x)
+        if self._compiled is None:
+            self._compiled = compiled_rk4(self)
+        return self._compiled(self.f, x, u, self.dt, self.substeps), self.h(x)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_compiled"] = None  # a compiled function does not copy; rebuilt when used
+        return state
 
     def output(self, x: torch.Tensor) -> torch.Tensor:
         """The measured outputs ``h(x)`` ``[N, n_y]`` of states ``[N, n_x]``."""
@@ -276,35 +297,11 @@ class NonlinearPlant:
         return rollout(self.step, u, self.operating_point.x if x0 is None else x0)
 
     def check_substeps(self, *, samples: int = 20, tol: float = 1e-6) -> float:
-        """Step halving: simulate ``samples`` samples from the operating point under each
-        corner of the input box (and the operating input) with ``substeps`` and with twice
-        as many; the largest state difference, relative to ``x_scale``, must stay below
-        ``tol``. Returns it; a ``ValueError`` naming ``plant.substeps`` otherwise."""
-        corners = torch.tensor(
-            list(np.ndindex(*([2] * self.n_u))), dtype=_F64
-        )  # [2^n_u, n_u] of 0/1
-        lo, hi = self.u_bounds.low, self.u_bounds.high
-        u = torch.cat([lo + corners * (hi - lo), self.operating_point.u.unsqueeze(0)])
-        x_a = self.operating_point.x.expand(u.shape[0], self.n_x).clone()
-        x_b = x_a.clone()
-        worst = 0.0
-        for t in range(samples):
-            x_a = self._advance(x_a, u, self.substeps)
-            x_b = self._advance(x_b, u, 2 * self.substeps)
-            if not (torch.isfinite(x_a).all() and torch.isfinite(x_b).all()):
-                raise ValidationError(
-                    f"plant {self.name!r}: the simulation diverged to non-finite states within "
-                    f"{t + 1} samples of a constant input at a corner of {self.u_bounds} "
-                    f"(plant.substeps={self.substeps}); raise plant.substeps or check f"
-                )
-            worst = max(worst, float(((x_a - x_b).abs() / self.x_scale).max()))
-        if worst > tol:
-            raise ValidationError(
-                f"plant {self.name!r}: plant.substeps={self.substeps} is too coarse for the "
-                f"dynamics: halving the RK4 step moves the states by {worst:.3g} (relative to "
-                f"x_scale) within {samples} samples, more than {tol:g}; raise plant.substeps"
-            )
-        return worst
+        """Step halving (:func:`~torchrl_pc.plants.integration.halving_error`): the largest
+        state difference, relative to ``x_scale``, between ``substeps`` and twice as many
+        over ``samples`` samples under each corner of the input box; a ``ValueError``
+        naming ``plant.substeps`` where it exceeds ``tol``."""
+        return halving_error(self, samples=samples, tol=tol)
 
     # ------------------------------------------------------------------ rest points
     def steady_state(self, u, x_guess=None) -> tuple[torch.Tensor, torch.Tensor]:

@@ -57,7 +57,7 @@ def _cstr_rhs(p: dict):
     return f
 
 
-def cstr(tc_op: float = 298.5, substeps: int = 10) -> NonlinearPlant:
+def cstr(tc_op: float = 298.5, substeps: int | str = "auto") -> NonlinearPlant:
     """The exothermic CSTR of pc-gym's ``cstr`` (its parameters: :data:`EXOTHERMIC_CSTR`).
 
     States ``[Ca, T]`` (mol/L, K), input the coolant temperature ``Tc`` in [295, 302] K
@@ -111,7 +111,7 @@ def _four_tank_rhs(point: str):
     return f
 
 
-def _four_tank(point: str, name: str, dt: float, substeps: int) -> NonlinearPlant:
+def _four_tank(point: str, name: str, dt: float, substeps: int | str) -> NonlinearPlant:
     kc, op = QUADRUPLE_TANK["kc"], QUADRUPLE_TANK[point]
     return NonlinearPlant.at_rest(
         _four_tank_rhs(point),
@@ -129,7 +129,7 @@ def _four_tank(point: str, name: str, dt: float, substeps: int) -> NonlinearPlan
     )
 
 
-def four_tank(dt: float = 10.0, substeps: int = 10) -> NonlinearPlant:
+def four_tank(dt: float = 10.0, substeps: int | str = "auto") -> NonlinearPlant:
     """Johansson's quadruple tank, nonlinear, at its minimum-phase point P- (2x2).
 
     States: the four levels ``h1..h4`` [cm]; inputs: the pump voltages in [1, 5] V (3 V
@@ -147,7 +147,7 @@ def four_tank(dt: float = 10.0, substeps: int = 10) -> NonlinearPlant:
     return _four_tank("minimum_phase", "four_tank", dt, substeps)
 
 
-def four_tank_nmp(dt: float = 10.0, substeps: int = 10) -> NonlinearPlant:
+def four_tank_nmp(dt: float = 10.0, substeps: int | str = "auto") -> NonlinearPlant:
     """The nonlinear quadruple tank at its non-minimum-phase point P+ (Johansson 2000):
     valve splits 0.43 and 0.34, 3.15 V on each pump; as :func:`four_tank` otherwise."""
     return _four_tank("non_minimum_phase", "four_tank_nmp", dt, substeps)
@@ -173,7 +173,7 @@ def _van_de_vusse_rhs(p: dict):
     return f
 
 
-def van_de_vusse(dt: float = 0.1, substeps: int = 5) -> NonlinearPlant:
+def van_de_vusse(dt: float = 0.1, substeps: int | str = "auto") -> NonlinearPlant:
     """The isothermal van de Vusse reactor (parameters :data:`VAN_DE_VUSSE`): the product
     concentration Cb controlled by the dilution rate, a plant with input multiplicity.
 

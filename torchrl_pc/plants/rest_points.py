@@ -91,12 +91,23 @@ class RestPoints:
         if table is None:
             z = self.by_continuation(y2)
         else:
-            y_grid, z_grid = table
-            span = self.plant.y_bounds.range
-            nearest = torch.cdist(y2 / span, y_grid / span).argmin(-1)
-            z = self.newton(y2, z_grid[nearest].clone())
+            z = self.newton(y2, self._guess(y2, *table))
         n_x = self.plant.n_x
         return z[:, :n_x].reshape(*shape, n_x), z[:, n_x:].reshape(*shape, self.plant.n_u)
+
+    def _guess(self, y: torch.Tensor, y_grid: torch.Tensor, z_grid: torch.Tensor):
+        """Newton's starting points for outputs ``y [m, n_y]`` from the table: with one output
+        the table's rest points interpolated linearly at ``y`` (the outputs lie on a line, a
+        guess within the square of the table's spacing: a Newton iteration fewer than from
+        the nearest point), otherwise the nearest point."""
+        if self.plant.n_y == 1 and y_grid.shape[0] >= 2:
+            grid = y_grid[:, 0]  # increasing: the grid's order, rows with no rest point left out
+            hi = torch.searchsorted(grid, y[:, 0].contiguous()).clamp(1, grid.numel() - 1)
+            lo = hi - 1
+            w = ((y[:, 0] - grid[lo]) / (grid[hi] - grid[lo])).clamp(0.0, 1.0).unsqueeze(-1)
+            return torch.lerp(z_grid[lo], z_grid[hi], w)
+        span = self.plant.y_bounds.range
+        return z_grid[torch.cdist(y / span, y_grid / span).argmin(-1)].clone()
 
     def newton(self, y: torch.Tensor, z: torch.Tensor, tol: float = 1e-24) -> torch.Tensor:
         """Newton on ``[f(x, u), h(x) - y] = 0`` from ``z = [x, u]`` ``[m, n_x + n_u]``."""
@@ -203,6 +214,20 @@ def jacobians(f, h, x: torch.Tensor, u: torch.Tensor, steps=None):
     return jac[..., :n_x], jac[..., n_x:], hx
 
 
+def _newton_step(jac: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
+    """``J^+ r`` per row: an LU solve where ``J`` is square and regular (a reset's Newton
+    runs this a few times a step; the pseudo-inverse's SVD costs about 20 times as much on
+    small batches), the pseudo-inverse (least squares) elsewhere and on singular rows."""
+    if jac.shape[-1] == jac.shape[-2]:
+        dz, info = torch.linalg.solve_ex(jac, r)
+        bad = info != 0
+        if not bool(bad.any()):
+            return dz
+        dz[bad] = (torch.linalg.pinv(jac[bad]) @ r[bad].unsqueeze(-1)).squeeze(-1)
+        return dz
+    return (torch.linalg.pinv(jac) @ r.unsqueeze(-1)).squeeze(-1)
+
+
 def newton(residual, jacobian, z, scale, iters: int = 60, tol: float = 1e-24):
     """Damped Newton (least squares where not square) on ``residual(z) = 0`` per row,
     ``scale`` dividing the residual's entries; each row's step is halved until it lowers
@@ -216,7 +241,7 @@ def newton(residual, jacobian, z, scale, iters: int = 60, tol: float = 1e-24):
         jac = jacobian(z) / scale.unsqueeze(-1)
         ok = torch.isfinite(jac).flatten(1).all(-1)  # a row with an infinite slope stays put
         jac = torch.where(ok[:, None, None], jac, torch.zeros_like(jac))
-        dz = -(torch.linalg.pinv(jac) @ r.unsqueeze(-1)).squeeze(-1)
+        dz = -_newton_step(jac, r)
         alpha = torch.ones_like(norm)
         done = torch.zeros_like(norm, dtype=torch.bool)
         best_z, best_r, best_n = z, r, norm
