@@ -343,8 +343,13 @@ def tables(ref: dict, runs: dict) -> dict:
             targets.append([f"`{name}`: >= 50x less wall time to within 10 % of the oracle",
                             f"{ratio:.1f}x", "met" if ratio >= 50 else "not met"])  # fmt: skip
         else:
+            n_sb3 = sum(len(v) for v in sb3.values())
+            nor = "" if sb3_hits else ", nor of SB3's"
+            got = (f"{len(hits)} of its {len(rs)} runs came within 10 % (median "
+                   f"{_med(hits):.1f} s), none of SB3's {n_sb3}" if hits else
+                   f"no run of it came within 10 %{nor}")  # fmt: skip
             targets.append([f"`{name}`: >= 50x less wall time to within 10 % of the oracle",
-                            "no run of it or of SB3 came within 10 %", "not met"])  # fmt: skip
+                            got, "not met"])  # fmt: skip
         loose = [r["reached_loose"][0] for r in rs if r["reached_loose"]]
         sb3_loose = [_med([r["reached_loose"][0] for r in v if r["reached_loose"]])
                      for v in sb3.values() if any(r["reached_loose"] for r in v)]  # fmt: skip
