@@ -216,8 +216,9 @@ def jacobians(f, h, x: torch.Tensor, u: torch.Tensor, steps=None):
 
 def _newton_step(jac: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
     """``J^+ r`` per row: an LU solve where ``J`` is square and regular (a reset's Newton
-    runs this a few times a step; the pseudo-inverse's SVD costs about 20 times as much on
-    small batches), the pseudo-inverse (least squares) elsewhere and on singular rows."""
+    runs this a few times a step; the pseudo-inverse's SVD costs about 8 times as much on a
+    few dozen rows, 28 times on 4,096), the pseudo-inverse (least squares) elsewhere and on
+    singular rows."""
     if jac.shape[-1] == jac.shape[-2]:
         dz, info = torch.linalg.solve_ex(jac, r)
         bad = info != 0
