@@ -3,6 +3,7 @@ and the true-plant MPC oracle on the model-error grid, over seeds.
 
 Run:  python benchmarks/model_error.py --plant fopdt --seeds 0 1 2 [--out runs/model_error]
       [--kinds nominal robust memory] [--results docs/results/model_error_fopdt.json]
+      [--family-gain 0.8 1.2]
 
 For each seed it trains (or reuses, where ``<out>/<plant>_<kind>_s<seed>`` holds a
 finished run trained on this commit: ``provenance.reusable``) a run of each kind: on the
@@ -14,7 +15,11 @@ model-based baselines designed on the model, on the true plants of
 per variant, the median over seeds of each controller's median IAE, its worst IAE, the
 least settled fraction and the limit-cycling episodes (summed over seeds), then the
 worst IAE over the grid, the nominal price of robustness and the training times.
-``--jobs 2`` trains two runs at once (one torch thread each).
+``--jobs 2`` trains two runs at once (one torch thread each). On a nonlinear plant
+(``--plant cstr``) the family run draws gain and time only (``plant.family.delay=null``:
+dead time on a nonlinear plant is not built), the oracle is the NMPC given each true plant,
+and a variant whose true plant the fixed-step integrator cannot follow is left out, with
+why, in the notes.
 """
 
 from __future__ import annotations
@@ -40,15 +45,22 @@ KINDS = {
 DEFAULT_KINDS = ("nominal", "robust")
 
 
-def train_missing(plant: str, seeds, out: Path, jobs: int, frames=None, kinds=DEFAULT_KINDS):
+def train_missing(plant: str, seeds, out: Path, jobs: int, frames=None, kinds=DEFAULT_KINDS,
+                  family_gain=None):  # fmt: skip
     """Train every run of the study that this commit has not finished yet, ``jobs`` at a
     time (``frames``: a smaller budget than the recipe's, for a smoke run); a run of
     another commit is trained again (``provenance.reusable``)."""
-    budget = [] if frames is None else [f"collector.total_frames={frames}"]
+    from torchrl_pc.plants import NonlinearPlant, make_plant
+
+    common = [] if frames is None else [f"collector.total_frames={frames}"]
+    if isinstance(make_plant(plant), NonlinearPlant):  # no dead time on a nonlinear plant
+        common.append("plant.family.delay=null")
     todo = []
     for seed in seeds:
         for kind in kinds:
             extra = KINDS[kind][0]
+            if family_gain is not None and kind != "nominal":
+                extra = [*extra, f"plant.family.gain=[{family_gain[0]},{family_gain[1]}]"]
             run = out / f"{plant}_{kind}_s{seed}"
             if not reusable(run):
                 if run.exists():
@@ -65,7 +77,7 @@ def train_missing(plant: str, seeds, out: Path, jobs: int, frames=None, kinds=DE
                             f"seed={seed}",
                             "logger.backend=none",
                             f"run_dir={run}",
-                            *budget,
+                            *common,
                         ],
                     )
                 )
@@ -112,6 +124,8 @@ def evaluate(plant_name: str, seeds, out: Path, names=None, kinds=DEFAULT_KINDS)
                 cols = {learned: cols[learned]}
             variants = [v for v in model_error_grid(plant) if names is None or v.name in names]
             grid = run_model_error(cols, plant, variants=variants, **s["eval_env"])
+            for v in [v for v, row in grid.items() if "skipped" in row[learned]]:
+                results.setdefault("skipped", {})[v] = grid.pop(v)[learned]["skipped"]
             if results["baselines"] is None:
                 results["baselines"] = {
                     v: {c: r for c, r in row.items() if c != learned} for v, row in grid.items()
@@ -162,6 +176,7 @@ def table(results: dict, seeds: list[int], kinds=DEFAULT_KINDS) -> dict:
         worst = max(base[v][c]["worst_iae"] for v in variants)
         settled = min(base[v][c]["frac_settled"] for v in variants)
         notes.append(f"{c}: worst IAE over the grid {worst:.3g}, least settled {settled:.2f}")
+    notes += [f"not run, {v}: {why}" for v, why in results.get("skipped", {}).items()]
     return {"columns": ["variant", *names], "rows": rows, "notes": notes}
 
 
@@ -272,10 +287,18 @@ def main() -> None:
     parser.add_argument("--frames", type=int, help="training budget (default: the recipe's)")
     parser.add_argument("--variants", nargs="+", help="a subset of the grid, by name")
     parser.add_argument("--kinds", nargs="+", choices=list(KINDS), default=list(DEFAULT_KINDS))
+    parser.add_argument(
+        "--family-gain",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        help="the family runs' gain range instead of preset=robust's",
+    )
     parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    train_missing(args.plant, args.seeds, args.out, args.jobs, args.frames, args.kinds)
+    train_missing(args.plant, args.seeds, args.out, args.jobs, args.frames, args.kinds,
+                  args.family_gain)  # fmt: skip
     results = evaluate(args.plant, args.seeds, args.out, args.variants, args.kinds)
     print(f"{args.plant}, seeds {args.seeds}: median IAE / worst IAE / least settled / "
           "limit-cycling episodes (the learned: medians over seeds, least, sum)")  # fmt: skip
@@ -287,7 +310,8 @@ def main() -> None:
         data = {f"{k} s{seed}": r for (k, seed), r in results["runs"].items()}
         tables = {"grid": grid, **summary(results, args.plant, args.seeds, args.kinds)}
         write_results(args.results, "model_error.py", tables,
-                      data={"runs": data, "baselines": results["baselines"]})  # fmt: skip
+                      data={"runs": data, "baselines": results["baselines"],
+                            "skipped": results.get("skipped", {})})  # fmt: skip
         print(f"results: {args.results}")
 
 

@@ -359,11 +359,11 @@ def test_env_on_the_four_tank_draws_reachable_targets():
     assert plant.u_bounds.contains(u, atol=1e-6).all()
 
 
-def test_families_of_a_nonlinear_plant_are_refused_naming_the_key():
+def test_another_plants_family_is_refused():
     from torchrl_pc.plants.family import PlantFamily
 
     fam = PlantFamily(fopdt(), gain=(0.7, 1.4))
-    with pytest.raises(ValidationError, match="plant.family"):
+    with pytest.raises(ValidationError, match="family must be a PlantFamily of this env's plant"):
         ProcessControlEnv(cstr(), batch_size=[2], family=fam)
 
 
@@ -482,7 +482,6 @@ def test_a_recipe_builds_a_nonlinear_plant_by_name_or_import_path_and_a_run_rebu
         ({"model": "torchrl_pc.plants:PLANTS"}, "is a dict, not a factory"),
         ({"name": "cstr", "gain_scale": 2.0}, "plant.gain_scale: not supported"),
         ({"name": "cstr", "delay": 2}, "plant.delay: not supported"),
-        ({"name": "cstr", "family": {"gain": [0.7, 1.4]}}, "plant.family: not supported"),
     ):
         with pytest.raises(ValidationError, match=key.replace("(", r"\(")):
             make_plant_from_config(cfg)

@@ -1,6 +1,6 @@
 """The plant as the env steps it: N copies in one tensor operation.
 
-:func:`make_dynamics` picks one of three, each with the same two steps the env needs:
+:func:`make_dynamics` picks one of four, each with the same two steps the env needs:
 ``at_rest(y0, idx, generator) -> (x0, u0, y)`` (the state and input holding rows ``idx``
 at rest at the outputs ``y0``, and the output there) and ``step(x, u, tripped) -> (x, y,
 diverged)`` (``y[t+1] = C x[t+1] + D u[t]`` under the input ``u`` each copy receives):
@@ -8,7 +8,8 @@ diverged)`` (``y[t+1] = C x[t+1] + D u[t]`` under the input ``u`` each copy rece
 - :class:`LinearDynamics`: one LTI plant, every copy the same (``x A^T + u B^T``);
 - :class:`FamilyDynamics`: each copy its own member of a :class:`PlantFamily`;
 - :class:`NonlinearDynamics`: a :class:`NonlinearPlant`, integrated at the sample time,
-  rest points by Newton at each reset.
+  rest points by Newton at each reset;
+- :class:`NonlinearFamilyDynamics`: each copy its own member of a nonlinear plant's family.
 """
 
 from __future__ import annotations
@@ -17,10 +18,18 @@ import torch
 
 from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.integration import rk4
 from torchrl_pc.plants.nonlinear import NonlinearPlant
+from torchrl_pc.plants.nonlinear_family import ScaledModel
 from torchrl_pc.validation import ValidationError
 
-__all__ = ["LinearDynamics", "FamilyDynamics", "NonlinearDynamics", "make_dynamics"]
+__all__ = [
+    "LinearDynamics",
+    "FamilyDynamics",
+    "NonlinearDynamics",
+    "NonlinearFamilyDynamics",
+    "make_dynamics",
+]
 
 _F64 = torch.float64
 
@@ -29,6 +38,8 @@ def make_dynamics(plant, *, n: int, device, family: PlantFamily | None = None, m
     """The dynamics of ``n`` copies of ``plant`` (or of members of ``family``: drawn, or the
     ``members`` given) on ``device``."""
     if isinstance(plant, NonlinearPlant):
+        if family is not None:
+            return NonlinearFamilyDynamics(family, n, device, fixed=members)
         return NonlinearDynamics(plant, device)
     if family is not None:
         return FamilyDynamics(family, n, device, fixed=members)
@@ -82,7 +93,7 @@ class NonlinearDynamics:
                 f"device={device}: a nonlinear plant's env runs on the CPU (its model and "
                 "rest-point solver are plain torch functions on CPU tensors)"
             )
-        self.plant, self.n_x = plant, plant.n_x
+        self.plant, self.n_x, self.substeps = plant, plant.n_x, plant.substeps
 
     def at_rest(self, y0: torch.Tensor, idx: torch.Tensor, generator: torch.Generator):
         x0, u0 = self.plant.rest(y0)
@@ -95,8 +106,11 @@ class NonlinearDynamics:
             u0 = self.plant.operating_point.u.expand(x0.shape[0], self.plant.n_u)
         return x0, u0, self.plant.output(x0)
 
+    def _advance(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        return self.plant.step(x, u)[0]
+
     def step(self, x: torch.Tensor, u: torch.Tensor, tripped=None):
-        x_new = self.plant.step(x, u)[0]
+        x_new = self._advance(x, u)
         diverged = None
         if not bool(torch.isfinite(x_new).all()):
             bad = ~torch.isfinite(x_new).all(-1, keepdim=True)
@@ -105,7 +119,7 @@ class NonlinearDynamics:
                 raise ValidationError(
                     f"plant {self.plant.name!r}: the integrator diverged (non-finite states) "
                     f"from {x[rows][:2].tolist()} under the inputs {u[rows][:2].tolist()}: the "
-                    f"plant ran away faster than plant.substeps={self.plant.substeps} can "
+                    f"plant ran away faster than plant.substeps={self.substeps} can "
                     "follow; keep env.trip on (the interlock stops such a copy) or raise "
                     "plant.substeps"
                 )
@@ -120,6 +134,60 @@ class NonlinearDynamics:
         return {}
 
     def load_state_tensors(self, state: dict) -> None: ...
+
+
+class NonlinearFamilyDynamics(NonlinearDynamics):
+    """The N copies' own members of a nonlinear plant's family, one row each (drawn again
+    at each reset of a row): one batched RK4 step of the balances with each row's input
+    gain ``gain [N, n_u]`` and time scale ``time [N, 1]``
+    (:class:`~torchrl_pc.plants.nonlinear_family.ScaledModel`), at the family's
+    ``substeps`` (its fastest member's). A member's rest point at ``y`` is the model's
+    state there, under the input that acts as the model's rest input through its gain."""
+
+    #: The tensors a checkpoint keeps, all of them the env's outputs (replaced, never
+    #: written in place).
+    KEYS = ("gain", "time", "delay")
+
+    def __init__(self, family: PlantFamily, n: int, device="cpu", fixed=None):
+        super().__init__(family.nominal, device)
+        self.family, self.fixed = family, fixed
+        self.substeps = family.substeps
+        self.u_op = family.nominal.operating_point.u
+        for k, v in (family.nominal_params(n) if fixed is None else fixed).items():
+            setattr(self, k, v.clone())
+
+    def at_rest(self, y0: torch.Tensor, idx: torch.Tensor, generator: torch.Generator):
+        """New members for rows ``idx``, each at rest at its own ``y0``."""
+        self.redraw(idx, generator)
+        x0, u_model = self.plant.rest(y0)
+        u0 = self.u_op + (u_model - self.u_op) / self.gain[idx]
+        return x0, u0, self.plant.output(x0)
+
+    def redraw(self, idx: torch.Tensor, generator: torch.Generator) -> None:
+        """New members for rows ``idx``."""
+        if self.fixed is not None:
+            params = {k: v[idx] for k, v in self.fixed.items()}
+        else:
+            params = self.family.sample(idx.numel(), generator)
+        for k in self.KEYS:
+            t = getattr(self, k).clone()
+            t[idx] = params[k]
+            setattr(self, k, t)
+
+    def _advance(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        f = ScaledModel(self.plant.f, self.u_op, self.gain, self.time)
+        return rk4(f, x, u, self.plant.dt, self.substeps)
+
+    def params(self) -> dict:
+        """The drawn parameters, entries of the env's tensordict (never observed)."""
+        return {"plant_gain": self.gain, "plant_time": self.time, "plant_delay": self.delay}
+
+    def state_tensors(self) -> dict:
+        return {f"member_{k}": getattr(self, k).clone() for k in self.KEYS}
+
+    def load_state_tensors(self, state: dict) -> None:
+        for k in self.KEYS:
+            setattr(self, k, state[f"member_{k}"].clone())
 
 
 def _rowmul(v: torch.Tensor, m: torch.Tensor) -> torch.Tensor:

@@ -683,25 +683,23 @@ class _PlantState:
 
 def _family(family, members, plant, n: int, sampler: SetpointSampler, u_box: Box):
     """The env's ``(family, members)``, checked: None for no family or a nominal one (every
-    copy the plant itself); refused on a nonlinear plant, for another plant's family, and
-    members of the wrong number or without a family."""
+    copy the plant itself); refused for another plant's family, and members of the wrong
+    number or without a family."""
     if family is None:
         if members is not None:
             raise ValidationError("members needs a family (the plants they are members of)")
         return None, None
-    if isinstance(plant, NonlinearPlant):
-        raise ValidationError(
-            f"plant.family: plant {plant.name!r} is nonlinear; families (model error) are "
-            "built for LTI plants only so far: train on the plant alone, or on its "
-            "linearisation (plant.linearize()) with a family"
-        )
     if not isinstance(family, PlantFamily):
         raise TypeError(f"family must be a PlantFamily, got {type(family).__name__}")
     nom = family.nominal
-    same = nom is plant or (
-        nom.input_delay == plant.input_delay
-        and all(torch.equal(getattr(nom, k), getattr(plant, k)) for k in ("A", "B", "C", "D"))
-    )
+    if isinstance(plant, NonlinearPlant):  # the same catalogue plant, built again
+        same = nom is plant or repr(nom) == repr(plant)
+    else:
+        same = nom is plant or (
+            isinstance(nom, LTIPlant)
+            and nom.input_delay == plant.input_delay
+            and all(torch.equal(getattr(nom, k), getattr(plant, k)) for k in ("A", "B", "C", "D"))
+        )
     if not same:
         raise ValidationError("family must be a PlantFamily of this env's plant (its nominal)")
     if members is not None:

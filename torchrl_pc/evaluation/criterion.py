@@ -240,7 +240,7 @@ def criterion_for(plant: LTIPlant, y_bounds=None) -> SolvedCriterion:
     if plant.name in PAPER_PLANTS:
         return base
     key = (
-        repr((repr(plant), y_bounds)).encode()
+        repr((repr(plant), repr(plant.f), y_bounds)).encode()  # f: a member's own model
         if nonlinear
         else (
             b"".join(

@@ -16,6 +16,12 @@ variant            true plant
 corners            gain x0.7 and x1.4 with each of the two delay offsets
 =================  ===================================================================
 
+On a nonlinear plant (:mod:`~torchrl_pc.plants.nonlinear_family`: the gain is the
+actuator's around the operating point, the time scale the balances') the grid is the
+nominal plant and the gain and time variants: dead time on a nonlinear plant is not
+built. A variant whose true plant the fixed-step integrator cannot follow (a reactor that
+ignites under the stronger actuator) is not run; its rows say why (``skipped``).
+
 :func:`run_model_error` runs every controller on every variant through the same
 scenario (the nominal episodes by default; those a bounded input cannot hold on
 that variant are left out and counted) and reports, per variant and controller, the
@@ -39,6 +45,8 @@ from torchrl_pc.evaluation.metrics import tracking_error
 from torchrl_pc.evaluation.scenarios import Scenario, run_scenario
 from torchrl_pc.plants.family import PlantFamily
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
+from torchrl_pc.validation import ValidationError
 
 __all__ = [
     "ModelVariant",
@@ -81,6 +89,9 @@ def model_error_grid(plant: LTIPlant) -> list[ModelVariant]:
     ['nominal', 'gain x0.7', 'gain x1.4', 'time x0.6', 'time x1.6', 'delay -1', 'delay +2']
     >>> [v.name for v in model_error_grid(paper_machine())][5:7]  # no dead time to shorten
     ['delay +1', 'delay +2']
+    >>> from torchrl_pc.plants import cstr
+    >>> len(model_error_grid(cstr()))  # nominal, gain and time variants
+    5
     """
     short = -1 if min(plant.input_delay) >= 1 else 1
     out = [
@@ -89,9 +100,10 @@ def model_error_grid(plant: LTIPlant) -> list[ModelVariant]:
         ModelVariant("gain x1.4", gain=1.4),
         ModelVariant("time x0.6", time=0.6),
         ModelVariant("time x1.6", time=1.6),
-        ModelVariant(f"delay {short:+d}", delay=short),
-        ModelVariant("delay +2", delay=2),
     ]
+    if isinstance(plant, NonlinearPlant):  # no dead time on a nonlinear plant (yet)
+        return out
+    out += [ModelVariant(f"delay {short:+d}", delay=short), ModelVariant("delay +2", delay=2)]
     for g in (0.7, 1.4):
         for d in (short, 2):
             out.append(ModelVariant(f"gain x{g:g}, delay {d:+d}", gain=g, delay=d))
@@ -99,7 +111,9 @@ def model_error_grid(plant: LTIPlant) -> list[ModelVariant]:
 
 
 def true_plant(plant: LTIPlant, variant: ModelVariant) -> LTIPlant:
-    """The member of ``plant``'s family that ``variant`` describes (same name, bounds)."""
+    """The member of ``plant``'s family that ``variant`` describes (same name, bounds); a
+    nonlinear plant's is a :class:`~torchrl_pc.plants.NonlinearPlant` (a
+    ``ValueError`` where its integration cannot be made accurate)."""
     fam = PlantFamily(plant)
     delay = [max(0, d + variant.delay) for d in plant.input_delay]
     return fam.member(gain=[variant.gain] * plant.n_u, time=variant.time, delay=delay)
@@ -228,11 +242,11 @@ def run_model_error(
         The observation and reward options of the run (``summary.json``'s ``eval_env``).
 
     Each row holds ``median_iae``, ``worst_iae``, ``frac_settled``, ``max_offset`` (the
-    largest ``|mean e|`` over the final window), ``limit_cycles`` (episodes),
-    ``n_episodes`` and ``n_unreachable`` (left out: no bounded input holds them there).
-    """
+    largest ``|mean e|`` over the final window), ``limit_cycles`` (episodes), ``n_episodes``
+    and ``n_unreachable`` (left out: no bounded input holds them there); or ``skipped``
+    (why) alone, on a variant of a nonlinear plant that cannot be simulated."""
     variants = model_error_grid(plant) if variants is None else variants
-    truths = {v.name: true_plant(plant, v) for v in variants}
+    truths, skipped = _true_plants(plant, variants)
     rules = {name: judged_criterion(plant, truth) for name, truth in truths.items()}
     if scenario is None:
         base = criterion_for(plant)
@@ -240,6 +254,9 @@ def run_model_error(
         scenario = Scenario("nominal", base.y0, base.y_set, steps=steps)
     out: dict[str, dict[str, dict]] = {}
     for v in variants:
+        if v.name in skipped:
+            out[v.name] = {name: {"skipped": skipped[v.name]} for name in controllers}
+            continue
         truth, rule = truths[v.name], rules[v.name]
         sc, dropped = _variant_scenario(scenario, truth)
         out[v.name] = {}
@@ -248,12 +265,23 @@ def run_model_error(
                 progress(f"{v.name}: {name}")
             policy = ctrl(truth) if getattr(ctrl, "on_true_plant", False) else ctrl
             res = run_scenario(sc, policy, truth, criterion_band=criterion_band, **env_kwargs)
-            out[v.name][name] = {
-                **_row(res, rule, window),
-                "n_episodes": int(sc.y0.shape[0]),
-                "n_unreachable": dropped,
-            }
+            row = {"n_episodes": int(sc.y0.shape[0]), "n_unreachable": dropped}
+            out[v.name][name] = {**_row(res, rule, window), **row}
     return out
+
+
+def _true_plants(plant, variants: list[ModelVariant]) -> tuple[dict, dict]:
+    """``({variant: true plant}, {variant: why not})``: the variants of a nonlinear plant
+    whose member the fixed-step integrator cannot follow are the second's."""
+    truths, skipped = {}, {}
+    for v in variants:
+        try:
+            truths[v.name] = true_plant(plant, v)
+        except ValidationError as err:
+            if not isinstance(plant, NonlinearPlant):
+                raise
+            skipped[v.name] = f"not simulated: {err}"
+    return truths, skipped
 
 
 def _row(res: dict, rule, window: int) -> dict:

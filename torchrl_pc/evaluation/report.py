@@ -41,6 +41,7 @@ from torchrl_pc.evaluation.model_error import (
 )
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
+from torchrl_pc.baselines.nmpc import NMPCController
 from torchrl_pc.baselines.operating_point import design_model, linear_mpc, on_plant, unwrap
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.plants.nonlinear import NonlinearPlant
@@ -170,14 +171,24 @@ def controllers_for(
     return ctrls
 
 
+#: L-BFGS-B iterations per sample of the NMPC oracle in a report's model-error table (the
+#: setting of ``benchmarks/nonlinear.py``; more moves its IAE by well under 1 %).
+NMPC_ITER = 10
+
+
 def model_error_controllers(ctrls: dict, plant: LTIPlant, *, mpc_horizon: int) -> dict:
     """The columns of the model-error table, from :func:`controllers_for`'s controllers:
     the deployed learned controller (inside its trim where the run has one), SIMC PI and
     the MPC with its Kalman filter designed on the model, and the oracle, an MPC given
-    each true plant."""
+    each true plant (on a nonlinear plant the NMPC given it)."""
     deployed = "ddpg + trim" if "ddpg + trim" in ctrls else "ddpg"
     keep = [deployed, "PI (SIMC)", f"MPC (N={mpc_horizon})"]
     out = {name: ctrls[name] for name in keep}
+    if isinstance(plant, NonlinearPlant):  # the oracle of a nonlinear plant: NMPC (its cost)
+        out["NMPC, true plant (oracle)"] = on_true_plant(
+            lambda truth: NMPCController(truth, horizon=mpc_horizon, max_iter=NMPC_ITER)
+        )
+        return out
     out["MPC, true plant (oracle)"] = on_true_plant(
         lambda truth: MPCController(truth, horizon=mpc_horizon)
     )
@@ -187,17 +198,19 @@ def model_error_controllers(ctrls: dict, plant: LTIPlant, *, mpc_horizon: int) -
 def model_error_section(results: dict, out: Path, *, title: str) -> list[str]:
     """The report's "Model error" markdown (a table per metric: variant x controller)
     and its figure ``model_error.png`` (median and worst IAE per variant)."""
-    variants = list(results)
+    skipped = {v: next(iter(r.values()))["skipped"] for v, r in results.items()
+               if "skipped" in next(iter(r.values()))}  # fmt: skip
+    variants = [v for v in results if v not in skipped]
     names = list(results[variants[0]])
     md = [
         "## Model error",
         "",
         "Every controller designed on the model (the learned one trained as the run was) "
         "runs on the true plant of each variant, the nominal episodes (those a bounded "
-        "input cannot hold on a variant are left out and counted). The oracle MPC is "
-        "given each true plant. Limit cycles: episodes whose error sustains an "
-        "oscillation over the last 100 steps (`torchrl_pc.evaluation.model_error."
-        "limit_cycle`).",
+        "input cannot hold on a variant are left out and counted). The oracle (an MPC, "
+        "on a nonlinear plant an NMPC) is given each true plant. Limit cycles: episodes "
+        "whose error sustains an oscillation over the last 100 steps "
+        "(`torchrl_pc.evaluation.model_error.limit_cycle`).",
         "",
     ]
     for key, header in MODEL_ERROR_METRICS:
@@ -215,6 +228,7 @@ def model_error_section(results: dict, out: Path, *, title: str) -> list[str]:
     worst = {c: max(results[v][c]["worst_iae"] for v in variants) for c in names}
     md += ["Worst IAE over the whole grid: " + ", ".join(
         f"`{c}` {w:.3g}" for c, w in worst.items()) + ".", ""]  # fmt: skip
+    md += [f"Not run, **{v}**: {why}" for v, why in skipped.items()] + ([""] if skipped else [])
     fig, ax = new_figure(1, 1, figsize=(11, 4.2))
     ax = ax[0, 0]
     x = torch.arange(len(variants), dtype=torch.float64)
@@ -538,18 +552,11 @@ class _Progress:
 
 def _report_inputs(run_dir: Path, scenarios, mpc_horizon, model_error: bool):
     """``(record, controllers, the plant's scenarios, the names asked for)`` of a report,
-    checked: a policy that fits the run, the setpoint observed, known scenario names, and no
-    model-error grid on a nonlinear plant."""
+    checked: a policy that fits the run, the setpoint observed and known scenario names."""
     record = RunRecord.read(run_dir)
     if isinstance(scenarios, str):
         scenarios = [scenarios]
     plant = record.plant
-    if model_error and isinstance(plant, NonlinearPlant):
-        raise ValidationError(
-            f"model_error=true: the model-error grid perturbs an LTI model's gain, time "
-            f"constants and dead time; plant {plant.name!r} is nonlinear (its linear "
-            "baselines already run off their model, on the true plant)"
-        )
     policy = record.policy()
     _check_policy_fits(policy, record.summary, plant, run_dir)
     ctrls = controllers_for(plant, policy, mpc_horizon=mpc_horizon, trim=record.trim,

@@ -21,6 +21,11 @@ sampled ones exactly: the zero-order hold maps ``(A_c, B_c)`` to ``expm([[A_c, B
 member of scale ``k`` is ``expm(L / k)``. A plant whose sampled dynamics have a pole on
 the negative real axis has no such equivalent; its family refuses ``time``.
 
+The nominal may also be a :class:`~torchrl_pc.plants.NonlinearPlant`: its members scale
+the actuator's gain around the operating point and the time constants of the balances
+(:mod:`~torchrl_pc.plants.nonlinear_family`), each a nonlinear plant of its own;
+``delay`` is refused there (dead time on a nonlinear plant is not built).
+
 :meth:`PlantFamily.matrices` builds the members' ``A, B, C, D`` as ``[N, n_x, n_x]``
 (and so on) tensors for one batched step; every member has the same padded state:
 the nominal plant's own states, then per input a dead-time register as long as the
@@ -51,6 +56,8 @@ import scipy.linalg
 import torch
 
 from torchrl_pc.plants.lti import LTIPlant
+from torchrl_pc.plants.nonlinear import NonlinearPlant
+from torchrl_pc.plants.nonlinear_family import member_plant
 from torchrl_pc.validation import ValidationError
 
 __all__ = ["PlantFamily", "FAMILY_KEYS"]
@@ -101,7 +108,7 @@ class PlantFamily:
 
     Parameters
     ----------
-    nominal : LTIPlant
+    nominal : LTIPlant or NonlinearPlant
         The model; its dead time (:meth:`~torchrl_pc.plants.LTIPlant.with_input_delay`)
         is the nominal delay the ``delay`` offsets move.
 
@@ -126,10 +133,20 @@ class PlantFamily:
     """
 
     def __init__(self, nominal: LTIPlant, *, gain=None, time=None, delay=None, where="family"):
-        if not isinstance(nominal, LTIPlant):
-            raise TypeError(f"nominal must be an LTIPlant, got {type(nominal).__name__}")
+        if not isinstance(nominal, (LTIPlant, NonlinearPlant)):
+            raise TypeError(
+                f"nominal must be an LTIPlant or a NonlinearPlant, got {type(nominal).__name__}"
+            )
         n_u = nominal.n_u
         self.nominal, self.where = nominal, where
+        self.nonlinear = isinstance(nominal, NonlinearPlant)
+        if self.nonlinear and delay is not None:
+            raise ValidationError(
+                f"{where}.delay={delay!r}: dead time on the nonlinear plant {nominal.name!r} "
+                f"is not built; draw {where}.gain and {where}.time (the actuator's gain and "
+                f"the process's time constants; with preset=robust add {where}.delay=null), "
+                "or write the dead time into the model"
+            )
         self.gain = _ranges("gain", gain, n_u, integer=False, where=where)
         self.delay = _ranges("delay", delay, n_u, integer=True, where=where)
         t = _ranges("time", time, 1, integer=False, where=where)
@@ -140,10 +157,11 @@ class PlantFamily:
         self.max_delay = [max(0, a + b) for a, b in zip(d0, hi, strict=True)]
         self.n_core = nominal.n_x - sum(d0)
         self.n_x = self.n_core + sum(self.max_delay)
-        self._core = _core_matrices(nominal)
-        self._log = None
-        if self.time is not None:
-            self._log = _zoh_log(*self._core[:2], nominal.dt, where=f"{where}.time")
+        self._core, self._log, self._substeps = None, None, None
+        if not self.nonlinear:  # a nonlinear member is its own NonlinearPlant (member_plant)
+            self._core = _core_matrices(nominal)
+            if self.time is not None:
+                self._log = _zoh_log(*self._core[:2], nominal.dt, where=f"{where}.time")
 
     @property
     def is_nominal(self) -> bool:
@@ -220,8 +238,10 @@ class PlantFamily:
         return {"gain": g.clone(), "time": k.clone(), "delay": d.clone()}
 
     def member(self, *, gain=None, time=1.0, delay=None) -> LTIPlant:
-        """One member as an :class:`LTIPlant` of its own (minimal: its own dead time, no
-        padding), e.g. the true plant of a model-error study.
+        """One member as a plant of its own, e.g. the true plant of a model-error study: an
+        :class:`LTIPlant` (minimal: its own dead time, no padding), or on a nonlinear
+        nominal a :class:`~torchrl_pc.plants.NonlinearPlant`
+        (:func:`~torchrl_pc.plants.nonlinear_family.member_plant`).
 
         ``gain`` per input (default 1), ``time`` the time scale, ``delay`` the member's
         dead time in samples per input (default the nominal's).
@@ -229,6 +249,13 @@ class PlantFamily:
         g = [1.0] * self.n_u if gain is None else gain
         d = self.nominal_delay if delay is None else delay
         p = self.check_params(g, time, d, padded=False)
+        if self.nonlinear:
+            if (p["delay"] != 0).any():
+                raise ValidationError(
+                    f"delay={p['delay'][0].tolist()}: dead time on the nonlinear plant "
+                    f"{self.nominal.name!r} is not built"
+                )
+            return member_plant(self.nominal, gain=p["gain"][0], time=float(p["time"][0]))
         A, B, C, D = (m[0].numpy() for m in self.core_matrices(p["gain"], p["time"]))
         base = self.nominal
         box = lambda b: None if b is None else (b.low.tolist(), b.high.tolist())  # noqa: E731
@@ -247,14 +274,38 @@ class PlantFamily:
         return plant.with_input_delay(delays) if any(delays) else plant
 
     @property
+    def substeps(self) -> int:
+        """A nonlinear family's RK4 substeps per sample, one count for every member of a
+        batched env: those of the member with the highest gains and the shortest time
+        constants (the fastest, widest-ranging one), at least the nominal's."""
+        if self._substeps is None:
+            try:
+                fastest = self.member(
+                    gain=[1.0] * self.n_u if self.gain is None else [hi for _, hi in self.gain],
+                    time=1.0 if self.time is None else self.time[0],
+                )
+            except ValidationError as err:
+                raise ValidationError(
+                    f"{self.where}={self.describe()}: {err}; narrow {self.where}.gain or "
+                    f"{self.where}.time to members the fixed-step integrator follows"
+                ) from err
+            self._substeps = max(int(self.nominal.substeps), int(fastest.substeps))
+        return self._substeps
+
+    @property
     def has_feedthrough(self) -> bool:
         """Whether the plant's own dynamics pass the input straight to the output (``D``)."""
-        return bool((self._core[3] != 0).any())
+        return self._core is not None and bool((self._core[3] != 0).any())
 
     def core_matrices(self, gain: torch.Tensor, time: torch.Tensor):
         """The members' own dynamics (no dead time): ``A [n, c, c]``, ``B [n, c, n_u]``,
         ``C [n, n_y, c]``, ``D [n, n_y, n_u]``, for gain scales ``[n, n_u]`` and time
         scales ``[n, 1]``."""
+        if self._core is None:
+            raise ValidationError(
+                f"the family of the nonlinear plant {self.nominal.name!r} has no matrices: "
+                "its members are nonlinear plants (member())"
+            )
         A, B, C, D = self._core
         n, c = gain.shape[0], self.n_core
         if (time != 1).any():

@@ -235,9 +235,10 @@ class NonlinearPlant:
 
     def replace(self, **changes) -> "NonlinearPlant":
         """A copy with some constructor arguments changed (validated like a new plant):
-        ``u_bounds``, ``y_bounds``, ``name``, ``u_labels``, ``y_labels``, ``substeps``,
-        ``compile``, ``time_unit``, ``x_scale``; :attr:`source` is kept."""
-        allowed = {"u_bounds", "y_bounds", "name", "u_labels", "y_labels", "substeps",
+        ``f``, ``u_bounds``, ``y_bounds``, ``name``, ``u_labels``, ``y_labels``,
+        ``substeps``, ``compile``, ``time_unit``, ``x_scale``; :attr:`source` is kept. The
+        operating point stays: a new ``f`` must rest there too."""
+        allowed = {"f", "u_bounds", "y_bounds", "name", "u_labels", "y_labels", "substeps",
                    "compile", "time_unit", "x_scale"}  # fmt: skip
         unknown = set(changes) - allowed
         if unknown:

@@ -72,15 +72,17 @@ def evaluate(cfg: DictConfig) -> None:
     for name, per in metrics.items():
         print(f"{name}: " + ", ".join(f"{c} IAE {s['mean_iae']:.3g}" for c, s in per.items()))
     if grid is not None:
-        names = list(next(iter(grid.values())))
-        for c in names:
-            worst = max(row[c]["worst_iae"] for row in grid.values())
-            settled = min(row[c]["frac_settled"] for row in grid.values())
-            cycles = sum(row[c]["limit_cycles"] for row in grid.values())
+        run = {v: row for v, row in grid.items() if "skipped" not in next(iter(row.values()))}
+        for c in next(iter(run.values())):
+            worst = max(row[c]["worst_iae"] for row in run.values())
+            settled = min(row[c]["frac_settled"] for row in run.values())
+            cycles = sum(row[c]["limit_cycles"] for row in run.values())
             print(
                 f"model error, {c}: worst IAE {worst:.3g}, least settled {settled:.2f}, "
                 f"limit cycles {cycles}"
             )
+        for v in [v for v in grid if v not in run]:
+            print(f"model error, {v}: not run (the report says why)")
     print(f"report: {run_dir / 'report' / 'report.md'}")
 
 

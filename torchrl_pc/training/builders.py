@@ -91,14 +91,14 @@ def _refuse_lti_edits(plant: NonlinearPlant, cfg: PlantConfig) -> None:
         "plant.gain_scale": cfg.gain_scale != 1.0,
         "plant.delay": any(cfg.delay) if isinstance(cfg.delay, (list, tuple)) else cfg.delay,
         "plant.dead_time": cfg.dead_time is not None,
-        "plant.family": cfg.family.is_set,
     }
     bad = [k for k, v in unsupported.items() if v]
     if bad:
         raise ValidationError(
             f"{', '.join(bad)}: not supported for the nonlinear plant {plant.name!r} yet "
-            "(they edit an LTI model: scale its gain, add dead time, draw a family); write "
-            "them into the model's balances (plant.model, plant.kwargs) instead"
+            "(they edit an LTI model: scale its gain, add dead time); write them into the "
+            "model's balances (plant.model, plant.kwargs) instead (plant.family.gain and "
+            "plant.family.time do draw a nonlinear plant's family)"
         )
 
 
