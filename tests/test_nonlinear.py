@@ -476,12 +476,15 @@ def test_a_recipe_builds_a_nonlinear_plant_by_name_or_import_path_and_a_run_rebu
     again = plant_from_summary({"plant": record})
     assert isinstance(again, NonlinearPlant)
     torch.testing.assert_close(again.operating_point.x, by_path.operating_point.x)
+    late = make_plant_from_config({"name": "cstr", "delay": 2})  # dead time: the inputs late
+    assert late.input_delay == [2] and late.linear.input_delay == [2]
+    record = plant_record(late, late.u_bounds, late.y_bounds)
+    assert plant_from_summary({"plant": record}).input_delay == [2]
     for cfg, key in (
         ({"model": "no_such_module:f"}, "plant.model='no_such_module:f' does not import"),
         ({"model": "torchrl_pc.plants"}, "plant.model='torchrl_pc.plants': give"),
         ({"model": "torchrl_pc.plants:PLANTS"}, "is a dict, not a factory"),
         ({"name": "cstr", "gain_scale": 2.0}, "plant.gain_scale: not supported"),
-        ({"name": "cstr", "delay": 2}, "plant.delay: not supported"),
     ):
         with pytest.raises(ValidationError, match=key.replace("(", r"\(")):
             make_plant_from_config(cfg)

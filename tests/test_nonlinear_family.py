@@ -8,6 +8,7 @@ from torchrl_pc.baselines import PIController
 from torchrl_pc.baselines.nmpc import NMPCController
 from torchrl_pc.baselines.operating_point import on_plant
 from torchrl_pc.envs import ProcessControlEnv
+from torchrl_pc.evaluation.criterion import run_episodes
 from torchrl_pc.evaluation.model_error import ModelVariant, model_error_grid, run_model_error
 from torchrl_pc.evaluation.report import (
     controllers_for,
@@ -91,21 +92,67 @@ def test_the_env_reports_the_members_and_draws_them_again_at_each_reset():
     assert fam.substeps >= plant.substeps  # the fastest member's count, for every row
 
 
-def test_dead_time_and_members_the_integrator_cannot_follow_are_refused_by_name():
-    with pytest.raises(ValidationError, match=r"plant.family.delay=\[0, 2\]: dead time on"):
-        make_family_from_config(cstr(), {"name": "cstr", "family": {"delay": [0, 2]}})
+def test_dead_time_delays_each_copys_inputs_by_its_own_samples():
+    """Members of delay 0, 1 and 2 samples (one with its gain and time off too), started at
+    the operating point: each row's outputs are its member's simulation, whose inputs
+    enter late (the operating input before them)."""
+    plant = cstr()
+    fam = PlantFamily(plant, gain=(0.8, 1.2), time=(0.7, 1.4), delay=(0, 2))
+    assert fam.max_delay == [2]
+    members = {
+        "gain": torch.tensor([[1.0], [1.0], [1.2]], dtype=F64),
+        "time": torch.tensor([[1.0], [1.0], [0.7]], dtype=F64),
+        "delay": torch.tensor([[0], [1], [2]]),
+    }
+    env = ProcessControlEnv(plant, batch_size=[3], family=fam, members=members, seed=0,
+                            settle_steps=0, max_steps=40)  # fmt: skip
+    y_op = plant.operating_point.y.expand(3, 1)
+    env.reset_to(y_op, y_op)
+    u = 295.0 + 7.0 * torch.rand(3, 25, 1, generator=torch.Generator().manual_seed(2))
+    y = torch.stack([env.step_plants(u[:, t])["y"] for t in range(25)], 1)
+    for i in range(3):
+        true = fam.member(gain=members["gain"][i], time=float(members["time"][i]),
+                          delay=members["delay"][i])  # fmt: skip
+        assert true.input_delay == [i]
+        _, y_sim = true.simulate(torch.cat([u[i].double(), u[i, -1:].double()]))
+        torch.testing.assert_close(y[i], y_sim[1:], rtol=1e-6, atol=1e-6)  # own substeps
+    torch.testing.assert_close(y[1, :1], y_op[:1])  # one sample late: nothing moves yet
+    late = plant.replace(input_delay=[2])
+    x, _ = late.simulate(torch.full((3, 1), 300.0, dtype=F64))
+    assert torch.equal(x[2], plant.operating_point.x)  # the operating input until t = 2
+
+
+def test_members_the_integrator_cannot_follow_are_refused_by_name():
     fam = make_family_from_config(cstr(), {"name": "cstr", "family": {"gain": [0.7, 1.4]}})
     with pytest.raises(ValidationError, match=r"input gain x\[1.4\].*narrow plant.family.gain"):
         ProcessControlEnv(cstr(), batch_size=[2], family=fam)
 
 
 @pytest.mark.slow
+def test_the_nmpc_given_a_delayed_plant_enters_the_inputs_already_given_first():
+    """On the cstr with two samples of dead time the NMPC that knows the delay settles the
+    step offset-free and with a smaller IAE than the one told no dead time."""
+    late = cstr().replace(input_delay=2)
+    y0 = torch.tensor([[0.85]], dtype=F64)
+    ys = torch.tensor([[0.9]], dtype=F64)
+    iae = {}
+    for name, model in (("knows", late), ("told none", cstr())):
+        env = ProcessControlEnv(late, batch_size=[1], settle_steps=0, max_steps=50, seed=0)
+        nmpc = NMPCController(model, horizon=10, max_iter=10)
+        traj = run_episodes(nmpc, env, y0=y0, y_set=ys, steps=50)
+        iae[name] = float((traj["y"] - traj["y_set"]).abs().sum())
+        if name == "knows":
+            assert float((traj["y"][:, -10:] - ys).abs().max()) < 1e-4
+    assert iae["knows"] < iae["told none"], iae
+
+
+@pytest.mark.slow
 def test_the_model_error_grid_of_a_nonlinear_plant_runs_its_members(tmp_path):
-    """Gain and time variants only; SIMC PI designed at the operating point runs on each
-    true reactor, and the member that ignites (coolant gain x1.4) is skipped with why."""
+    """The grid of an LTI plant; SIMC PI designed at the operating point runs on each true
+    reactor, and the member that ignites (coolant gain x1.4) is skipped with why."""
     plant = cstr()
-    assert [v.name for v in model_error_grid(plant)] == [
-        "nominal", "gain x0.7", "gain x1.4", "time x0.6", "time x1.6"]  # fmt: skip
+    assert [v.name for v in model_error_grid(plant)][4:7] == ["time x1.6", "delay +1",
+                                                               "delay +2"]  # fmt: skip
     pi = on_plant(lambda m: PIController(m, tuning="simc"), plant)
     variants = [ModelVariant("nominal"), ModelVariant("time x1.6", time=1.6),
                 ModelVariant("gain x1.4", gain=1.4)]  # fmt: skip

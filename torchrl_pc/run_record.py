@@ -205,6 +205,7 @@ def plant_from_summary(summary: dict):
         plant = build_plant(nl["factory"], nl.get("kwargs"), key="summary.json plant")
         return plant.replace(
             substeps=nl["substeps"],
+            input_delay=p.get("input_delay"),
             u_bounds=tuple(p["u_bounds"]),
             y_bounds=tuple(p["y_bounds"]),
             u_labels=p["u_labels"],

@@ -8,7 +8,8 @@ solved together: their costs are independent terms of one sum, so the joint prob
 optimum is each copy's own. The state is the model's prediction from the rest point the
 episode starts at, corrected by an output disturbance ``d = y - h(x_hat)`` (offset-free
 under loads, zero on the nominal plant): with the true model and no noise the prediction is
-the plant's state.
+the plant's state. On a plant with dead time (``input_delay``) the inputs already given
+and not yet entered are known: the prediction enters them first, then the plan.
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ class NMPCController:
         """A new episode: by default at rest at the first measured output; ``x0`` ``[n_x]``
         or ``[N, n_x]`` starts the prediction at a given state instead (a task off rest),
         ``u0`` the input held before it (default the operating point's)."""
-        self._x = self._u_prev = self._plan = None
+        self._x = self._u_prev = self._plan = self._pipe = self._u_in = None
         if x0 is not None:  # the first call expands both to its batch
             p = self.plant
             self._x = torch.as_tensor(x0, dtype=torch.float64).reshape(-1, p.n_x).clone()
@@ -91,12 +92,21 @@ class NMPCController:
     def _in_box(self, u: torch.Tensor) -> torch.Tensor:
         return torch.minimum(torch.maximum(u, self.plant.u_bounds.low), self.plant.u_bounds.high)
 
+    def _entering(self, u: torch.Tensor) -> torch.Tensor:
+        """The inputs ``[n, N, n_u]`` entering the balances over the horizon under the plan
+        ``u``: input ``j``'s ``d_j`` already given (the pipe), then the plan's."""
+        if not any(self.plant.input_delay):
+            return u
+        cols = [torch.cat([pipe, u[:, :, j]], 1)[:, : self.N] for j, pipe in enumerate(self._pipe)]
+        return torch.stack(cols, -1)
+
     def _cost(self, u_flat: torch.Tensor, x0, d, y_set, u_prev) -> torch.Tensor:
         n, p = x0.shape[0], self.plant
         u = u_flat.reshape(n, self.N, p.n_u)
+        u_in = self._entering(u)
         x, cost, last = x0, 0.0, u_prev
         for k in range(self.N):
-            x = p._advance(x, u[:, k], p.substeps)
+            x = p._advance(x, u_in[:, k], p.substeps)
             e = p.h(x) + d - y_set
             cost = cost + (self.q * e**2).sum() + (self.r * (u[:, k] - last) ** 2).sum()
             last = u[:, k]
@@ -110,12 +120,14 @@ class NMPCController:
         if self._x is None:  # the episode starts at rest at the measured output
             self._x, u_rest = p.rest(y)
             self._u_prev = self._in_box(u_rest)
-        elif self._predict:  # predict with the applied input
-            self._x = p.step(self._x, self._u_prev)[0]
+        elif self._predict:  # predict with the input that entered the balances
+            self._x = p.step(self._x, self._u_in)[0]
         if self._plan is None:
             self._x = self._x.expand(n, p.n_x).clone()
             self._u_prev = self._u_prev.expand(n, n_u).clone()
             self._plan = self._u_prev.unsqueeze(1).expand(n, self.N, n_u).reshape(-1).clone()
+            self._pipe = [self._u_prev[:, j : j + 1].expand(n, dj).clone()
+                          for j, dj in enumerate(p.input_delay)]  # fmt: skip
         self._predict = True
         d = y - p.h(self._x)
         x0, u_prev = self._x.detach(), self._u_prev
@@ -138,6 +150,9 @@ class NMPCController:
             options={"maxiter": self.max_iter, "ftol": 1e-14, "gtol": 1e-10},
         )
         plan = torch.as_tensor(np.clip(res.x, lo, hi)).reshape(n, self.N, n_u)
+        self._u_in = self._entering(plan)[:, 0].clone()
+        self._pipe = [torch.cat([q[:, 1:], plan[:, 0, j : j + 1]], 1) if q.shape[1] else q
+                      for j, q in enumerate(self._pipe)]  # fmt: skip
         self._u_prev = plan[:, 0].clone()
         self._plan = torch.cat([plan[:, 1:], plan[:, -1:]], 1).reshape(-1)  # warm start
         return self._u_prev.clone()

@@ -85,32 +85,63 @@ class NonlinearDynamics:
     """A :class:`NonlinearPlant`'s copies: ``plant.step`` (fixed-step integration) and
     ``plant.rest`` (Newton). A copy whose integration turns non-finite (a runaway faster
     than the fixed step follows) is held at its last state and reported ``diverged``;
-    with ``tripped`` None (no interlock) that is an error naming the plant."""
+    with ``tripped`` None (no interlock) that is an error naming the plant.
 
-    def __init__(self, plant: NonlinearPlant, device="cpu"):
+    With dead time (``plant.input_delay``, or a family's) the state is the balances'
+    states, then per input a register of the ``max_delay[j]`` inputs given before (newest
+    first); the input entering the balances is read where the copy's own delay ends."""
+
+    def __init__(self, plant: NonlinearPlant, device="cpu", max_delay=None):
         if str(device) != "cpu":
             raise ValidationError(
                 f"device={device}: a nonlinear plant's env runs on the CPU (its model and "
                 "rest-point solver are plain torch functions on CPU tensors)"
             )
-        self.plant, self.n_x, self.substeps = plant, plant.n_x, plant.substeps
+        self.plant, self.c, self.substeps = plant, plant.n_x, plant.substeps
+        self.max_delay = list(plant.input_delay if max_delay is None else max_delay)
+        self.n_x = self.c + sum(self.max_delay)
+
+    def _with_registers(self, x0: torch.Tensor, u0: torch.Tensor) -> torch.Tensor:
+        """The balances' states ``x0`` with every register holding ``u0`` (at rest)."""
+        regs = [u0[:, j : j + 1].expand(-1, d) for j, d in enumerate(self.max_delay) if d]
+        return torch.cat([x0, *regs], 1) if regs else x0
 
     def at_rest(self, y0: torch.Tensor, idx: torch.Tensor, generator: torch.Generator):
         x0, u0 = self.plant.rest(y0)
-        return x0, u0, self.plant.output(x0)
+        return self._with_registers(x0, u0), u0, self.plant.output(x0)
 
     def off_rest(self, x0: torch.Tensor, u0: torch.Tensor | None):
-        """A start off rest in the state ``x0`` with the input ``u0`` held before it (default
-        the operating point's): ``(x0, u0, y)``."""
+        """A start off rest in the state ``x0`` (the balances') with the input ``u0`` held
+        before it (default the operating point's): ``(x0, u0, y)``."""
         if u0 is None:
             u0 = self.plant.operating_point.u.expand(x0.shape[0], self.plant.n_u)
-        return x0, u0, self.plant.output(x0)
+        return self._with_registers(x0, u0), u0, self.plant.output(x0)
+
+    def _entering(self, past: torch.Tensor, j: int) -> torch.Tensor:
+        """Of input ``j``'s ``past [N, 1 + max_delay[j]]`` (now first), what enters now."""
+        d = self.plant.input_delay[j]
+        return past[:, d : d + 1]
+
+    def _split(self, x: torch.Tensor, u: torch.Tensor):
+        """``(the balances' states, the inputs entering them, the registers after the step)``."""
+        if not any(self.max_delay):
+            return x, u, []
+        now, regs, base = [], [], self.c
+        for j, dmax in enumerate(self.max_delay):
+            past = torch.cat([u[:, j : j + 1], x[:, base : base + dmax]], 1)
+            now.append(self._entering(past, j))
+            regs.append(past[:, :dmax])
+            base += dmax
+        return x[:, : self.c], torch.cat(now, 1), regs
 
     def _advance(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         return self.plant.step(x, u)[0]
 
     def step(self, x: torch.Tensor, u: torch.Tensor, tripped=None):
-        x_new = self._advance(x, u)
+        xc, u_in, regs = self._split(x, u)
+        x_new = self._advance(xc, u_in)
+        y = self.plant.output(x_new)
+        x_new = torch.cat([x_new, *regs], 1) if regs else x_new
         diverged = None
         if not bool(torch.isfinite(x_new).all()):
             bad = ~torch.isfinite(x_new).all(-1, keepdim=True)
@@ -125,7 +156,8 @@ class NonlinearDynamics:
                 )
             diverged = bad & ~tripped
             x_new = torch.where(diverged | tripped, x, x_new)
-        return x_new, self.plant.output(x_new), diverged
+            y = self.plant.output(x_new[:, : self.c])
+        return x_new, y, diverged
 
     def params(self) -> dict:
         return {}
@@ -141,15 +173,17 @@ class NonlinearFamilyDynamics(NonlinearDynamics):
     at each reset of a row): one batched RK4 step of the balances with each row's input
     gain ``gain [N, n_u]`` and time scale ``time [N, 1]``
     (:class:`~torchrl_pc.plants.nonlinear_family.ScaledModel`), at the family's
-    ``substeps`` (its fastest member's). A member's rest point at ``y`` is the model's
-    state there, under the input that acts as the model's rest input through its gain."""
+    ``substeps`` (its fastest member's), and each its own dead time ``delay [N, n_u]`` read
+    from registers as long as the family's longest. A member's rest point at ``y`` is the
+    model's state there, under the input that acts as the model's rest input through its
+    gain."""
 
     #: The tensors a checkpoint keeps, all of them the env's outputs (replaced, never
     #: written in place).
     KEYS = ("gain", "time", "delay")
 
     def __init__(self, family: PlantFamily, n: int, device="cpu", fixed=None):
-        super().__init__(family.nominal, device)
+        super().__init__(family.nominal, device, max_delay=family.max_delay)
         self.family, self.fixed = family, fixed
         self.substeps = family.substeps
         self.u_op = family.nominal.operating_point.u
@@ -161,7 +195,10 @@ class NonlinearFamilyDynamics(NonlinearDynamics):
         self.redraw(idx, generator)
         x0, u_model = self.plant.rest(y0)
         u0 = self.u_op + (u_model - self.u_op) / self.gain[idx]
-        return x0, u0, self.plant.output(x0)
+        return self._with_registers(x0, u0), u0, self.plant.output(x0)
+
+    def _entering(self, past: torch.Tensor, j: int) -> torch.Tensor:
+        return past.gather(1, self.delay[:, j : j + 1])
 
     def redraw(self, idx: torch.Tensor, generator: torch.Generator) -> None:
         """New members for rows ``idx``."""

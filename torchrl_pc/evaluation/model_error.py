@@ -16,11 +16,11 @@ variant            true plant
 corners            gain x0.7 and x1.4 with each of the two delay offsets
 =================  ===================================================================
 
-On a nonlinear plant (:mod:`~torchrl_pc.plants.nonlinear_family`: the gain is the
-actuator's around the operating point, the time scale the balances') the grid is the
-nominal plant and the gain and time variants: dead time on a nonlinear plant is not
-built. A variant whose true plant the fixed-step integrator cannot follow (a reactor that
-ignites under the stronger actuator) is not run; its rows say why (``skipped``).
+On a nonlinear plant the grid is the same (:mod:`~torchrl_pc.plants.nonlinear_family`:
+the gain is the actuator's around the operating point, the time scale the balances', the
+dead time a delay of the inputs). A variant whose true plant the fixed-step integrator
+cannot follow (a reactor that ignites under the stronger actuator) is not run; its rows
+say why (``skipped``).
 
 :func:`run_model_error` runs every controller on every variant through the same
 scenario (the nominal episodes by default; those a bounded input cannot hold on
@@ -90,8 +90,8 @@ def model_error_grid(plant: LTIPlant) -> list[ModelVariant]:
     >>> [v.name for v in model_error_grid(paper_machine())][5:7]  # no dead time to shorten
     ['delay +1', 'delay +2']
     >>> from torchrl_pc.plants import cstr
-    >>> len(model_error_grid(cstr()))  # nominal, gain and time variants
-    5
+    >>> [v.name for v in model_error_grid(cstr())][-1]  # a nonlinear plant's: the same grid
+    'gain x1.4, delay +2'
     """
     short = -1 if min(plant.input_delay) >= 1 else 1
     out = [
@@ -101,8 +101,6 @@ def model_error_grid(plant: LTIPlant) -> list[ModelVariant]:
         ModelVariant("time x0.6", time=0.6),
         ModelVariant("time x1.6", time=1.6),
     ]
-    if isinstance(plant, NonlinearPlant):  # no dead time on a nonlinear plant (yet)
-        return out
     out += [ModelVariant(f"delay {short:+d}", delay=short), ModelVariant("delay +2", delay=2)]
     for g in (0.7, 1.4):
         for d in (short, 2):

@@ -23,8 +23,8 @@ the negative real axis has no such equivalent; its family refuses ``time``.
 
 The nominal may also be a :class:`~torchrl_pc.plants.NonlinearPlant`: its members scale
 the actuator's gain around the operating point and the time constants of the balances
-(:mod:`~torchrl_pc.plants.nonlinear_family`), each a nonlinear plant of its own;
-``delay`` is refused there (dead time on a nonlinear plant is not built).
+and delay the inputs (:mod:`~torchrl_pc.plants.nonlinear_family`), each a nonlinear
+plant of its own.
 
 :meth:`PlantFamily.matrices` builds the members' ``A, B, C, D`` as ``[N, n_x, n_x]``
 (and so on) tensors for one batched step; every member has the same padded state:
@@ -140,13 +140,6 @@ class PlantFamily:
         n_u = nominal.n_u
         self.nominal, self.where = nominal, where
         self.nonlinear = isinstance(nominal, NonlinearPlant)
-        if self.nonlinear and delay is not None:
-            raise ValidationError(
-                f"{where}.delay={delay!r}: dead time on the nonlinear plant {nominal.name!r} "
-                f"is not built; draw {where}.gain and {where}.time (the actuator's gain and "
-                f"the process's time constants; with preset=robust add {where}.delay=null), "
-                "or write the dead time into the model"
-            )
         self.gain = _ranges("gain", gain, n_u, integer=False, where=where)
         self.delay = _ranges("delay", delay, n_u, integer=True, where=where)
         t = _ranges("time", time, 1, integer=False, where=where)
@@ -250,12 +243,8 @@ class PlantFamily:
         d = self.nominal_delay if delay is None else delay
         p = self.check_params(g, time, d, padded=False)
         if self.nonlinear:
-            if (p["delay"] != 0).any():
-                raise ValidationError(
-                    f"delay={p['delay'][0].tolist()}: dead time on the nonlinear plant "
-                    f"{self.nominal.name!r} is not built"
-                )
-            return member_plant(self.nominal, gain=p["gain"][0], time=float(p["time"][0]))
+            return member_plant(self.nominal, gain=p["gain"][0], time=float(p["time"][0]),
+                                delay=p["delay"][0].tolist())  # fmt: skip
         A, B, C, D = (m[0].numpy() for m in self.core_matrices(p["gain"], p["time"]))
         base = self.nominal
         box = lambda b: None if b is None else (b.low.tolist(), b.high.tolist())  # noqa: E731

@@ -88,6 +88,9 @@ class NonlinearPlant:
         (:meth:`check_substeps`); ``"auto"`` (default): the fewest of
         :data:`~torchrl_pc.plants.integration.AUTO_SUBSTEPS` that pass that check, so a
         step costs no more ``f`` calls than the stated accuracy needs.
+    input_delay : int or list of int, optional
+        Dead time in samples, one for every input or one per input (default none): input
+        ``j`` enters the balances ``d_j`` samples after it is given.
     compile : bool
         Integrate :meth:`step` through ``torch.compile`` (default False): one fused kernel
         per sample instead of ``4 x substeps`` calls of ``f``, the same states to rounding
@@ -136,6 +139,7 @@ class NonlinearPlant:
         dt: float,
         substeps: int | str = "auto",
         compile: bool = False,
+        input_delay=None,
         u_bounds,
         y_bounds,
         x_scale=None,
@@ -146,7 +150,8 @@ class NonlinearPlant:
     ):
         self._args = {
             "f": f, "h": h, "x_op": x_op, "u_op": u_op, "dt": dt, "substeps": substeps,
-            "compile": compile, "u_bounds": u_bounds, "y_bounds": y_bounds,
+            "compile": compile, "input_delay": input_delay, "u_bounds": u_bounds,
+            "y_bounds": y_bounds,
             "x_scale": x_scale, "name": name, "time_unit": time_unit, "u_labels": u_labels,
             "y_labels": y_labels,
         }  # fmt: skip
@@ -192,8 +197,9 @@ class NonlinearPlant:
         self.u_labels = _labels("u_labels", u_labels, self.n_u, "u")
         self.y_labels = _labels("y_labels", y_labels, self.n_y, "y")
         self.operating_point = OperatingPoint(x0, u0, y0)
-        #: Input dead time in samples, per input (none: the balances carry their own lags).
-        self.input_delay = [0] * self.n_u
+        #: Input dead time in samples, per input: input ``j`` enters the balances ``d_j``
+        #: samples after it is given (held by who steps the plant: the env, simulate).
+        self.input_delay = _delays(input_delay, self.n_u)
         self.n_integrators = 0
         if substeps == "auto":
             self.substeps = fewest_substeps(self)
@@ -236,10 +242,10 @@ class NonlinearPlant:
     def replace(self, **changes) -> "NonlinearPlant":
         """A copy with some constructor arguments changed (validated like a new plant):
         ``f``, ``u_bounds``, ``y_bounds``, ``name``, ``u_labels``, ``y_labels``,
-        ``substeps``, ``compile``, ``time_unit``, ``x_scale``; :attr:`source` is kept. The
-        operating point stays: a new ``f`` must rest there too."""
+        ``substeps``, ``compile``, ``time_unit``, ``x_scale``, ``input_delay``;
+        :attr:`source` is kept. The operating point stays: a new ``f`` must rest there."""
         allowed = {"f", "u_bounds", "y_bounds", "name", "u_labels", "y_labels", "substeps",
-                   "compile", "time_unit", "x_scale"}  # fmt: skip
+                   "compile", "time_unit", "x_scale", "input_delay"}  # fmt: skip
         unknown = set(changes) - allowed
         if unknown:
             raise ValidationError(
@@ -294,7 +300,11 @@ class NonlinearPlant:
         -------
         x : tensor ``[..., T, n_x]`` (the state at each sample, before its input)
         y : tensor ``[..., T, n_y]``
+
+        With :attr:`input_delay`, input ``j`` enters ``d_j`` samples late, the operating
+        point's input before it.
         """
+        u = _delayed(torch.as_tensor(u, dtype=_F64), self.input_delay, self.operating_point.u)
         return rollout(self.step, u, self.operating_point.x if x0 is None else x0)
 
     def check_substeps(self, *, samples: int = 20, tol: float = 1e-6) -> float:
@@ -306,24 +316,10 @@ class NonlinearPlant:
 
     # ------------------------------------------------------------------ rest points
     def steady_state(self, u, x_guess=None) -> tuple[torch.Tensor, torch.Tensor]:
-        """The rest state under a constant input: ``f(x, u) = 0``, solved by Newton from
-        ``x_guess`` (default: from the operating point's state, by continuation).
-
-        Parameters
-        ----------
-        u : tensor ``[..., n_u]``
-        x_guess : tensor ``[..., n_x]``, optional
-
-        Returns
-        -------
-        x_ss : tensor ``[..., n_x]``
-        y_ss : tensor ``[..., n_y]``
-
-        Raises
-        ------
-        ValueError
-            Where Newton finds no rest point (naming the inputs).
-        """
+        """The rest state ``x_ss [..., n_x]`` and output ``y_ss [..., n_y]`` under constant
+        inputs ``u [..., n_u]``: ``f(x, u) = 0``, solved by Newton from ``x_guess [..., n_x]``
+        (default: from the operating point's state, by continuation); a ``ValueError``
+        naming the inputs where Newton finds no rest point."""
         return self.rest_points.steady_state(u, x_guess)
 
     def steady_output(self, u) -> torch.Tensor:
@@ -418,6 +414,8 @@ class NonlinearPlant:
             u_labels=self.u_labels,
             y_labels=self.y_labels,
         )
+        if any(self.input_delay):  # the dead time as the LTI model's register
+            lin = lin.with_input_delay(self.input_delay)
         lin.operating_point = OperatingPoint(x0.clone(), u0.clone(), y0.clone())
         return lin
 
@@ -456,7 +454,8 @@ class NonlinearPlant:
         op = self.operating_point
         return (
             f"NonlinearPlant({self.name!r}, n_x={self.n_x}, n_u={self.n_u}, n_y={self.n_y}, "
-            f"dt={self.dt}, substeps={self.substeps}, x_op={op.x.tolist()}, "
+            f"dt={self.dt}, substeps={self.substeps}, input_delay={self.input_delay}, "
+            f"x_op={op.x.tolist()}, "
             f"u_op={op.u.tolist()}, u_bounds={self.u_bounds}, y_bounds={self.y_bounds})"
         )
 
@@ -469,6 +468,29 @@ class _Measured:
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         return x[..., self.idx]
+
+
+def _delays(delay, n_u: int) -> list[int]:
+    """``input_delay`` as one integer >= 0 per input (None: no dead time)."""
+    d = [0] * n_u if delay is None else [delay] * n_u if isinstance(delay, int) else list(delay)
+    if len(d) != n_u or any(isinstance(k, bool) or not isinstance(k, int) or k < 0 for k in d):
+        raise ValidationError(
+            f"input_delay={delay!r}: give one integer >= 0 (samples) or one per input ({n_u})"
+        )
+    return d
+
+
+def _delayed(u: torch.Tensor, delay: list[int], u_before: torch.Tensor) -> torch.Tensor:
+    """Inputs ``u [..., T, n_u]`` as they enter the balances: input ``j`` ``delay[j]``
+    samples late, ``u_before`` until then."""
+    if not any(delay):
+        return u
+    cols = []
+    for j, d in enumerate(delay):
+        col = u[..., j]
+        pad = u_before[j].expand(*col.shape[:-1], min(d, col.shape[-1]))
+        cols.append(torch.cat([pad, col[..., : col.shape[-1] - d]], -1) if d else col)
+    return torch.stack(cols, -1)
 
 
 def _checked_model(f, h, x, u, name: str):

@@ -4,20 +4,22 @@ A :class:`~torchrl_pc.plants.family.PlantFamily` of a
 :class:`~torchrl_pc.plants.nonlinear.NonlinearPlant` varies the balances the way it varies
 an LTI plant, in the terms a nonlinear model keeps:
 
-========  =========================================================================
-``gain``  input ``j`` acts as ``u_op_j + g_j (u_j - u_op_j)``: the actuator's gain around
-          the operating point off by ``g_j`` (a valve characteristic or a heat-transfer
-          coefficient the model has wrong); the operating point stays a rest point, the
-          local gain of input ``j`` there scales by ``g_j``, and every other rest point
-          needs a different input
-``time``  ``dx/dt = f(x, u) / k``: every time constant of the process times ``k`` (a
-          slower or faster process), its rest points unchanged
-========  =========================================================================
+========== ========================================================================
+``gain``   input ``j`` acts as ``u_op_j + g_j (u_j - u_op_j)``: the actuator's gain around
+           the operating point off by ``g_j`` (a valve characteristic or a heat-transfer
+           coefficient the model has wrong); the operating point stays a rest point, the
+           local gain of input ``j`` there scales by ``g_j``, and every other rest point
+           needs a different input
+``time``   ``dx/dt = f(x, u) / k``: every time constant of the process times ``k`` (a
+           slower or faster process), its rest points unchanged
+``delay``  input ``j`` enters the balances ``d_j`` samples after it is given
+           (:attr:`~torchrl_pc.plants.NonlinearPlant.input_delay`: a transport lag the
+           model left out)
+========== ========================================================================
 
-Both keep the member a :class:`NonlinearPlant` of its own (:func:`member_plant`), so
+Each keeps the member a :class:`NonlinearPlant` of its own (:func:`member_plant`), so
 everything that runs on the model runs on a member: rest points, linearisation, the
-NMPC oracle given the true plant. Dead time (``delay``) is not built for a nonlinear plant:
-its family refuses the range by name.
+NMPC oracle given the true plant.
 
 Examples
 --------
@@ -62,16 +64,21 @@ class ScaledModel:
         return self.f(x, torch.addcmul(self.u_op, self.gain, u - self.u_op)) / self.time
 
 
-def member_plant(plant, *, gain, time: float = 1.0):
-    """The member of ``plant``'s family with input gain scales ``gain`` ``[n_u]`` and time
-    scale ``time``: a :class:`~torchrl_pc.plants.nonlinear.NonlinearPlant` with the same
-    operating point, bounds, name and labels, its own ``substeps`` (``"auto"``: a faster
-    member integrates with more) and no :attr:`source` (a run rebuilds the model, not a
-    member)."""
+def member_plant(plant, *, gain, time: float = 1.0, delay=None):
+    """The member of ``plant``'s family with input gain scales ``gain`` ``[n_u]``, time
+    scale ``time`` and dead time ``delay`` (samples per input; default the model's): a
+    :class:`~torchrl_pc.plants.nonlinear.NonlinearPlant` with the same operating point,
+    bounds, name and labels, its own ``substeps`` (``"auto"``: a faster member integrates
+    with more) and no :attr:`source` (a run rebuilds the model, not a member)."""
     g = torch.as_tensor(gain, dtype=_F64).reshape(plant.n_u)
+    delay = plant.input_delay if delay is None else [int(d) for d in delay]
+    if bool((g == 1).all()) and float(time) == 1.0:  # the model's balances, delayed
+        out = plant.replace(input_delay=delay)
+        out.source = None
+        return out
     f = ScaledModel(plant.f, plant.operating_point.u, g, float(time))
     try:
-        out = plant.replace(f=f, substeps="auto")
+        out = plant.replace(f=f, substeps="auto", input_delay=delay)
     except ValidationError as err:
         raise ValidationError(
             f"the member of plant {plant.name!r} with input gain x{g.tolist()} and time "

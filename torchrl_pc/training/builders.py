@@ -80,25 +80,20 @@ def make_plant_from_config(cfg: PlantConfig | Mapping) -> LTIPlant:
     source = next(f"plant.{k}" for k in ("tf", "ss", "model", "name") if getattr(cfg, k))
     _check_gain(plant, source)
     delay = _delay_samples(cfg, plant)
-    if any(delay):
+    if any(delay) and isinstance(plant, NonlinearPlant):  # the inputs enter late
+        plant = plant.replace(input_delay=delay)
+    elif any(delay):
         plant = plant.with_input_delay(delay)
     return plant
 
 
 def _refuse_lti_edits(plant: NonlinearPlant, cfg: PlantConfig) -> None:
-    """The keys that edit an LTI model, refused on a nonlinear plant, naming each."""
-    unsupported = {
-        "plant.gain_scale": cfg.gain_scale != 1.0,
-        "plant.delay": any(cfg.delay) if isinstance(cfg.delay, (list, tuple)) else cfg.delay,
-        "plant.dead_time": cfg.dead_time is not None,
-    }
-    bad = [k for k, v in unsupported.items() if v]
-    if bad:
+    """``plant.gain_scale`` (it scales an LTI model's matrices), refused on a nonlinear plant."""
+    if cfg.gain_scale != 1.0:
         raise ValidationError(
-            f"{', '.join(bad)}: not supported for the nonlinear plant {plant.name!r} yet "
-            "(they edit an LTI model: scale its gain, add dead time); write them into the "
-            "model's balances (plant.model, plant.kwargs) instead (plant.family.gain and "
-            "plant.family.time do draw a nonlinear plant's family)"
+            f"plant.gain_scale: not supported for the nonlinear plant {plant.name!r} (it "
+            "scales an LTI model's B and D); write the gain into the model's balances "
+            "(plant.model, plant.kwargs), or draw the actuator's gain with plant.family.gain"
         )
 
 
