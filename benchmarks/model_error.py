@@ -16,10 +16,10 @@ per variant, the median over seeds of each controller's median IAE, its worst IA
 least settled fraction and the limit-cycling episodes (summed over seeds), then the
 worst IAE over the grid, the nominal price of robustness and the training times.
 ``--jobs 2`` trains two runs at once (one torch thread each). On a nonlinear plant
-(``--plant cstr``) the family run draws gain and time only (``plant.family.delay=null``:
-dead time on a nonlinear plant is not built), the oracle is the NMPC given each true plant,
-and a variant whose true plant the fixed-step integrator cannot follow is left out, with
-why, in the notes.
+(``--plant cstr``) the oracle is the NMPC given each true plant, and a variant whose true
+plant the fixed-step integrator cannot follow is left out, with why, in the notes;
+``--family-gain 0.8 1.2`` narrows the family runs' gain range where preset=robust's
+reaches such plants.
 """
 
 from __future__ import annotations
@@ -50,11 +50,7 @@ def train_missing(plant: str, seeds, out: Path, jobs: int, frames=None, kinds=DE
     """Train every run of the study that this commit has not finished yet, ``jobs`` at a
     time (``frames``: a smaller budget than the recipe's, for a smoke run); a run of
     another commit is trained again (``provenance.reusable``)."""
-    from torchrl_pc.plants import NonlinearPlant, make_plant
-
-    common = [] if frames is None else [f"collector.total_frames={frames}"]
-    if isinstance(make_plant(plant), NonlinearPlant):  # no dead time on a nonlinear plant
-        common.append("plant.family.delay=null")
+    budget = [] if frames is None else [f"collector.total_frames={frames}"]
     todo = []
     for seed in seeds:
         for kind in kinds:
@@ -77,7 +73,7 @@ def train_missing(plant: str, seeds, out: Path, jobs: int, frames=None, kinds=DE
                             f"seed={seed}",
                             "logger.backend=none",
                             f"run_dir={run}",
-                            *common,
+                            *budget,
                         ],
                     )
                 )
