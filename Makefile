@@ -111,6 +111,8 @@ results: model-error ablations mutation
 		--max-wall 600 --out runs/results/catalogue_qt --results docs/results/catalogue_quadruple_tank.json
 	for p in cstr van_de_vusse; do $(PY) benchmarks/nonlinear.py --plant $$p \
 		--results docs/results/nonlinear_$$p.json || exit 1; done
+	$(PY) benchmarks/model_error.py --plant cstr --family-gain 0.8 1.2 \
+		--results docs/results/model_error_cstr.json
 	$(PY) benchmarks/compare_pcgym_task.py --seeds 0 1 2 --sb3-seeds 1 --budget 1200 \
 		--sb3-steps 50000 --eval-every 2000 --jobs 2 --results docs/results/pcgym_cstr_task.json
 	$(PY) benchmarks/compare_pcgym.py --results docs/results/compare_pcgym.json
