@@ -268,3 +268,21 @@ def test_hydra_full_error_shows_the_traceback_of_bad_input(tmp_path, monkeypatch
     with chdir(tmp_path), pytest.raises(ValidationError) as raised:
         recipe()
     assert str(raised.value) == "loss.gamma=1.0: must be in [0.0, 1.0)"
+
+
+def test_a_velocity_form_actor_takes_the_auto_history(make_cfg):
+    """``agent.max_move`` adds its move to u_(t-1): with ``env.observation=auto`` (the default)
+    the plant decides the history, so the config lets it through and the agent finds u_(t-1)
+    in the built env; with ``manual`` and no input history it is refused before the build."""
+    from torchrl_pc.agents import AgentConfig, make_agent
+    from torchrl_pc.plants import fopdt
+    from torchrl_pc.training.builders import make_environment
+
+    cfg = make_config(make_cfg("plant=fopdt", "agent.max_move=0.1"))
+    assert cfg.env.observation == "auto" and cfg.env.history_u == 0
+    env = make_environment(fopdt(), cfg.env, num_envs=2)
+    assert env.history_u >= 1  # raised by the plant's order and dead time
+    net = make_agent(env, AgentConfig(max_move=0.1)).actor_net
+    assert net.incremental and net.u_prev_index == env.observation_layout["u_history"].start
+    with pytest.raises(ValueError, match=r"agent.max_move=0.1 .* set env.history_u >= 1"):
+        make_config(make_cfg("agent.max_move=0.1", "env.observation=manual"))

@@ -528,7 +528,8 @@ class TrainConfig:
         )
         if c.trim and self.eval.trim_gain is None:
             raise ValidationError("collector.trim needs eval.trim_gain (the trim to collect with)")
-        if self.agent.max_move is not None and e.history_u < 1:
+        if self.agent.max_move is not None and e.observation == "manual" and e.history_u < 1:
+            # with observation=auto the history is known once the plant is: make_agent checks
             raise ValidationError(
                 f"agent.max_move={self.agent.max_move} (velocity-form actor) adds its move to "
                 "u_(t-1): the env must observe it, set env.history_u >= 1"
