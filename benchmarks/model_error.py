@@ -172,7 +172,10 @@ def table(results: dict, seeds: list[int], kinds=DEFAULT_KINDS) -> dict:
         worst = max(base[v][c]["worst_iae"] for v in variants)
         settled = min(base[v][c]["frac_settled"] for v in variants)
         notes.append(f"{c}: worst IAE over the grid {worst:.3g}, least settled {settled:.2f}")
-    notes += [f"not run, {v}: {why}" for v, why in results.get("skipped", {}).items()]
+    by_reason: dict[str, list[str]] = {}  # the variants one failure skips, named once
+    for v, why in results.get("skipped", {}).items():
+        by_reason.setdefault(why, []).append(v)
+    notes += [f"not run ({'; '.join(vs)}): {why}" for why, vs in by_reason.items()]
     return {"columns": ["variant", *names], "rows": rows, "notes": notes}
 
 

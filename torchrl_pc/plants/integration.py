@@ -64,7 +64,8 @@ def halving_error(plant, *, samples: int = 20, tol: float = 1e-6) -> float:
             raise ValidationError(
                 f"plant {plant.name!r}: the simulation diverged to non-finite states within "
                 f"{t + 1} samples of a constant input at a corner of {plant.u_bounds} "
-                f"(plant.substeps={plant.substeps}); raise plant.substeps or check f"
+                f"(plant.substeps={plant.substeps}); raise plant.substeps or check the "
+                "dynamics f(x, u)"
             )
         worst = max(worst, float(((x_a - x_b).abs() / plant.x_scale).max()))
     if worst > tol:
@@ -91,7 +92,8 @@ def fewest_substeps(plant) -> int:
         f"plant {plant.name!r}: substeps='auto' found no RK4 step fine enough: with "
         f"{AUTO_SUBSTEPS[-1]} substeps a sample halving the step still moves the states "
         "more than 1e-6 of their scale (or the simulation diverges) at a corner of "
-        f"{plant.u_bounds}; give plant.substeps explicitly, a shorter dt, or check f"
+        f"{plant.u_bounds}; give plant.substeps explicitly, a shorter dt, or check the "
+        "dynamics f(x, u)"
     )
 
 
