@@ -26,12 +26,12 @@ Examples
 >>> import torch
 >>> from torchrl_pc.plants import cstr
 >>> plant = cstr()
->>> true = member_plant(plant, gain=[1.4], time=0.6)
+>>> true = member_plant(plant, gain=[1.2], time=0.6)
 >>> bool(torch.equal(true.operating_point.x, plant.operating_point.x))  # the same rest point
 True
->>> ratio = true.linear.dc_gain / plant.linear.dc_gain  # the local gain there, times 1.4
+>>> ratio = true.linear.dc_gain / plant.linear.dc_gain  # the local gain there, times 1.2
 >>> round(float(ratio), 6)
-1.4
+1.2
 """
 
 from __future__ import annotations
