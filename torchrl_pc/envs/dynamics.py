@@ -168,7 +168,30 @@ class NonlinearDynamics:
     def load_state_tensors(self, state: dict) -> None: ...
 
 
-class NonlinearFamilyDynamics(NonlinearDynamics):
+class _DrawnMembers:
+    """What both family dynamics keep of their rows' members: each row's drawn (or fixed)
+    parameters, given to the env as tensordict entries, and the tensors ``KEYS`` a
+    checkpoint holds. Needs ``family``, ``fixed``, ``device`` and ``KEYS``."""
+
+    def _drawn(self, idx: torch.Tensor, generator: torch.Generator) -> dict:
+        """The parameters of rows ``idx``'s new members: the fixed ones, or drawn."""
+        if self.fixed is not None:
+            return {k: v[idx.cpu()] for k, v in self.fixed.items()}
+        return self.family.sample(idx.numel(), generator)
+
+    def params(self) -> dict:
+        """The drawn parameters, entries of the env's tensordict (never observed)."""
+        return {"plant_gain": self.gain, "plant_time": self.time, "plant_delay": self.delay}
+
+    def state_tensors(self) -> dict:
+        return {f"member_{k}": getattr(self, k).clone() for k in self.KEYS}
+
+    def load_state_tensors(self, state: dict) -> None:
+        for k in self.KEYS:
+            setattr(self, k, state[f"member_{k}"].clone().to(self.device))
+
+
+class NonlinearFamilyDynamics(_DrawnMembers, NonlinearDynamics):
     """The N copies' own members of a nonlinear plant's family, one row each (drawn again
     at each reset of a row): one batched RK4 step of the balances with each row's input
     gain ``gain [N, n_u]`` and time scale ``time [N, 1]``
@@ -184,7 +207,7 @@ class NonlinearFamilyDynamics(NonlinearDynamics):
 
     def __init__(self, family: PlantFamily, n: int, device="cpu", fixed=None):
         super().__init__(family.nominal, device, max_delay=family.max_delay)
-        self.family, self.fixed = family, fixed
+        self.family, self.fixed, self.device = family, fixed, device
         self.substeps = family.substeps
         self.u_op = family.nominal.operating_point.u
         for k, v in (family.nominal_params(n) if fixed is None else fixed).items():
@@ -202,10 +225,7 @@ class NonlinearFamilyDynamics(NonlinearDynamics):
 
     def redraw(self, idx: torch.Tensor, generator: torch.Generator) -> None:
         """New members for rows ``idx``."""
-        if self.fixed is not None:
-            params = {k: v[idx] for k, v in self.fixed.items()}
-        else:
-            params = self.family.sample(idx.numel(), generator)
+        params = self._drawn(idx, generator)
         for k in self.KEYS:
             t = getattr(self, k).clone()
             t[idx] = params[k]
@@ -215,24 +235,13 @@ class NonlinearFamilyDynamics(NonlinearDynamics):
         f = ScaledModel(self.plant.f, self.u_op, self.gain, self.time)
         return rk4(f, x, u, self.plant.dt, self.substeps)
 
-    def params(self) -> dict:
-        """The drawn parameters, entries of the env's tensordict (never observed)."""
-        return {"plant_gain": self.gain, "plant_time": self.time, "plant_delay": self.delay}
-
-    def state_tensors(self) -> dict:
-        return {f"member_{k}": getattr(self, k).clone() for k in self.KEYS}
-
-    def load_state_tensors(self, state: dict) -> None:
-        for k in self.KEYS:
-            setattr(self, k, state[f"member_{k}"].clone())
-
 
 def _rowmul(v: torch.Tensor, m: torch.Tensor) -> torch.Tensor:
     """Row ``i`` of ``v [N, a]`` times its own matrix ``m[i] [a, b]``: ``[N, b]``."""
     return torch.bmm(v.unsqueeze(1), m).squeeze(1)
 
 
-class FamilyDynamics:
+class FamilyDynamics(_DrawnMembers):
     """The N copies' own plants of a family env, one row each (``PlantFamily`` members,
     drawn again at each reset of a row).
 
@@ -300,24 +309,9 @@ class FamilyDynamics:
             y = y + _rowmul(u0, self.Dc_T[idx])
         return x0, u0, y
 
-    def params(self) -> dict:
-        """The drawn parameters, entries of the env's tensordict (never observed)."""
-        return {"plant_gain": self.gain, "plant_time": self.time, "plant_delay": self.delay}
-
-    def state_tensors(self) -> dict:
-        return {f"member_{k}": getattr(self, k).clone() for k in self.KEYS}
-
-    def load_state_tensors(self, state: dict) -> None:
-        for k in self.KEYS:
-            setattr(self, k, state[f"member_{k}"].clone().to(self.device))
-
     def redraw(self, idx: torch.Tensor, generator: torch.Generator) -> None:
         """New members for rows ``idx`` (the parameters replaced, the matrices written)."""
-        if self.fixed is not None:
-            params = {k: v[idx.cpu()] for k, v in self.fixed.items()}
-        else:
-            params = self.family.sample(idx.numel(), generator)
-        new = self._build(params)
+        new = self._build(self._drawn(idx, generator))
         for k in self.KEYS:
             t = getattr(self, k)
             if k in self.PARAMS:
