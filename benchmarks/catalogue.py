@@ -32,7 +32,8 @@ import statistics
 import sys
 from pathlib import Path
 
-from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
+from torchrl_pc.baselines import MPCController
+from torchrl_pc.baselines.operating_point import linear_pi
 from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
 from torchrl_pc.evaluation.estimators import estimator_baselines
 from torchrl_pc.evaluation.report import deployed_controller
@@ -57,11 +58,10 @@ def evaluate(run_dir: Path) -> dict:
     record = RunRecord.read(run_dir)
     summary, plant = record.summary, record.plant
     horizon = 10 if plant.name in PAPER_PLANTS else mpc_horizon_for(plant)
-    decouple = plant.n_y == 1 or not diagonal_pairing_ok(plant)
     ctrls = {
         # The deployed controller: the policy inside the run's trim (auto: load-rejecting).
         "ddpg": deployed_controller(run_dir),
-        "pi": PIController(plant, tuning="simc", decouple=decouple),
+        "pi": linear_pi(plant),
         "mpc": MPCController(plant, horizon=horizon),
     }
     sc = scenarios_for(plant)

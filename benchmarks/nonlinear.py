@@ -33,9 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from provenance import write_results  # noqa: E402  (benchmarks/provenance.py)
 
-from torchrl_pc.baselines import PIController  # noqa: E402
 from torchrl_pc.baselines.nmpc import NMPCController  # noqa: E402
-from torchrl_pc.baselines.operating_point import linear_mpc, on_plant  # noqa: E402
+from torchrl_pc.baselines.operating_point import linear_mpc, linear_pi  # noqa: E402
 from torchrl_pc.evaluation.criterion import criterion_for, mpc_horizon_for  # noqa: E402
 from torchrl_pc.evaluation.report import deployed_controller  # noqa: E402
 from torchrl_pc.plants import make_plant  # noqa: E402
@@ -125,7 +124,7 @@ def main() -> None:
     rows = {}
     t0 = time.perf_counter()
     for name, ctrl in (
-        ("PI (SIMC), linearised", on_plant(lambda m: PIController(m, tuning="simc"), plant)),
+        ("PI (SIMC), linearised", linear_pi(plant)),
         (f"MPC + KF (N={horizon}), linearised", linear_mpc(plant, horizon=horizon)),
         (
             f"NMPC, true model (N={horizon}, oracle)",

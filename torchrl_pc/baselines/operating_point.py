@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import torch
 
+from torchrl_pc.baselines.pi import PIController, diagonal_pairing_ok
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.plants.nonlinear import NonlinearPlant
 
-__all__ = ["AtOperatingPoint", "design_model", "on_plant", "unwrap", "linear_mpc"]
+__all__ = ["AtOperatingPoint", "design_model", "on_plant", "unwrap", "linear_mpc", "linear_pi"]
 
 
 def design_model(plant) -> LTIPlant:
@@ -95,3 +96,26 @@ def linear_mpc(plant, **kwargs):
 
     scaled = isinstance(plant, NonlinearPlant)
     return on_plant(lambda model: MPCController(model, scaled=scaled, **kwargs), plant)
+
+
+def linear_pi(plant, **kwargs):
+    """The SIMC PI of ``plant`` as an engineer deploys it (``kwargs`` as
+    :class:`~torchrl_pc.baselines.pi.PIController`'s, ``tuning="simc"``): on a square
+    MIMO plant decentralised on the diagonal pairing where the steady-state RGA allows it
+    (:func:`~torchrl_pc.baselines.pi.diagonal_pairing_ok`), else on the static decoupler
+    ``G(1)^-1``, unless ``decouple`` is given; on a nonlinear plant designed on its
+    linearisation and run at the operating point.
+
+    A static decoupler does not decouple the transients: on the quadruple tank (RGA 1.4 on
+    the diagonal) the decoupled SIMC loops chatter between the pump limits on the
+    criterion's wide steps, where the diagonal pairing settles them.
+
+    Examples
+    --------
+    >>> from torchrl_pc.plants import quadruple_tank, quadruple_tank_nmp
+    >>> linear_pi(quadruple_tank()).decoupled, linear_pi(quadruple_tank_nmp()).decoupled
+    (False, True)
+    """
+    if "decouple" not in kwargs:
+        kwargs["decouple"] = plant.n_y == 1 or not diagonal_pairing_ok(design_model(plant))
+    return on_plant(lambda model: PIController(model, tuning="simc", **kwargs), plant)

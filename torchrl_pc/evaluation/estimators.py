@@ -40,8 +40,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from torchrl_pc.baselines import MPCController, PIController, diagonal_pairing_ok
-from torchrl_pc.baselines.operating_point import design_model, linear_mpc, on_plant, unwrap
+from torchrl_pc.baselines import MPCController, PIController
+from torchrl_pc.baselines.operating_point import linear_mpc, linear_pi, unwrap
 from torchrl_pc.plants.lti import LTIPlant
 
 __all__ = [
@@ -124,10 +124,7 @@ def tune_pi_filter(plant: LTIPlant, scenario, *, taus=FILTER_TAUS) -> float:
 
 
 def _pi(plant: LTIPlant, filter_tau: float) -> PIController:
-    decouple = plant.n_y == 1 or not diagonal_pairing_ok(design_model(plant))
-    return on_plant(
-        lambda m: PIController(m, tuning="simc", decouple=decouple, filter_tau=filter_tau), plant
-    )
+    return linear_pi(plant, filter_tau=filter_tau)
 
 
 def estimator_baselines(plant: LTIPlant, scenario, *, horizon: int) -> dict:

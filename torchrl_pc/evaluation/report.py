@@ -29,7 +29,6 @@ from torchrl_pc.baselines import (
     DeadbeatController,
     MPCController,
     PIController,
-    diagonal_pairing_ok,
 )
 from torchrl_pc.evaluation.criterion import PAPER_PLANTS, mpc_horizon_for
 from torchrl_pc.evaluation.estimators import describe_tuning, estimator_baselines
@@ -42,7 +41,13 @@ from torchrl_pc.evaluation.model_error import (
 from torchrl_pc.evaluation.plots import new_figure, plot_responses
 from torchrl_pc.evaluation.scenarios import run_scenario, scenarios_for
 from torchrl_pc.baselines.nmpc import NMPCController
-from torchrl_pc.baselines.operating_point import design_model, linear_mpc, on_plant, unwrap
+from torchrl_pc.baselines.operating_point import (
+    design_model,
+    linear_mpc,
+    linear_pi,
+    on_plant,
+    unwrap,
+)
 from torchrl_pc.plants.lti import LTIPlant
 from torchrl_pc.plants.nonlinear import NonlinearPlant
 from torchrl_pc.run_record import POLICY_FILE, RunRecord
@@ -157,12 +162,9 @@ def controllers_for(
         ctrls["ddpg + trim"] = _inside_trim(policy, trim, layout, plant)
     if plant.name in PAPER_PLANTS or pi_lambda is not None:
         ctrls[f"PI (IMC, lambda={lam:g})"] = on_plant(lambda m: PIController(m, lam), plant)
-    decouple = plant.n_y == 1 or not diagonal_pairing_ok(design_model(plant))
     ctrls.update(
         {
-            "PI (SIMC)": on_plant(
-                lambda m: PIController(m, tuning="simc", decouple=decouple), plant
-            ),
+            "PI (SIMC)": linear_pi(plant),
             f"MPC (N={mpc_horizon})": linear_mpc(plant, horizon=mpc_horizon),
         }
     )
