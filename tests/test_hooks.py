@@ -2,10 +2,20 @@
 outside stops it and resumes with its own state, and a checkpoint of the previous layout
 resumes to the same numbers."""
 
+import json
+import os
+import signal
+
 import pytest
 import torch
 
-from torchrl_pc.training import TrainingRun, load_checkpoint, make_config, train
+from torchrl_pc.training import (
+    TrainingInterrupted,
+    TrainingRun,
+    load_checkpoint,
+    make_config,
+    train,
+)
 from torchrl_pc.training.checkpoint import upgrade_checkpoint
 from torchrl_pc.training.collection import Collection
 from torchrl_pc.training.hooks import STAGES, Hook, Hooks
@@ -82,6 +92,42 @@ def test_a_hook_from_outside_stops_the_run_and_resumes_with_its_state(tmp_path):
         hooks=[again],
     )
     assert (r["stop_reason"], r["total_frames"], again.evals) == ("enough_evaluations", 3072, 3)
+
+
+class SignalAtEval(Hook):
+    """Sends ``sig`` to this very process at the first evaluation, as a kill from outside."""
+
+    name = "signal_at_eval"
+
+    def __init__(self, sig):
+        self.sig = sig
+
+    def on_evaluate(self, run, result):
+        os.kill(os.getpid(), self.sig)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_saves_the_run_and_stops_its_caller_too(tmp_path, sig):
+    """A caller that trains run after run (a benchmark's seeds) must stop at a signal, not
+    record the interrupted run as done and go on to the next: ``train`` saves, then raises
+    TrainingInterrupted (a KeyboardInterrupt, which ``except Exception`` does not catch)."""
+    done = []
+    with pytest.raises(TrainingInterrupted) as stop:
+        for seed in (0, 1):
+            try:
+                s = train(_cfg(seed=seed), tmp_path / str(seed), progress=False,
+                          hooks=[SignalAtEval(sig)])  # fmt: skip
+            except Exception:  # a caller's error handling: the signal goes through it
+                continue
+            done.append(s)
+    assert done == [] and not (tmp_path / "1").exists()
+    assert stop.value.signal == signal.Signals(sig).name and stop.value.run_dir == tmp_path / "0"
+    assert isinstance(stop.value, KeyboardInterrupt)
+    on_disk = json.loads((tmp_path / "0" / "summary.json").read_text())
+    assert on_disk == stop.value.summary and on_disk["stop_reason"] == "interrupted"
+    assert load_checkpoint(tmp_path / "0")["counters"]["frames"] == on_disk["total_frames"]
+    assert on_disk["total_frames"] < _cfg()["collector"]["total_frames"]
 
 
 def test_two_hooks_of_one_name_are_refused():

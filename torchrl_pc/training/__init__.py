@@ -20,6 +20,7 @@ _LAZY = {
     "export_policy": "torchrl_pc.training.export",
     "load_policy": "torchrl_pc.run_record",
     "train": "torchrl_pc.training.loop",
+    "TrainingInterrupted": "torchrl_pc.training.loop",
     "compose_recipe": "torchrl_pc.training.recipe",
     "TrainingRun": "torchrl_pc.training.run",
     "Hook": "torchrl_pc.training.hooks",

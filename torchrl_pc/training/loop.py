@@ -10,9 +10,11 @@ evaluate the solved criterion every ``eval.every_frames``, checkpoint every
 uninterrupted run gives.
 
 Nothing is lost on a stop: SIGINT or SIGTERM ends the run after the current batch
-with a checkpoint and ``summary.json`` (``stop_reason: "interrupted"``), a second
-signal at once; a divergence or any other exception leaves the last periodic
-checkpoint and a ``summary.json`` naming the error.
+with a checkpoint and ``summary.json`` (``stop_reason: "interrupted"``), then raises
+:class:`TrainingInterrupted`, so a caller that trains several runs (a benchmark's seeds,
+re-learning's rounds) stops too instead of going on to the next; a second signal stops
+at once. A divergence or any other exception leaves the last periodic checkpoint and a
+``summary.json`` naming the error.
 """
 
 from __future__ import annotations
@@ -31,7 +33,24 @@ from torchrl_pc.training.hooks import EvalCallback, Hook
 from torchrl_pc.training.resume import frames_done, resume_dir, resumed_config
 from torchrl_pc.training.run import TrainingDiverged, TrainingRun
 
-__all__ = ["train"]
+__all__ = ["TrainingInterrupted", "train"]
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """A run stopped by SIGINT or SIGTERM, raised once its checkpoint, ``summary.json`` and
+    policy are written: ``summary`` (``stop_reason: "interrupted"``), ``run_dir`` (what
+    ``resume=`` continues) and ``signal`` (its name, e.g. ``"SIGTERM"``).
+
+    A :class:`KeyboardInterrupt`, as Ctrl-C is anywhere else in Python: an ``except
+    Exception`` around a run does not swallow it.
+    """
+
+    def __init__(self, summary: dict, run_dir: Path):
+        self.summary, self.run_dir, self.signal = summary, Path(run_dir), summary["signal"]
+        super().__init__(
+            f"interrupted by {self.signal} at {summary['total_frames']} frames; checkpoint "
+            f"saved in {self.run_dir} (resume={self.run_dir} continues it)"
+        )
 
 
 def train(
@@ -67,11 +86,13 @@ def train(
     -------
     dict
         The summary; ``stop_reason`` is ``solved``, ``total_frames``,
-        ``max_wall_time_s``, ``interrupted`` (then ``signal`` names the signal) or the
-        reason a hook's ``should_stop`` gave.
+        ``max_wall_time_s`` or the reason a hook's ``should_stop`` gave.
 
     Raises
     ------
+    TrainingInterrupted
+        SIGINT or SIGTERM stopped the run, after it saved (its ``summary`` says
+        ``stop_reason: "interrupted"`` and names the ``signal``).
     ValueError
         A bad config value, or a ``resume`` / ``init_from`` path that holds no
         readable checkpoint fitting this run.
@@ -121,8 +142,9 @@ def _loop(run: TrainingRun, *, progress: bool) -> dict:
             raise
         finally:
             bar.close()
-        interrupted = stop_reason == "interrupted"
-        return run.finish(stop_reason, signal=signals.signal_name if interrupted else None)
+        if stop_reason != "interrupted":
+            return run.finish(stop_reason)
+        raise TrainingInterrupted(run.finish(stop_reason, signal=signals.signal_name), run.run_dir)
 
 
 def _config(cfg, run_dir) -> TrainConfig:

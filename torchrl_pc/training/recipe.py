@@ -14,7 +14,7 @@ from omegaconf import OmegaConf
 
 from torchrl_pc.training.config import make_config
 from torchrl_pc.run_record import CONTROLLER_FILE, ONNX_FILE, POLICY_FILE
-from torchrl_pc.training.loop import train
+from torchrl_pc.training.loop import TrainingInterrupted, train
 from torchrl_pc.training.resume import resumable_keys, resumed_config
 from torchrl_pc.validation import ValidationError
 
@@ -109,13 +109,18 @@ def run_recipe(cfg) -> dict:
     else:
         cfg = make_config(cfg)
         run_dir = Path(cfg.run_dir) if cfg.run_dir else default_run_dir()
-    if cfg.relearn.model_based:  # online re-learning on an identified model
-        from torchrl_pc.training.relearn import relearn
+    try:
+        if cfg.relearn.model_based:  # online re-learning on an identified model
+            from torchrl_pc.training.relearn import relearn
 
-        summary = relearn(cfg, run_dir)
-        print(f"re-learned in {summary['plant_seconds']:g} {summary['time_unit']} of plant time")
-    else:
-        summary = train(cfg, run_dir)
+            summary = relearn(cfg, run_dir)
+            print(
+                f"re-learned in {summary['plant_seconds']:g} {summary['time_unit']} of plant time"
+            )
+        else:
+            summary = train(cfg, run_dir)
+    except TrainingInterrupted as stop:
+        _say_interrupted(stop, run_dir)
     print(json.dumps({k: summary[k] for k in ("solved", "wall_time_s", "frames", "updates")}))
     print(f"run directory: {run_dir}")
     print(f"summary:       {run_dir / 'summary.json'}")
@@ -123,12 +128,18 @@ def run_recipe(cfg) -> dict:
     print(f"policy:        {run_dir / POLICY_FILE}{onnx}")
     if (run_dir / CONTROLLER_FILE).is_file():
         print(f"controller:    {run_dir / CONTROLLER_FILE} (torchrl_pc.deploy.Controller)")
-    if summary["stop_reason"] == "interrupted":
-        name = summary["signal"]
-        print(
-            f"interrupted by {name} at {summary['total_frames']} frames; checkpoint saved. "
-            f"Resume with: {_command()} resume={run_dir}",
-            file=sys.stderr,
-        )
-        raise SystemExit(128 + int(getattr(signal, name)))
     return summary
+
+
+def _say_interrupted(stop: TrainingInterrupted, run_dir: Path):
+    """Say where the interrupted run is saved and how to go on; exit 128 + the signal."""
+    frames = stop.summary["total_frames"]
+    if stop.run_dir == run_dir:
+        hint = f"Resume with: {_command()} resume={run_dir}"
+    else:  # a run inside re-learning (a round's model): it resumes, re-learning does not
+        hint = f"re-learning has no resume: run the command again ({stop.run_dir} resumes alone)"
+    print(
+        f"interrupted by {stop.signal} at {frames} frames; checkpoint saved. {hint}",
+        file=sys.stderr,
+    )
+    raise SystemExit(128 + int(getattr(signal, stop.signal)))
