@@ -109,7 +109,7 @@ results: model-error ablations mutation
 	rm -rf runs/results/catalogue_qt
 	$(PY) benchmarks/catalogue.py --plants quadruple_tank quadruple_tank_nmp --seeds 0 1 2 \
 		--max-wall 600 --out runs/results/catalogue_qt --results docs/results/catalogue_quadruple_tank.json
-	for p in cstr van_de_vusse; do $(PY) benchmarks/nonlinear.py --plant $$p \
+	for p in cstr van_de_vusse four_tank; do $(PY) benchmarks/nonlinear.py --plant $$p \
 		--results docs/results/nonlinear_$$p.json || exit 1; done
 	$(PY) benchmarks/model_error.py --plant cstr --family-gain 0.8 1.2 \
 		--results docs/results/model_error_cstr.json
