@@ -236,7 +236,9 @@ def test_true_plant_and_unreachable_episodes_are_reported():
 
 def test_the_family_criterion_judges_the_nominal_plant_and_the_extremes():
     fam = PlantFamily(fopdt(), gain=(0.7, 1.4), delay=(-1, 2))
-    assert len(extreme_members(fam)) == 5  # the nominal and the 4 corners (no time range)
+    members = extreme_members(fam)  # no time range: the nominal, 4 corners, 2 gain ends,
+    assert len(members) == 10  # and the dead times 2, 4, 5 at the nominal gain
+    assert {"gain": [1.0], "time": 1.0, "delay": [4]} in members
     crit = FamilyCriterion(fam)
     env = crit.make_env(fam.nominal, history_u=5)
     res = crit.evaluate(MPCController(fopdt(), horizon=33), fam.nominal, env=env)

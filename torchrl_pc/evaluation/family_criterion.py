@@ -7,14 +7,20 @@ sustained oscillation (:func:`~torchrl_pc.evaluation.model_error.judged_criterio
 model-error table's rule): robust stability and offset-free tracking, the spec of a
 loop that must hold on all of them; how fast is the IAE's to say (a controller that
 holds on the whole family is slower on the nominal plant than one tuned to it alone).
-Up to seven members, in one batched env, varied the way the model-error grid
-(:func:`~torchrl_pc.evaluation.model_error.model_error_grid`) varies a plant:
+The members, in one batched env, are the variants of the model-error grid
+(:func:`~torchrl_pc.evaluation.model_error.model_error_grid`) that the family's ranges
+hold, at their ends:
 
 - the nominal plant;
 - the four corners of the gain and delay ranges, at the nominal time constants;
+- each end of the gain range alone, at the nominal dead time;
+- every dead time of the delay range (a few samples; on a MIMO plant the inputs' delays
+  stepped together), at the nominal gain;
 - the two ends of the time range, at the nominal gain and delay.
 
-An unset range stays nominal (repeated members are dropped).
+An unset range stays nominal (repeated members are dropped). The corners alone do not
+hold the rest: on the paper machine a loop that settles every episode at gain x1.4 and
+two samples more dead time limit-cycled at gain x1 and the same dead time.
 
 Episodes a member's bounded input cannot hold are left out of its criterion.
 *Solved*: every episode of every member settled.
@@ -54,6 +60,11 @@ def extreme_members(family: PlantFamily) -> list[dict]:
     1.4 1.0 2
     0.7 1.0 5
     0.7 1.0 2
+    1.4 1.0 3
+    0.7 1.0 3
+    1.0 1.0 2
+    1.0 1.0 4
+    1.0 1.0 5
     1.0 0.6 3
     1.0 1.6 3
     """
@@ -72,6 +83,12 @@ def extreme_members(family: PlantFamily) -> list[dict]:
                     "delay": [max(0, d + o[d_end]) for d, o in zip(d0, offs, strict=True)],
                 }
             )
+    for g_end in (1, 0):
+        out.append({**nominal, "gain": [float(g[g_end]) for g in gains]})
+    lo = [max(0, d + o[0]) for d, o in zip(d0, offs, strict=True)]
+    hi = [max(0, d + o[1]) for d, o in zip(d0, offs, strict=True)]
+    for k in range(max(h - lo_ for lo_, h in zip(lo, hi, strict=True)) + 1 if n_u else 0):
+        out.append({**nominal, "delay": [min(a + k, b) for a, b in zip(lo, hi, strict=True)]})
     out += [{**nominal, "time": float(t)} for t in (t_lo, t_hi)]
     unique = []
     for m in out:
