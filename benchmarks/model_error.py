@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -82,10 +83,17 @@ def train_missing(plant: str, seeds, out: Path, jobs: int, frames=None, kinds=DE
         batch, todo = todo[:jobs], todo[jobs:]
         quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
         procs = [subprocess.Popen(c, env=env, **quiet) for _, c in batch]
-        for p, (run, c) in zip(procs, batch, strict=True):
-            if p.wait() != 0:
-                raise SystemExit(f"training failed (run it alone to see why): {' '.join(c)}")
-            mark_trained(run)
+        try:
+            for p, (run, c) in zip(procs, batch, strict=True):
+                if p.wait() != 0:
+                    raise SystemExit(f"training failed (run it alone to see why): {' '.join(c)}")
+                mark_trained(run)
+        finally:  # stopped (a signal, a failed run): no training outlives the study
+            for p in procs:
+                if p.poll() is None:
+                    p.terminate()  # the recipe saves its checkpoint and exits
+            for p in procs:
+                p.wait()
 
 
 def evaluate(plant_name: str, seeds, out: Path, names=None, kinds=DEFAULT_KINDS) -> dict:
@@ -295,6 +303,8 @@ def main() -> None:
     )
     parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     args = parser.parse_args()
+    # SIGTERM (a kill, a cancelled job) unwinds like Ctrl-C, so the runs in training stop too
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     args.out.mkdir(parents=True, exist_ok=True)
     train_missing(args.plant, args.seeds, args.out, args.jobs, args.frames, args.kinds,
                   args.family_gain)  # fmt: skip

@@ -5,6 +5,7 @@ import json
 import runpy
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -259,6 +260,53 @@ def test_a_study_reuses_only_a_run_its_own_commit_trained(tmp_path, monkeypatch)
     (run / TRAINED_ON).write_text("0000000\n")
     assert not reusable(run)  # another commit's
     assert not reusable(tmp_path / "missing")
+
+
+@pytest.mark.slow
+def test_a_killed_study_stops_the_runs_it_is_training(tmp_path):
+    """SIGTERM to ``benchmarks/model_error.py`` (a kill, a cancelled job) stops the training
+    processes it started too: they save their checkpoints and exit with it, where before
+    they trained on, orphaned, beside the next study's runs."""
+    import os
+    import signal
+    import time
+
+    run = tmp_path / "paper_machine_nominal_s0"
+    study = subprocess.Popen(
+        [sys.executable, str(ROOT / "benchmarks" / "model_error.py"), "--plant",
+         "paper_machine", "--seeds", "0", "--kinds", "nominal", "--frames", "10000000",
+         "--jobs", "1", "--out", str(tmp_path)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+    def training() -> list[int]:  # the processes whose command line names the run
+        pids = []
+        for proc in Path("/proc").iterdir():
+            try:
+                if proc.name.isdigit() and str(run) in (proc / "cmdline").read_text():
+                    pids.append(int(proc.name))
+            except OSError:
+                continue
+        return pids
+
+    deadline = time.time() + 120
+
+    def rows() -> int:  # of the run's history.csv: the header, then one per batch
+        try:
+            return len((run / "history.csv").read_text().splitlines())
+        except OSError:
+            return 0
+
+    while rows() < 2:  # the first batch is in: the run is training
+        assert study.poll() is None and time.time() < deadline, study.communicate()[1][-3000:]
+        time.sleep(0.1)
+    (child,) = training()
+    study.send_signal(signal.SIGTERM)
+    assert study.wait(timeout=60) == 128 + signal.SIGTERM
+    assert training() == [], "a training process outlived the study"
+    assert (run / "checkpoint.pt").is_file()  # the run saved on its way out
+    with pytest.raises(ProcessLookupError):
+        os.kill(child, 0)
 
 
 def test_ci_time_reads_the_pytest_summary_of_a_ci_log():
