@@ -289,14 +289,13 @@ def test_a_killed_study_stops_the_runs_it_is_training(tmp_path):
                 continue
         return pids
 
-    deadline = time.time() + 120
-
     def rows() -> int:  # of the run's history.csv: the header, then one per batch
         try:
             return len((run / "history.csv").read_text().splitlines())
         except OSError:
             return 0
 
+    deadline = time.time() + 120
     while rows() < 2:  # the first batch is in: the run is training
         assert study.poll() is None and time.time() < deadline, study.communicate()[1][-3000:]
         time.sleep(0.1)
