@@ -3,10 +3,11 @@ would deploy (SIMC PI and MPC + Kalman filter designed on the linearisation at t
 operating point) and the NMPC oracle with the true model, on the same wide-range episodes.
 
 Run:  python benchmarks/nonlinear.py [--plant cstr] [--seeds 0 1 2] [--budget 600]
-      [--nmpc-iter 10] [--results docs/results/nonlinear_cstr.json]
+      [--nmpc-iter 10] [--set <hydra overrides>] [--results docs/results/nonlinear_cstr.json]
       python benchmarks/nonlinear.py --from <a recorded run's JSON> --results <file>
 
-Per seed: ``torchrl-pc train plant=<plant> seed=<s>`` (every other default), its wall time
+Per seed: ``torchrl-pc train plant=<plant> seed=<s>`` (every other default, or those
+``--set`` overrides: an alternative measured by the same harness), its wall time
 and frames to solved, and the deployed controller's (the actor inside its trim) mean IAE
 on the plant's solved-criterion episodes (``wide_range_scaled``: 11 setpoints across the
 outputs the input box holds, from its bottom, middle and top). The baselines run the same
@@ -105,6 +106,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--budget", type=float, default=600.0, help="seconds per training run")
     parser.add_argument("--nmpc-iter", type=int, default=10, help="L-BFGS-B iterations a step")
+    parser.add_argument("--set", nargs="*", default=[], help="extra hydra overrides")
     parser.add_argument("--results", type=Path, help="write a results file (docs/results/)")
     parser.add_argument(
         "--from", dest="source", type=Path,
@@ -146,7 +148,7 @@ def main() -> None:
             cfg = compose_recipe(
                 "ddpg_siso" if plant.n_y == 1 else "ddpg_mimo",
                 [f"plant={args.plant}", f"seed={seed}", "logger.backend=none",
-                 f"eval.max_wall_time_s={args.budget}"],
+                 f"eval.max_wall_time_s={args.budget}", *args.set],
             )  # fmt: skip
             s = train(cfg, Path(tmp) / "run", progress=False)
             res = crit.evaluate(deployed_controller(Path(tmp) / "run"), plant, **s["eval_env"])
