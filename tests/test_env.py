@@ -96,6 +96,24 @@ def test_reward_precision_slopes_the_band_and_leaves_the_outside():
     )
 
 
+def test_reward_units_box_scales_the_error_to_a_10_wide_box():
+    def rewards(units, y_bounds, u):
+        env = ProcessControlEnv(paper_machine(), batch_size=[3], settle_steps=0, epsilon=0.05,
+                                reward_units=units, y_bounds=y_bounds)  # fmt: skip
+        td = env.reset_to(torch.tensor([[5.0], [5.0], [2.0]]), torch.tensor([[5.0]] * 3))
+        return _step(env, td, u)["reward"].flatten().tolist()
+
+    # y = 0.6 y0 + 0.05 u: errors 0, 0.08 and -1.3 against the setpoint 5
+    u = [40.0, 41.6, 50.0]
+    assert rewards("output", (0.0, 20.0), u) == pytest.approx([5.0, -0.08, -1.3])
+    # a 20-wide box halves every error: 0.04 is inside the band of 0.05, -1.3 costs 0.65
+    assert rewards("box", (0.0, 20.0), u) == pytest.approx([5.0, 5.0, -0.65])
+    # on a 10-wide box the units agree exactly (the paper's eq (1))
+    assert rewards("box", (0.0, 10.0), u) == rewards("output", (0.0, 10.0), u)
+    with pytest.raises(ValueError, match=r"env.reward_units='tenths'.*'box', 'output'"):
+        ProcessControlEnv(paper_machine(), reward_units="tenths")
+
+
 def test_termination_after_settle_steps_and_truncation():
     env = ProcessControlEnv(
         paper_machine(), batch_size=[2], settle_steps=3, max_steps=10, epsilon=0.05, reward_c=7.0

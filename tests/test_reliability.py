@@ -182,21 +182,25 @@ def test_a_checkpoint_pins_its_observation_and_an_older_one_resumes(tmp_path):
     """The checkpoint's config records the histories its env was built with
     (``env.observation=manual``), so a resume rebuilds that env whatever ``auto`` gives in
     a later release; a checkpoint from before that (its config says ``auto``) resumes with
-    the histories its env state holds, and ``init_from`` such a run names them and the
-    overrides that rebuild them."""
+    the histories its env state holds (and one from before ``env.reward_units`` with eq (1)
+    in the output's units, as it was trained), and ``init_from`` such a run names them and
+    the overrides that rebuild them."""
     sopdt, short = {"name": "sopdt"}, {"total_frames": 1024}
     train(_cfg(plant=sopdt, collector=short), tmp_path / "run", progress=False)
     env = load_checkpoint(tmp_path / "run")["config"]["env"]
     assert (env["observation"], env["history_y"], env["history_u"]) == ("manual", 2, 4)
+    assert env["reward_units"] == "box"
     minimal = {"observation": "manual", "history_y": 1, "history_u": 3}
     old = tmp_path / "old"
     train(_cfg(plant=sopdt, env=minimal, collector=short), old, progress=False)
     ck = load_checkpoint(old)  # as an older release wrote it: `auto`, the minimal window
     ck["config"]["env"].update(observation="auto", history_y=0, history_u=0)
+    del ck["config"]["env"]["reward_units"]  # before the key: eq (1) in the output's units
     torch.save(ck, old / "checkpoint.pt")
     s = train(_cfg(plant=sopdt, resume=str(old), collector={"total_frames": 2048}), old,
               progress=False)  # fmt: skip
     assert s["total_frames"] == 2048 and s["eval_env"]["history_u"] == 3
+    assert s["eval_env"]["reward_units"] == "output"
     named = r"1 past outputs and 3 past inputs, this run's 2 and 4.*env.history_y=1 env.history_u=3"
     with pytest.raises(ValueError, match=named):
         train(_cfg(plant=sopdt, init_from=str(old)), tmp_path / "x", progress=False)

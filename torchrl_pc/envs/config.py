@@ -31,6 +31,11 @@ class EnvConfig:
     """In-band slope of eq (1) (0: eq 1 exactly, flat in the band)."""
     epsilon: float = 0.01
     """Band half-width of eq (1) (the journal's); flat inside, so it sets the offset left."""
+    reward_units: str = "box"
+    """Units of eq (1)'s error, so of ``epsilon`` and of its ``-sum_i |e_i|``: ``output``,
+    each output's own (the paper's, whose 0.01 and c = 5 are set on a 0-10 box); ``box``,
+    each error times 10 / its output box's width, the same share of the range on any plant
+    (on a 10-wide box exactly ``output``)."""
     reward_on: str = "measured"
     """Reward on the ``measured`` output or the ``noise_free`` one."""
     move_penalty: float = 0.0
@@ -81,6 +86,7 @@ class EnvConfig:
                 f"only, got env.reward={self.reward!r}"
             )
         check_range("env.epsilon", self.epsilon, low=0.0)
+        check_choice("env.reward_units", self.reward_units, ("box", "output"))
         check_choice("env.reward_on", self.reward_on, ("measured", "noise_free"))
         check_range("env.move_penalty", self.move_penalty, low=0.0)
         check_int("env.max_steps", self.max_steps, low=1)

@@ -177,8 +177,8 @@ class ProcessControlEnv(EnvBase):
 
     Keyword Arguments
     -----------------
-    reward, reward_c, epsilon, reward_precision, reward_on, move_penalty, max_steps, \
-settle_steps, setpoints, include_setpoint, include_error, history_y, history_u, \
+    reward, reward_c, epsilon, reward_units, reward_precision, reward_on, move_penalty, \
+max_steps, settle_steps, setpoints, include_setpoint, include_error, history_y, history_u, \
 output_noise_var, input_noise_var, trip
         The options the recipe's ``env`` section sets, with its defaults, each documented
         once on :class:`~torchrl_pc.envs.config.EnvConfig` (the rewards in
@@ -230,7 +230,7 @@ output_noise_var, input_noise_var, trip
 
     batch_locked = True
 
-    # Over 60 lines: an explicit signature of its 27 options (defaults read from EnvConfig).
+    # Over 60 lines: an explicit signature of its 28 options (defaults read from EnvConfig).
     def __init__(
         self,
         plant: LTIPlant,
@@ -241,6 +241,7 @@ output_noise_var, input_noise_var, trip
         reward: str = ENV_DEFAULTS.reward,
         reward_c: float = ENV_DEFAULTS.reward_c,
         epsilon: float = ENV_DEFAULTS.epsilon,
+        reward_units: str = ENV_DEFAULTS.reward_units,
         reward_precision: float = ENV_DEFAULTS.reward_precision,
         reward_on: str = ENV_DEFAULTS.reward_on,
         max_steps: int = ENV_DEFAULTS.max_steps,
@@ -275,9 +276,9 @@ output_noise_var, input_noise_var, trip
         # The options the recipe's env section shares: its checks, written once there.
         EnvConfig(
             num_envs=batch_size[0], reward=reward, reward_c=reward_c, epsilon=epsilon,
-            reward_precision=reward_precision, reward_on=reward_on, move_penalty=move_penalty,
-            max_steps=max_steps, settle_steps=settle_steps, history_y=history_y,
-            history_u=history_u, output_noise_var=output_noise_var,
+            reward_units=reward_units, reward_precision=reward_precision, reward_on=reward_on,
+            move_penalty=move_penalty, max_steps=max_steps, settle_steps=settle_steps,
+            history_y=history_y, history_u=history_u, output_noise_var=output_noise_var,
             input_noise_var=input_noise_var, trip=trip,
         )  # fmt: skip
         super().__init__(device=device, batch_size=batch_size)
@@ -318,6 +319,9 @@ output_noise_var, input_noise_var, trip
         self._u_low, self._u_high = self.u_box.low.to(dev), self.u_box.high.to(dev)
         self._u_span = self._u_high - self._u_low
         self._y_low, self._y_high = self.y_box.low.to(dev), self.y_box.high.to(dev)
+        self.reward_units = reward_units
+        scale = 10.0 / (self._y_high - self._y_low)  # eq (1) on a 10-wide box per output
+        self._error_scale = None if reward_units == "output" or bool((scale == 1).all()) else scale
         self._interlock = None if self.trip is None else Interlock(
             self.trip, self._y_low, self._y_high, discount=trip_discount, clamp=self._nonlinear
         )  # fmt: skip
@@ -359,6 +363,7 @@ output_noise_var, input_noise_var, trip
             "reward": self.reward_name,
             "reward_c": self.reward_c,
             "epsilon": self.epsilon,
+            "reward_units": self.reward_units,
             "reward_precision": self.reward_precision,
         }
 
@@ -540,6 +545,9 @@ output_noise_var, input_noise_var, trip
         st.y, st.u = y, u_c
         st.y_meas = self._measure(y)
         err = (st.y_meas if self.reward_on == "measured" else y) - st.y_set
+        if self._error_scale is not None:  # env.reward_units=box off a 10-wide box
+            err = err * self._error_scale
+            prev_err = None if prev_err is None else prev_err * self._error_scale
         reward, band = compute_reward(
             self.reward_name,
             err,

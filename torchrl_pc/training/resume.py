@@ -124,9 +124,14 @@ def resumed_config(source: str | Path, changes: Mapping | TrainConfig | None = N
 
 def _pinned(state: dict) -> dict:
     """The checkpoint's config, its observation pinned to the histories its env holds (a
-    checkpoint from before configs recorded them said ``auto``)."""
+    checkpoint from before configs recorded them said ``auto``) and its reward to the
+    output's units where it was written before ``env.reward_units`` (eq (1) was then in
+    them)."""
     cfg = dict(state["config"])
     env = dict(cfg.get("env") or {})
+    if "reward_units" not in env:
+        env["reward_units"] = "output"
+        cfg["env"] = env
     tensors = state.get("env") or {}
     if env.get("observation", "auto") == "auto" and "y_hist" in tensors and "u_hist" in tensors:
         env.update(

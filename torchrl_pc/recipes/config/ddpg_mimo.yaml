@@ -15,6 +15,8 @@ env:
     values: null         # (a finite sampler's key, e.g. from preset=paper: unused here)
   epsilon: 0.01          # both outputs within 0.01 for the in-band reward (a tighter band
                          # gave a lower IAE: docs/benchmarks/baselines.md)
+  reward_units: output   # eq (1) in the outputs' own units, as the column was measured
+                         # (its 0-5 box: `box` would halve that band; not measured here)
 
 loss:
   gamma: 0.95            # journal MIMO value
