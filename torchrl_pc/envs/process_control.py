@@ -180,40 +180,33 @@ class ProcessControlEnv(EnvBase):
     reward, reward_c, epsilon, reward_units, reward_precision, reward_on, move_penalty, \
 max_steps, settle_steps, setpoints, include_setpoint, include_error, history_y, history_u, \
 output_noise_var, input_noise_var, trip
-        The options the recipe's ``env`` section sets, with its defaults, each documented
-        once on :class:`~torchrl_pc.envs.config.EnvConfig` (the rewards in
+        The recipe's ``env`` options with its defaults, each documented once on
+        :class:`~torchrl_pc.envs.config.EnvConfig` (the rewards in
         :mod:`torchrl_pc.envs.rewards`, the interlock ``trip`` in
-        :mod:`torchrl_pc.envs.interlock`, the observation blocks in
-        :mod:`torchrl_pc.envs.observation`).
+        :mod:`torchrl_pc.envs.interlock`, the observation in :mod:`torchrl_pc.envs.observation`).
     batch_size : int or sequence of one int
         Number of plant copies ``N`` (default 1).
     u_bounds, y_bounds : (low, high), optional
-        Input and output boxes; default to the plant's own. Actions outside the input box
-        are clipped to it and flagged, per step and plant, in the ``"clipped"`` entry;
-        setpoints must lie in the output box.
+        Input and output boxes (default: the plant's). Actions outside the input box are
+        clipped, flagged per step and plant in ``"clipped"``; setpoints lie in the y box.
     initial_outputs : sampler spec, optional
-        Where reset draws ``y_0``, the plant starting at rest there (see
-        :func:`torchrl_pc.envs.setpoints.make_sampler`; default uniform in the y box
-        (SISO; a nonlinear plant: the outputs a bounded input holds) or reachable outputs
-        (MIMO)).
+        Where reset draws ``y_0``, the plant at rest there
+        (:func:`torchrl_pc.envs.setpoints.make_sampler`; default uniform in the y box, SISO,
+        the outputs a bounded input holds, nonlinear, or reachable outputs, MIMO).
     schedule : SetpointSchedule, optional
         Piecewise-constant setpoint changes within each episode.
     disturbance : LoadDisturbance or sequence of them, optional
         Unmeasured loads at the plant input or output
         (:class:`~torchrl_pc.envs.disturbances.LoadDisturbance`), timed from each reset.
     family : PlantFamily, optional
-        Model error: each copy a member of this family of ``plant``
-        (:class:`~torchrl_pc.plants.family.PlantFamily`), drawn again at each of its resets
-        from the env's generator, all still stepped in one batched operation
-        (:mod:`torchrl_pc.envs.dynamics`). The drawn parameters are the entries
-        ``plant_gain [N, n_u]``, ``plant_time [N, 1]`` and ``plant_delay [N, n_u]``, never
-        in the observation. Default: every copy is ``plant``.
+        Model error: each copy a member of this :class:`~torchrl_pc.plants.family.PlantFamily`
+        of ``plant``, drawn anew at each of its resets, all stepped in one batched operation
+        (:mod:`torchrl_pc.envs.dynamics`). The draws are the entries ``plant_gain [N, n_u]``,
+        ``plant_time [N, 1]``, ``plant_delay [N, n_u]``, never observed. Default: ``plant``.
     members : dict of tensors, optional
-        With ``family``: fixed members instead of draws, ``{"gain" [N, n_u], "time" [N, 1],
-        "delay" [N, n_u]}`` (copy ``i`` is always member ``i``).
+        With ``family``: fixed members, ``{"gain" [N, n_u], "time" [N, 1], "delay" [N, n_u]}``.
     trip_discount : float in (0, 1]
-        The discount of the interlock's penalty: the learner's own (the recipe passes
-        ``loss.gamma``) keeps it on the scale of the critic's values; default 1.
+        The interlock penalty's discount (default 1; the recipe passes ``loss.gamma``).
     seed : int, optional
         Seeds the env's own generator (initial outputs, setpoints, noise, members).
     device : str or torch.device
